@@ -31,11 +31,13 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sps
 
 from app.solver.errors import Cancelled
 from app.solver.gains import quadratic_basis, reaches_torque
 from app.solver.problem import Problem
 from app.solver.progress import Progress
+from app.solver.structured import PointGroup, StructuredNlp, affine, stack_inputs
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
@@ -149,66 +151,83 @@ class Transcription:
 
         nX = 2 * n * (self.nodes + 1)
         nV = nv * (self.nodes + 1)
-        w = ca.MX.sym("w", nX + nV + 1)
-        X = ca.reshape(w[:nX], 2 * n, self.nodes + 1)
-        V = ca.reshape(w[nX : nX + nV], nv, self.nodes + 1)
-        mp = w[nX + nV] * self.m_scale
+        nw = nX + nV + 1
         self.ix = np.arange(nX).reshape(self.nodes + 1, 2 * n)  # [node, state]
         self.iv = nX + np.arange(nV).reshape(self.nodes + 1, nv)
         self.imp = nX + nV
-        pw = ca.MX.sym("p", 2)  # (w_payload, w_effort)
+        self.nw = nw
 
-        # ---------------------------------------------------------------- node functions
+        # ---------------------------------------------------------------- point functions
         q = ca.SX.sym("q", n)
         qd = ca.SX.sym("qd", n)
         a = ca.SX.sym("qdd", n)
         v = ca.SX.sym("v", nv)
         m = ca.SX.sym("m")
+        none = ca.SX.sym("c", 0)
         arm = problem.arm
         Dq = arm.mass_matrix(q, m)
         tau = self._torque_expr(q, qd, v, m, Dq)
+        self.F_tau = ca.Function("tau", [q, qd, v, m], [tau])
         res = arm.inverse_dynamics(q, qd, a, m) - tau  # recursive Newton-Euler: far fewer operations
-        F_dyn = ca.Function("dyn", [q, qd, a, v, m], [res / ca.DM(self.stall)])
-        F_tau = ca.Function("tau", [q, qd, v, m], [tau])
-        self.F_tau = F_tau
-        env = (tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)
-        F_env = ca.Function("env", [q, qd, v, m], [env])
+        z_dyn = ca.vertcat(q, qd, a, v, m)
+        F_dyn = ca.Function("dyn", [z_dyn, none], [res / ca.DM(self.stall)])
+        z_env = ca.vertcat(q, qd, v, m)
+        F_env = ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)])
 
-        # ---------------------------------------------------------------- collocation
+        # ---------------------------------------------------------------- point maps
+        # W matrices give every point of a group as a linear combination of the node columns.
         C = col.derivative  # (K1, K)
-        Dend = col.end  # (K1,)
         h = grid.h
-        # block matrices over all elements
-        Cblk = np.kron(np.eye(N), C)  # (N*K1, N*K)
-        sel_c = np.zeros((N * K1, N * K))
+        ncol = self.nodes + 1
+        roots = np.array([i * K1 + 1 + j for i in range(N) for j in range(K)])
+        NK = N * K
+        sel_roots = _select(roots, ncol)
+        d_roots = sps.lil_matrix((NK, ncol))  # time derivative at the roots
         for i in range(N):
             for j in range(K):
-                sel_c[i * K1 + 1 + j, i * K + j] = 1.0
-        Xe = X[:, : self.nodes]
-        Ve = V[:, : self.nodes]
-        Xdot = ca.mtimes(Xe, _sparse(Cblk)) / h  # (2n, N*K) derivatives at roots
-        Xc = ca.mtimes(Xe, _sparse(sel_c))
-        Vc = ca.mtimes(Ve, _sparse(sel_c))
-        NK = N * K
-        qc, qdc = Xc[:n, :], Xc[n:, :]
-        g_kin = Xdot[:n, :] - qdc  # q' = qdot
-        g_dyn = F_dyn.map(NK)(qc, qdc, Xdot[n:, :], Vc, ca.repmat(mp, 1, NK))
+                d_roots[i * K + j, i * K1 : (i + 1) * K1] = C[:, j] / h
+        d_roots = d_roots.tocsr()
+        iq, iqd = self.ix[:, :n], self.ix[:, n:]
+        imp = np.full((1, 1), self.imp)
+        ones = lambda cnt: sps.csr_matrix(np.ones((cnt, 1)))  # noqa: E731
+        groups: list = []
+
+        def point_group(name, F, parts, cnt, c=None):  # noqa: ANN001, ANN202
+            A = stack_inputs(cnt, nw, parts)
+            cc = np.zeros((F.size1_in(1), cnt)) if c is None else c
+            return PointGroup(name, F, A, np.zeros(A.shape[0]), cc)
+
+        # q' = qdot at the roots (affine)
+        F_kin = _difference(n)
+        groups.append(affine(point_group("kin", F_kin, [(d_roots, iq), (sel_roots, iqd)], NK)))
+        # D(q) qdd + C + G = u at the roots
+        groups.append(
+            point_group(
+                "dyn",
+                F_dyn,
+                [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones(NK), imp)],
+                NK,
+            )
+        )
         # The torque at t = 0 (node tau_0 of element 0) enters no collocation equation; pin it to
         # the dynamics there (state-polynomial acceleration at tau = 0) so the exported u_ff(t)
         # is the consistent one rather than an arbitrary point inside the envelope.
-        C0 = np.zeros((K1,))
-        for r, pr in enumerate(col._polys):
-            C0[r] = np.polyder(pr)(0.0)
-        a0 = ca.mtimes(Xe[n:, :K1], ca.DM(C0)) / h
-        g_dyn0 = F_dyn(X[:n, 0], X[n:, 0], a0, V[:, 0], mp)
+        C0 = np.array([np.polyder(pr)(0.0) for pr in col._polys])
+        d0 = sps.lil_matrix((1, ncol))
+        d0[0, :K1] = C0 / h
+        s0 = _select(np.array([0]), ncol)
+        groups.append(
+            point_group("dyn0", F_dyn, [(s0, iq), (s0, iqd), (d0.tocsr(), iqd), (s0, self.iv), (ones(1), imp)], 1)
+        )
         # continuity: start of element i+1 (or x_f) equals end of element i
-        E_end = np.zeros((N * K1, N))
-        E_start = np.zeros((self.nodes + 1, N))
+        E_start = sps.lil_matrix((N, ncol))
+        E_end = sps.lil_matrix((N, ncol))
         for i in range(N):
-            E_end[i * K1 : (i + 1) * K1, i] = Dend
-            E_start[(i + 1) * K1 if i < N - 1 else self.nodes, i] = 1.0
-        g_cont_x = ca.mtimes(X, _sparse(E_start)) - ca.mtimes(Xe, _sparse(E_end))
-        g_cont_v = ca.mtimes(V, _sparse(E_start)) - ca.mtimes(Ve, _sparse(E_end))
+            E_start[i, (i + 1) * K1 if i < N - 1 else self.nodes] = 1.0
+            E_end[i, i * K1 : (i + 1) * K1] = col.end
+        E_start, E_end = E_start.tocsr(), E_end.tocsr()
+        groups.append(affine(point_group("cont_x", _difference(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)))
+        groups.append(affine(point_group("cont_v", _difference(nv), [(E_start, self.iv), (E_end, self.iv)], N)))
 
         # envelope at every distinct node (Radau: element starts after the first coincide with the
         # previous element's last root, and x_f with the last root)
@@ -217,10 +236,10 @@ class Transcription:
         else:
             env_nodes = list(range(self.nodes + 1))
         self.env_nodes = np.array(env_nodes)
-        Xn = X[:, self.env_nodes]
-        Vn = V[:, self.env_nodes]
         ne = len(env_nodes)
-        g_env = F_env.map(ne)(Xn[:n, :], Xn[n:, :], Vn, ca.repmat(mp, 1, ne))
+        se = _select(self.env_nodes, ncol)
+        env = point_group("env", F_env, [(se, iq), (se, iqd), (se, self.iv), (ones(ne), imp)], ne)
+        groups.append(affine(env) if family == "open-loop" else env)
 
         # envelope between nodes: the torque the plant needs to follow the state polynomial
         # (open-loop: inverse dynamics; Galerkin: the law with interpolated coefficients)
@@ -229,57 +248,72 @@ class Transcription:
         nm = len(mids)
         Lm = col.basis_at(mids)  # (nm, K1)
         dLm = col.basis_derivative_at(mids) / h
-        Mid = np.kron(np.eye(N), Lm.T)  # (N*K1, N*K)
-        dMid = np.kron(np.eye(N), dLm.T)
-        Xm = ca.mtimes(Xe, _sparse(Mid))
-        Am = ca.mtimes(Xe[n:, :], _sparse(dMid))
+        W_mid = sps.lil_matrix((N * nm, ncol))
+        dW_mid = sps.lil_matrix((N * nm, ncol))
+        for i in range(N):
+            W_mid[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = Lm
+            dW_mid[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = dLm
+        W_mid, dW_mid = W_mid.tocsr(), dW_mid.tocsr()
         if family == "open-loop":
             tau_mid = arm.inverse_dynamics(q, qd, a, m)
-            F_mid = ca.Function("env_mid", [q, qd, a, v, m], [(tau_mid + ca.DM(self.slope) * qd) / ca.DM(self.stall)])
-            Vm = ca.DM.zeros(nv, N * nm)
+            z_mid = ca.vertcat(q, qd, a, m)
+            F_mid = ca.Function("env_mid", [z_mid, none], [(tau_mid + ca.DM(self.slope) * qd) / ca.DM(self.stall)])
+            parts = [(W_mid, iq), (W_mid, iqd), (dW_mid, iqd), (ones(N * nm), imp)]
         else:
-            F_mid = ca.Function("env_mid", [q, qd, a, v, m], [F_env(q, qd, v, m)])
-            Vm = ca.mtimes(Ve, _sparse(Mid))
-        g_env_mid = F_mid.map(N * nm)(Xm[:n, :], Xm[n:, :], Am, Vm, ca.repmat(mp, 1, N * nm))
+            z_mid = ca.vertcat(q, qd, a, v, m)
+            F_mid = ca.Function("env_mid", [z_mid, none], [F_env(z_env, none)])
+            parts = [(W_mid, iq), (W_mid, iqd), (dW_mid, iqd), (W_mid, self.iv), (ones(N * nm), imp)]
+        groups.append(point_group("env_mid", F_mid, parts, N * nm))
 
         # ---------------------------------------------------------------- objective
         Bq = col.quadrature
         wq = np.concatenate([np.tile(Bq, N) * h, [0.0]])  # quadrature weight per column
         xd = problem.reference.desired_state(self.times)  # (nodes+1, 2n)
         Qd, Rd = problem.Q, problem.R
-        tau_all = F_tau.map(self.nodes + 1)(X[:n, :], X[n:, :], V, ca.repmat(mp, 1, self.nodes + 1))
-        dx = X - ca.DM(xd.T)
-        run = ca.sum1(ca.DM(Qd) * dx**2) + ca.sum1(ca.DM(Rd) * tau_all**2)
-        J = ca.mtimes(run, ca.DM(wq))
+        xref = ca.SX.sym("xd", 2 * n)
+        dx = ca.vertcat(q, qd) - xref
+        F_run = ca.Function("run", [z_env, xref], [ca.sum1(ca.DM(Qd) * dx**2) + ca.sum1(ca.DM(Rd) * tau**2)])
+        s_all = _select(np.arange(ncol), ncol)
+        run = point_group(
+            "run", F_run, [(s_all, iq), (s_all, iqd), (s_all, self.iv), (ones(ncol), imp)], ncol, xd.T.copy()
+        )
         self.J_scale = float(np.sum(Rd * self.stall**2) * problem.reference.duration + 1e-12)
-        self.F_J = ca.Function("J", [w], [J])
-        self.F_tau_all = ca.Function("tau_all", [w], [tau_all])
-        obj = -pw[0] * w[self.imp] + pw[1] * J / self.J_scale
+        J_scale = self.J_scale
+        H0 = None
         if family == "hjb-galerkin":
             # n torques per node, more coefficients than that: the coefficients are not unique.
             # A tiny ridge term (it moves the payload by ~1e-6 relative) makes the reduced Hessian
             # definite, which takes IPOPT from hundreds of iterations to tens.
-            obj = obj + GALERKIN_RIDGE * ca.sumsqr(V) / V.numel()
+            d = np.zeros(nw)
+            d[self.iv.ravel()] = 2.0 * GALERKIN_RIDGE / nV
+            H0 = sps.diags(d).tocsr()
+            H0.eliminate_zeros()
+        # objective: -w_payload * m_p + w_effort * J / J_scale (+ ridge)
+        self.structured = StructuredNlp(
+            nw,
+            groups,
+            run,
+            weights=lambda p: p[1] / J_scale * ca.DM(wq).T,
+            f_lin=lambda w, p: -p[0] * w[self.imp],
+            H0=H0,
+            n_p=2,
+        )
+        st = self.structured
+        w = st.w
+        run_values = ca.vec(F_run.map(ncol)(run.inputs(w), ca.DM(run.c)))
+        self.F_J = ca.Function("J", [w], [ca.mtimes(ca.DM(wq).T, run_values)])
+        Z = run.inputs(w)  # rows: q, qdot, v, m_p at every column
+        tau_all = self.F_tau.map(ncol)(Z[:n, :], Z[n : 2 * n, :], Z[2 * n : 2 * n + nv, :], Z[-1, :])
+        self.F_tau_all = ca.Function("tau_all", [w], [tau_all])
 
         # ---------------------------------------------------------------- assemble
-        groups = [
-            ("kin", ca.vec(g_kin)),
-            ("dyn", ca.vec(g_dyn)),
-            ("dyn0", g_dyn0),
-            ("cont_x", ca.vec(g_cont_x)),
-            ("cont_v", ca.vec(g_cont_v)),
-            ("env", ca.vec(g_env)),
-            ("env_mid", ca.vec(g_env_mid)),
-        ]
         self.slices: dict[str, slice] = {}
         start = 0
-        for name, g in groups:
-            self.slices[name] = slice(start, start + g.shape[0])
-            start += g.shape[0]
+        for gr in groups:
+            self.slices[gr.name] = slice(start, start + gr.size)
+            start += gr.size
         self.ng = start
-        self.nw = w.shape[0]
-        g_all = ca.vertcat(*[g for _, g in groups])
-        self.nlp = {"x": w, "p": pw, "f": obj, "g": g_all}
+        self.nlp = st.nlp()
         self._solver_obj: Any = None
         self.callback = _IterationCallback(self.nw, self.ng, 2)
         self.build_seconds = 0.0
@@ -317,6 +351,8 @@ class Transcription:
                     "max_wall_time": float(self.time_limit),
                 },
             }
+            opts["jac_g"] = self.structured.jac_g()
+            opts["hess_lag"] = self.structured.hess_lag()
             self._solver_obj = ca.nlpsol("dlcc", "ipopt", self.nlp, opts)
             self.build_seconds += time.perf_counter() - t0
         return self._solver_obj
@@ -489,7 +525,13 @@ def progress_adapter(progress, stage: str, lo: float, hi: float, max_iter: int):
     return handler
 
 
-def _sparse(M: np.ndarray) -> ca.DM:
-    """A constant matrix with its zeros structural, so products with it stay O(nonzeros) in the
-    expression graph (a dense DM would multiply every structural zero)."""
-    return ca.sparsify(ca.DM(M))
+def _select(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
+    """Point k = column ``columns[k]``."""
+    cnt = len(columns)
+    return sps.csr_matrix((np.ones(cnt), (np.arange(cnt), columns)), shape=(cnt, ncol))
+
+
+def _difference(d: int) -> ca.Function:
+    """z = (a, b) -> a - b, both of size d."""
+    z = ca.SX.sym("z", 2 * d)
+    return ca.Function("difference", [z, ca.SX.sym("c", 0)], [z[:d] - z[d:]])

@@ -1,0 +1,291 @@
+"""Block-structured NLP derivatives for collocation problems (CasADi functions for IPOPT).
+
+A collocation NLP is a few groups of small, identical per-point functions of linear images of
+the decision vector ``w``: the dynamics residual at every collocation root is a function of
+(q, qdot, qddot, control, payload) at that root, where qddot is a fixed linear combination of the
+element's node velocities, and so on. Letting CasADi differentiate the whole expanded graph
+(``nlpsol(..., {"expand": True})``) colours and sweeps ~10^5 scalar operations for the Jacobian
+and the Hessian of the Lagrangian; for the seed 2R problem that build alone costs more than all
+the IPOPT iterations of a job. Here each point function is differentiated once, symbolically, on
+its own handful of inputs, and the global Jacobian and Hessian are assembled from the per-point
+blocks through constant sparse matrices:
+
+    g_k = F(z_k, c_k),  z_k = A_k w + b_k        (one group, points k = 0..count-1)
+    dg/dw          = blockdiag(dF/dz (z_k)) A
+    d2(lam'g)/dw2  = sum_k A_k' [d2(lam_k' F)/dz2 (z_k)] A_k
+
+with the nonzeros of the global matrices a fixed sparse linear map (``P``) of the stacked
+nonzeros of the per-point blocks. Affine groups are ``G w + c`` with a constant Jacobian.
+
+Nothing here knows about robots or the DLCC problem; ``transcription`` describes its groups.
+The result is checked against CasADi's own automatic derivatives in the tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sps
+
+
+@dataclass
+class PointGroup:
+    """``count`` evaluations of ``F(z, c)``; output stacked point-major (all of point 0 first).
+
+    ``A`` is (count * nz, nw) and ``b`` (count * nz,): the rows k*nz .. k*nz+nz-1 give z_k.
+    ``c`` is (nc, count): per-point constants (not differentiated).
+    """
+
+    name: str
+    F: ca.Function  # SX: (z[nz], c[nc]) -> out[ng]
+    A: sps.csr_matrix
+    b: np.ndarray
+    c: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return self.c.shape[1]
+
+    @property
+    def nz(self) -> int:
+        return self.F.size1_in(0)
+
+    @property
+    def size(self) -> int:
+        return self.F.size1_out(0) * self.count
+
+    def inputs(self, w: ca.MX) -> ca.MX:
+        return ca.reshape(ca.mtimes(_dm(self.A), w) + ca.DM(self.b), self.nz, self.count)
+
+    def value(self, w: ca.MX) -> ca.MX:
+        return ca.vec(self.F.map(self.count)(self.inputs(w), ca.DM(self.c)))
+
+
+@dataclass
+class AffineGroup:
+    """``G w + c``."""
+
+    name: str
+    G: sps.csr_matrix
+    c: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return self.G.shape[0]
+
+    def value(self, w: ca.MX) -> ca.MX:
+        return ca.mtimes(_dm(self.G), w) + ca.DM(self.c)
+
+
+Group = PointGroup | AffineGroup
+
+
+def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray]], scale: list[float] | None = None):
+    """``A`` of a point group whose input z_k is the concatenation of ``parts``.
+
+    Each part is ``(W, idx)``: ``W`` (count, ncols) gives every point as a linear combination of
+    columns (nodes), ``idx`` (ncols, d) the indices in ``w`` of the part's d components at each
+    column; part p of point k is then ``sum_col W[k, col] * w[idx[col, :]]``.
+    """
+    dims = [idx.shape[1] for _, idx in parts]
+    nz = sum(dims)
+    rows, cols, vals = [], [], []
+    off = 0
+    for p, ((W, idx), d) in enumerate(zip(parts, dims, strict=True)):
+        Wc = sps.coo_matrix(W)
+        s = 1.0 if scale is None else scale[p]
+        for i in range(d):
+            rows.append(Wc.row * nz + off + i)
+            cols.append(idx[Wc.col, i])
+            vals.append(Wc.data * s)
+        off += d
+    A = sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count * nz, nw))
+    A.sum_duplicates()
+    return A
+
+
+class StructuredNlp:
+    """g, the Jacobian of g and the Hessian of the Lagrangian of an NLP
+
+        min f(w, p) = f_lin(p)' w + sum_k mu_k(p) R(z_k, c_k) + 1/2 w' H0 w   s.t. g(w) = groups
+
+    where the objective's point part ``R`` is a scalar point group ``objective`` with weights
+    ``mu_k(p) = weights(p)[k]``, and ``H0`` a constant (e.g. a ridge term).
+    """
+
+    def __init__(
+        self,
+        nw: int,
+        groups: list[Group],
+        objective: PointGroup | None,
+        weights,  # noqa: ANN001 - callable p -> MX (1, count)
+        f_lin,  # noqa: ANN001 - callable (w, p) -> MX scalar
+        H0: sps.spmatrix | None = None,
+        n_p: int = 0,
+    ) -> None:
+        self.nw = nw
+        self.groups = groups
+        self.objective = objective
+        self.w = ca.MX.sym("w", nw)
+        self.p = ca.MX.sym("p", n_p)
+        w, p = self.w, self.p
+        self.g = ca.vertcat(*[gr.value(w) for gr in groups])
+        self.ng = self.g.shape[0]
+        f = f_lin(w, p)
+        if objective is not None:
+            run = objective.F.map(objective.count)(objective.inputs(w), ca.DM(objective.c))
+            f = f + ca.mtimes(weights(p), ca.vec(run))
+        H0t = None
+        if H0 is not None:
+            H0c = sps.csc_matrix(H0)
+            f = f + 0.5 * ca.bilin(_dm(H0c), w, w)
+            H0t = sps.triu(H0c).tocsc()
+        self.f = f
+        self.weights = weights
+        self._H0t = H0t
+
+    # ------------------------------------------------------------------ Jacobian
+    def jac_g(self) -> ca.Function:
+        w, p = self.w, self.p
+        blocks = []
+        for gr in self.groups:
+            if isinstance(gr, AffineGroup):
+                blocks.append(_dm(gr.G))
+                continue
+            z = ca.SX.sym("z", gr.nz)
+            c = ca.SX.sym("c", gr.F.size1_in(1))
+            J = ca.jacobian(gr.F(z, c), z)
+            rr, cc = J.sparsity().get_triplet()
+            Jnz = ca.Function("jnz", [z, c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1)])
+            vals = ca.vec(Jnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c)))
+            ng_k = gr.F.size1_out(0)
+            k = np.repeat(np.arange(gr.count), len(rr))
+            e = np.tile(np.arange(len(rr)), gr.count)
+            out_row = k * ng_k + np.tile(np.asarray(rr), gr.count)
+            a_row = k * gr.nz + np.tile(np.asarray(cc), gr.count)
+            src = k * len(rr) + e
+            blocks.append(_assemble(out_row, None, a_row, None, src, gr.A, (gr.size, self.nw), vals, triu=False))
+        J = ca.vertcat(*blocks)
+        return ca.Function("nlp_jac_g", [w, p], [self.g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    # ------------------------------------------------------------------ Hessian
+    def hess_lag(self) -> ca.Function:
+        w, p = self.w, self.p
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self.ng)
+        terms = []
+        start = 0
+        items: list[tuple[PointGroup, ca.MX]] = []
+        for gr in self.groups:
+            if isinstance(gr, PointGroup):
+                lam = ca.reshape(lam_g[start : start + gr.size], gr.F.size1_out(0), gr.count)
+                items.append((gr, lam))
+            start += gr.size
+        if self.objective is not None:
+            items.append((self.objective, lam_f * self.weights(p)))
+        for gr, lam in items:
+            term = _point_hessian(gr, lam, w, self.nw)
+            if term is not None:
+                terms.append(term)
+        if self._H0t is not None:
+            terms.append(lam_f * _dm(self._H0t))
+        H = terms[0] if terms else ca.MX(self.nw, self.nw)
+        for t in terms[1:]:
+            H = H + t
+        if H.sparsity() != ca.Sparsity(self.nw, self.nw) and not H.sparsity().is_triu():
+            raise AssertionError("Hessian assembly is not upper triangular")
+        return ca.Function(
+            "nlp_hess_l", [w, p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+
+    def nlp(self) -> dict[str, ca.MX]:
+        return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
+
+
+def _point_hessian(gr: PointGroup, lam: ca.MX, w: ca.MX, nw: int) -> ca.MX | None:
+    z = ca.SX.sym("z", gr.nz)
+    c = ca.SX.sym("c", gr.F.size1_in(1))
+    lk = ca.SX.sym("l", gr.F.size1_out(0))
+    H = ca.hessian(ca.dot(lk, gr.F(z, c)), z)[0]
+    if H.nnz() == 0:
+        return None
+    ra, cb = H.sparsity().get_triplet()
+    Hnz = ca.Function("hnz", [z, c, lk], [ca.vertcat(*H.nonzeros())])
+    vals = ca.vec(Hnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c), lam))
+    ne = len(ra)
+    k = np.repeat(np.arange(gr.count), ne)
+    a_row = k * gr.nz + np.tile(np.asarray(ra), gr.count)
+    b_row = k * gr.nz + np.tile(np.asarray(cb), gr.count)
+    src = k * ne + np.tile(np.arange(ne), gr.count)
+    return _assemble(None, a_row, b_row, None, src, gr.A, (nw, nw), vals, triu=True)
+
+
+def _assemble(out_row, a_row1, a_row2, _unused, src, A: sps.csr_matrix, shape, vals: ca.MX, triu: bool) -> ca.MX:  # noqa: ANN001
+    """Global sparse matrix whose nonzeros are ``P @ vals``.
+
+    Jacobian mode (``out_row`` given): entry (out_row, col) += vals[src] * A[a_row2, col].
+    Hessian mode: entry (c1, c2) += vals[src] * A[a_row1, c1] * A[a_row2, c2], kept for c1 <= c2.
+    """
+    indptr, indices, data = A.indptr, A.indices, A.data
+    if out_row is not None:
+        r_idx, src_e, pos2 = _expand(a_row2, indptr)
+        gr = out_row[r_idx]
+        gc = indices[pos2]
+        coef = data[pos2]
+        s = src[r_idx]
+    else:
+        i1, _, p1 = _expand(a_row1, indptr)
+        # pair each expanded entry of row 1 with every nonzero of the matching row 2
+        i2, _, p2 = _expand(a_row2[i1], indptr)
+        gr = indices[p1[i2]]
+        gc = indices[p2]
+        coef = data[p1[i2]] * data[p2]
+        s = src[i1[i2]]
+        keep = gr <= gc
+        gr, gc, coef, s = gr[keep], gc[keep], coef[keep], s[keep]
+    nrow, ncol = shape
+    key = gc.astype(np.int64) * nrow + gr  # column-major = CasADi's nonzero order
+    uniq, pos = np.unique(key, return_inverse=True)
+    P = sps.csr_matrix((coef, (pos, s)), shape=(len(uniq), vals.shape[0]))
+    sp = ca.Sparsity.triplet(nrow, ncol, (uniq % nrow).astype(int).tolist(), (uniq // nrow).astype(int).tolist())
+    return ca.MX(sp, ca.mtimes(_dm(P), vals))
+
+
+def _expand(rows: np.ndarray, indptr: np.ndarray) -> tuple[np.ndarray, None, np.ndarray]:
+    """For each requested CSR row, the positions of its nonzeros: (which request, None, position)."""
+    starts = indptr[rows]
+    counts = indptr[rows + 1] - starts
+    req = np.repeat(np.arange(len(rows)), counts)
+    offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    return req, None, starts[req] + offs
+
+
+def _dm(M: sps.spmatrix) -> ca.DM:
+    """scipy sparse -> CasADi DM with the same structural nonzeros."""
+    Mc = sps.csc_matrix(M)
+    Mc.sort_indices()
+    sp = ca.Sparsity(Mc.shape[0], Mc.shape[1], Mc.indptr.astype(int).tolist(), Mc.indices.astype(int).tolist())
+    return ca.DM(sp, Mc.data.astype(float))
+
+
+def affine(group: PointGroup) -> AffineGroup:
+    """The same group as ``G w + c`` (``F`` must be affine in z; checked)."""
+    z = ca.SX.sym("z", group.nz)
+    c = ca.SX.sym("c", group.F.size1_in(1))
+    out = group.F(z, c)
+    J = ca.jacobian(out, z)
+    if ca.depends_on(J, z):
+        raise ValueError(f"group {group.name!r} is not affine in its inputs")
+    rr, cc = J.sparsity().get_triplet()
+    Jf = ca.Function("J", [c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1), ca.substitute(out, z, 0 * z)])
+    cnt, ng, nz = group.count, group.F.size1_out(0), group.nz
+    vals, f0 = (np.asarray(x) for x in Jf.map(cnt)(ca.DM(group.c)))
+    k = np.repeat(np.arange(cnt), len(rr))
+    rows = k * ng + np.tile(np.asarray(rr, dtype=int), cnt)
+    cols = k * nz + np.tile(np.asarray(cc, dtype=int), cnt)
+    B = sps.csr_matrix((vals.T.ravel(), (rows, cols)), shape=(cnt * ng, cnt * nz))
+    G = sps.csr_matrix(B @ group.A)
+    G.eliminate_zeros()
+    return AffineGroup(group.name, G, f0.T.ravel() + B @ group.b)

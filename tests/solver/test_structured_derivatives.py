@@ -1,0 +1,64 @@
+"""The block-structured Jacobian and Hessian handed to IPOPT against CasADi's own automatic
+differentiation of the same NLP (the oracle), on planar and URDF arms, both NLP families."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from app.solver.problem import build_problem, validate_job
+from app.solver.transcription import Transcription
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _doc(name: str, elements: int) -> dict:
+    doc = copy.deepcopy(json.loads((ROOT / "examples" / name).read_text()))
+    doc["discretization"]["elements"] = elements
+    return doc
+
+
+def _autodiff(tr: Transcription):  # noqa: ANN202
+    w, p, f, g = (tr.nlp[k] for k in ("x", "p", "f", "g"))
+    lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", tr.ng)
+    J = ca.Function("J", [w, p], [g, ca.jacobian(g, w)])
+    H = ca.Function("H", [w, p, lf, lg], [ca.triu(ca.hessian(lf * f + ca.dot(lg, g), w)[0])])
+    return J, H
+
+
+CASES = [
+    ("seed-harmonic.json", "open-loop", 5, {}),
+    ("seed-harmonic.json", "hjb-galerkin", 4, {}),
+    ("seed-point-to-point.json", "open-loop", 4, {"scheme": "legendre"}),
+    ("puma560.json", "open-loop", 3, {}),
+]
+
+
+@pytest.mark.parametrize(("name", "family", "elements", "disc"), CASES)
+def test_structured_derivatives_equal_automatic_ones(name, family, elements, disc) -> None:  # noqa: ANN001
+    doc = _doc(name, elements)
+    doc["discretization"].update(disc)
+    tr = Transcription(build_problem(validate_job(doc)), family)
+    J_auto, H_auto = _autodiff(tr)
+    J_ours, H_ours = tr.structured.jac_g(), tr.structured.hess_lag()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        w0 = tr.initial_guess(0.8) + 0.05 * rng.standard_normal(tr.nw)
+        p0 = rng.uniform(0.1, 2.0, 2)
+        lam, sigma = rng.standard_normal(tr.ng), float(rng.uniform(0.1, 2.0))
+        g_a, Ja = J_auto(w0, p0)
+        g_o, Jo = J_ours(w0, p0)
+        Ha, Ho = H_auto(w0, p0, sigma, lam), H_ours(w0, p0, sigma, lam)
+        assert np.allclose(np.asarray(g_o), np.asarray(g_a), rtol=0, atol=1e-12)
+        scale_j = float(ca.mmax(ca.fabs(Ja)))
+        scale_h = float(ca.mmax(ca.fabs(Ha)))
+        assert float(ca.mmax(ca.fabs(ca.densify(Jo - Ja)))) <= 1e-11 * scale_j
+        assert float(ca.mmax(ca.fabs(ca.densify(Ho - Ha)))) <= 1e-11 * scale_h
+        assert Ho.sparsity().is_triu()
+    # the structural patterns cover the automatic ones (IPOPT gets every nonzero)
+    assert Jo.nnz() >= Ja.nnz() and Ho.nnz() >= Ha.nnz()
