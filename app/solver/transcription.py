@@ -330,13 +330,20 @@ class Transcription:
         return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v)) + 0 * n
 
     def _solver(self) -> Any:
-        """One IPOPT instance per transcription (building it, i.e. SX expansion and derivative
-        generation, costs more than a warm re-solve). Later stages restart from the previous
-        primal solution; IPOPT's own warm-start mode did not reduce iterations here."""
+        """One IPOPT instance per transcription (building it costs more than a warm re-solve).
+        Later stages restart from the previous primal solution; IPOPT's own warm-start mode did
+        not reduce iterations here.
+
+        The Jacobian and the Hessian of the Lagrangian are the block-structured ones of
+        :mod:`structured` (exact, and built in milliseconds instead of CasADi differentiating the
+        whole expanded graph), evaluated without SX expansion (measured: same iteration time,
+        build 0.016 s instead of 0.11 s at N = 40). MUMPS with the QAMD ordering
+        (``mumps_pivot_order`` 6) factorises the collocation KKT systems ~20 % faster than its
+        default at N = 160 (same iterates)."""
         if self._solver_obj is None:
             t0 = time.perf_counter()
             opts = {
-                "expand": True,
+                "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
                 "ipopt": {
@@ -346,6 +353,7 @@ class Transcription:
                     "acceptable_tol": 1e-6,
                     "acceptable_iter": 10,
                     "linear_solver": "mumps",
+                    "mumps_pivot_order": 6,
                     "mu_strategy": "adaptive",
                     "max_iter": 3000,
                     "max_wall_time": float(self.time_limit),
