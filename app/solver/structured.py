@@ -109,10 +109,10 @@ def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray
 class StructuredNlp:
     """g, the Jacobian of g and the Hessian of the Lagrangian of an NLP
 
-        min f(w, p) = f_lin(p)' w + sum_k mu_k(p) R(z_k, c_k) + 1/2 w' H0 w   s.t. g(w) = groups
+        min f(w, p) = f_lin(w, p) + sum_k mu_k(p) R(z_k, c_k) + 1/2 w' H0 w   s.t. g(w) = groups
 
-    where the objective's point part ``R`` is a scalar point group ``objective`` with weights
-    ``mu_k(p) = weights(p)[k]``, and ``H0`` a constant (e.g. a ridge term).
+    where ``f_lin`` is linear in w, the objective's point part ``R`` is a scalar point group
+    ``objective`` with weights ``mu_k(p) = weights(p)[k]``, and ``H0`` a constant (e.g. a ridge).
     """
 
     def __init__(
@@ -166,7 +166,8 @@ class StructuredNlp:
             out_row = k * ng_k + np.tile(np.asarray(rr), gr.count)
             a_row = k * gr.nz + np.tile(np.asarray(cc), gr.count)
             src = k * len(rr) + e
-            blocks.append(_assemble(out_row, None, a_row, None, src, gr.A, (gr.size, self.nw), vals, triu=False))
+            r, c, coef, s = _jacobian_entries(out_row, a_row, src, gr.A)
+            blocks.append(_assemble(r, c, coef, s, (gr.size, self.nw), vals))
         J = ca.vertcat(*blocks)
         return ca.Function("nlp_jac_g", [w, p], [self.g, J], ["x", "p"], ["g", "jac_g_x"])
 
@@ -219,47 +220,46 @@ def _point_hessian(gr: PointGroup, lam: ca.MX, w: ca.MX, nw: int) -> ca.MX | Non
     a_row = k * gr.nz + np.tile(np.asarray(ra), gr.count)
     b_row = k * gr.nz + np.tile(np.asarray(cb), gr.count)
     src = k * ne + np.tile(np.arange(ne), gr.count)
-    return _assemble(None, a_row, b_row, None, src, gr.A, (nw, nw), vals, triu=True)
+    r, cc, coef, s = _hessian_entries(a_row, b_row, src, gr.A)
+    return _assemble(r, cc, coef, s, (nw, nw), vals)
 
 
-def _assemble(out_row, a_row1, a_row2, _unused, src, A: sps.csr_matrix, shape, vals: ca.MX, triu: bool) -> ca.MX:  # noqa: ANN001
-    """Global sparse matrix whose nonzeros are ``P @ vals``.
-
-    Jacobian mode (``out_row`` given): entry (out_row, col) += vals[src] * A[a_row2, col].
-    Hessian mode: entry (c1, c2) += vals[src] * A[a_row1, c1] * A[a_row2, c2], kept for c1 <= c2.
-    """
-    indptr, indices, data = A.indptr, A.indices, A.data
-    if out_row is not None:
-        r_idx, src_e, pos2 = _expand(a_row2, indptr)
-        gr = out_row[r_idx]
-        gc = indices[pos2]
-        coef = data[pos2]
-        s = src[r_idx]
-    else:
-        i1, _, p1 = _expand(a_row1, indptr)
-        # pair each expanded entry of row 1 with every nonzero of the matching row 2
-        i2, _, p2 = _expand(a_row2[i1], indptr)
-        gr = indices[p1[i2]]
-        gc = indices[p2]
-        coef = data[p1[i2]] * data[p2]
-        s = src[i1[i2]]
-        keep = gr <= gc
-        gr, gc, coef, s = gr[keep], gc[keep], coef[keep], s[keep]
+def _assemble(
+    rows: np.ndarray, cols: np.ndarray, coef: np.ndarray, src: np.ndarray, shape: tuple[int, int], vals: ca.MX
+) -> ca.MX:
+    """The sparse matrix with entries ``M[rows[i], cols[i]] += coef[i] * vals[src[i]]``."""
     nrow, ncol = shape
-    key = gc.astype(np.int64) * nrow + gr  # column-major = CasADi's nonzero order
+    key = cols.astype(np.int64) * nrow + rows  # column-major = CasADi's nonzero order
     uniq, pos = np.unique(key, return_inverse=True)
-    P = sps.csr_matrix((coef, (pos, s)), shape=(len(uniq), vals.shape[0]))
+    P = sps.csr_matrix((coef, (pos, src)), shape=(len(uniq), vals.shape[0]))
     sp = ca.Sparsity.triplet(nrow, ncol, (uniq % nrow).astype(int).tolist(), (uniq // nrow).astype(int).tolist())
     return ca.MX(sp, ca.mtimes(_dm(P), vals))
 
 
-def _expand(rows: np.ndarray, indptr: np.ndarray) -> tuple[np.ndarray, None, np.ndarray]:
-    """For each requested CSR row, the positions of its nonzeros: (which request, None, position)."""
+def _jacobian_entries(out_row, a_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+    """Entry (out_row, col) += vals[src] * A[a_row, col] for every nonzero of A's row."""
+    req, pos = _expand(a_row, A.indptr)
+    return out_row[req], A.indices[pos], A.data[pos], src[req]
+
+
+def _hessian_entries(a_row, b_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+    """Entry (c1, c2) += vals[src] * A[a_row, c1] * A[b_row, c2], kept where c1 <= c2 (triu)."""
+    i1, p1 = _expand(a_row, A.indptr)
+    i2, p2 = _expand(b_row[i1], A.indptr)  # every nonzero of row a paired with every one of row b
+    r, c = A.indices[p1[i2]], A.indices[p2]
+    coef = A.data[p1[i2]] * A.data[p2]
+    s = src[i1[i2]]
+    keep = r <= c
+    return r[keep], c[keep], coef[keep], s[keep]
+
+
+def _expand(rows: np.ndarray, indptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every nonzero of the requested CSR rows: (index into ``rows``, position in the CSR arrays)."""
     starts = indptr[rows]
     counts = indptr[rows + 1] - starts
     req = np.repeat(np.arange(len(rows)), counts)
     offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    return req, None, starts[req] + offs
+    return req, starts[req] + offs
 
 
 def _dm(M: sps.spmatrix) -> ca.DM:

@@ -21,6 +21,10 @@ joint limits, torque envelope ``-tau_s (1 - margin) <= u + k qdot <= tau_s (1 - 
 node, tolerance ``|q - q_d| <= eps (1 - margin)`` at every node (paths) or at t_f
 (point-to-point). The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` is integrated with the
 collocation quadrature, which is the Mayer form of Eq. 13-14 discretised by the same collocation.
+
+Every constraint group and the running cost are described as per-point functions of linear images
+of the decision vector (:mod:`structured`), which gives IPOPT the exact Jacobian and Hessian of
+the Lagrangian without differentiating the whole expanded graph.
 """
 
 from __future__ import annotations
