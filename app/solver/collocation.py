@@ -72,6 +72,12 @@ class Collocation:
         """Points halfway between consecutive nodes (extra envelope checks), shape (K,)."""
         return 0.5 * (self.tau[:-1] + self.tau[1:])
 
+    def between_nodes(self, per_interval: int) -> np.ndarray:
+        """``per_interval`` evenly spaced points strictly inside each gap between consecutive
+        nodes (1: the midpoints), shape (K * per_interval,)."""
+        f = np.arange(1, per_interval + 1) / (per_interval + 1)
+        return (self.tau[:-1, None] + (self.tau[1:] - self.tau[:-1])[:, None] * f[None, :]).ravel()
+
     @property
     def end_is_node(self) -> bool:
         """Radau's last root is tau = 1, so an element's end is one of its nodes."""

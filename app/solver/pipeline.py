@@ -203,7 +203,9 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
     warm = bound
     final = None
     n_att = ctrl.max_attempts
-    tm, em, beta = ctrl.torque_margin, ctrl.tolerance_margin, ctrl.payload_backoff
+    n = problem.dof
+    tm, em = np.full(n, ctrl.torque_margin), np.full(n, ctrl.tolerance_margin)  # per joint
+    beta = ctrl.payload_backoff
     for k in range(n_att):
         if k > 0:
             # double first (cheap in payload); on the last attempt also grow by what was measured
@@ -223,9 +225,7 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
                 base + span / 3,
             )
             if not shrunk.success:
-                attempts.append(
-                    {"attempt": k + 1, "torque_margin": tm, "tolerance_margin": em, "status": shrunk.status}
-                )
+                attempts.append({"attempt": k + 1, **_margins_record(tm, em), "status": shrunk.status})
                 continue
             warm = shrunk
             m_margin = shrunk.payload
@@ -241,8 +241,7 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
             attempts.append(
                 {
                     "attempt": k + 1,
-                    "torque_margin": tm,
-                    "tolerance_margin": em,
+                    **_margins_record(tm, em),
                     "design_payload_kg": m_design,
                     "status": design.status,
                 }
@@ -255,8 +254,7 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
         attempts.append(
             {
                 "attempt": k + 1,
-                "torque_margin": tm,
-                "tolerance_margin": em,
+                **_margins_record(tm, em),
                 "payload_backoff": beta,
                 "margin_payload_kg": m_margin,
                 "design_payload_kg": m_design,
@@ -286,21 +284,34 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
     return out
 
 
+def _margins_record(tm: np.ndarray, em: np.ndarray) -> dict[str, Any]:
+    """An attempt's margins: the largest (one number, as in the job document) and per joint."""
+    return {
+        "torque_margin": float(np.max(tm)),
+        "tolerance_margin": float(np.max(em)),
+        "torque_margins": [float(v) for v in tm],
+        "tolerance_margins": [float(v) for v in em],
+    }
+
+
 def _next_margins(
-    problem: Problem, tm: float, em: float, beta: float, fig: dict | None
-) -> tuple[float, float, float]:
-    """Margins for the next design attempt: doubled, and (given the last verification's figures)
-    grown by what it measured: a torque overshoot of v N m on joint j adds 1.5 v / tau_s,j to the
-    torque margin, a tracking overshoot likewise to the tolerance margin. The overshoot does not
-    scale with the margin (a smaller margin often removes it), so the measured growth, which costs
-    more payload, is kept for the last attempt."""
+    problem: Problem, tm: np.ndarray, em: np.ndarray, beta: float, fig: dict | None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-joint margins for the next design attempt: doubled, and (given the last verification's
+    figures) grown joint by joint by what it measured: a torque overshoot of v N m on joint j adds
+    1.5 v / tau_s,j to joint j's torque margin, a tracking overshoot of joint j likewise to its
+    tolerance margin; joints that stayed inside keep the doubled margins, so one light wrist that
+    overshoots does not shrink the band of the joints that carry the payload. The overshoot does
+    not scale with the margin (a smaller margin often removes it), so the measured growth, which
+    costs more payload, is kept for the last attempt."""
     tm2, em2, beta2 = 2 * tm, 2 * em, 2 * beta
-    if fig and fig.get("max_torque_violation"):
-        j = (fig.get("max_torque_violation_joint") or 1) - 1
-        tm2 = max(tm2, tm + 1.5 * fig["max_torque_violation"] / float(problem.stall[j]))
-    if fig and fig.get("max_tracking_error") is not None and fig["max_tracking_error"] > problem.tolerance:
-        em2 = max(em2, em + 1.5 * (fig["max_tracking_error"] - problem.tolerance) / problem.tolerance)
-    return min(0.45, tm2), min(0.85, em2), min(0.45, beta2)
+    if fig:
+        viol = np.asarray(fig.get("torque_violation_per_joint") or np.zeros(problem.dof), dtype=float)
+        tm2 = np.maximum(tm2, np.where(viol > 0, tm + 1.5 * viol / problem.stall, 0.0))
+        err = np.asarray(fig.get("tracking_error_per_joint") or np.zeros(problem.dof), dtype=float)
+        over = np.maximum(0.0, err - problem.tolerance) / problem.tolerance
+        em2 = np.maximum(em2, np.where(over > 0, em + 1.5 * over, 0.0))
+    return np.minimum(0.45, tm2), np.minimum(0.85, em2), min(0.45, beta2)
 
 
 def _open_loop(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, fixed: bool, t0: float) -> dict:

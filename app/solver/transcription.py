@@ -45,6 +45,7 @@ from app.solver.structured import PointGroup, StructuredNlp, affine, stack_input
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
+CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 
 
 @dataclass
@@ -66,9 +67,12 @@ class NlpResult:
 
 @dataclass
 class StageSettings:
+    """Bounds and weights of one NLP stage. Margins are fractions of the stall torque and of the
+    tolerance, one number for every joint or one per joint."""
+
     payload_bounds: tuple[float, float]
-    torque_margin: float = 0.0
-    tolerance_margin: float = 0.0
+    torque_margin: float | np.ndarray = 0.0
+    tolerance_margin: float | np.ndarray = 0.0
     w_payload: float = 1.0
     w_effort: float = 0.0
     warm: NlpResult | None = None
@@ -248,7 +252,9 @@ class Transcription:
         # envelope between nodes: the torque the plant needs to follow the state polynomial
         # (open-loop: inverse dynamics; Galerkin: the law with interpolated coefficients)
         # (open-loop also at tau = 0, where the element's own acceleration is an extrapolation)
-        mids = np.concatenate([[0.0], col.midpoints]) if family == "open-loop" else col.midpoints
+        inner = col.between_nodes(CHECKS_PER_INTERVAL)
+        mids = np.concatenate([[0.0], inner]) if family == "open-loop" else inner
+        self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
         nm = len(mids)
         Lm = col.basis_at(mids)  # (nm, K1)
         dLm = col.basis_derivative_at(mids) / h
@@ -268,6 +274,8 @@ class Transcription:
             F_mid = ca.Function("env_mid", [z_mid, none], [F_env(z_env, none)])
             parts = [(W_mid, iq), (W_mid, iqd), (dW_mid, iqd), (W_mid, self.iv), (ones(N * nm), imp)]
         groups.append(point_group("env_mid", F_mid, parts, N * nm))
+        # the tolerance band between nodes too (the state polynomial can bulge out of it)
+        groups.append(affine(point_group("tol_mid", _identity(n), [(W_mid, iq)], N * nm)))
 
         # ---------------------------------------------------------------- objective
         Bq = col.quadrature
@@ -377,7 +385,7 @@ class Transcription:
         ubw = np.full(self.nw, np.inf)
         ref = p.reference
         qd_ref, _, _ = ref.sample(self.times)
-        eps = p.tolerance * (1.0 - s.tolerance_margin)
+        eps = p.tolerance * (1.0 - np.broadcast_to(np.asarray(s.tolerance_margin, dtype=float), (n,)))  # per joint
         # joint limits (Omega)
         for k, lim in enumerate(p.arm.limits):
             if lim.position is not None:
@@ -400,11 +408,19 @@ class Transcription:
         ubw[self.imp] = s.payload_bounds[1] / self.m_scale
         lbg = np.zeros(self.ng)
         ubg = np.zeros(self.ng)
-        lim = 1.0 - s.torque_margin
+        sl = self.slices["tol_mid"]
+        if ref.kind == "path":
+            q_mid = ref.sample(self.mid_times)[0]
+            lbg[sl] = (q_mid - eps).ravel()
+            ubg[sl] = (q_mid + eps).ravel()
+        else:
+            lbg[sl], ubg[sl] = -np.inf, np.inf
+        lim = np.broadcast_to(1.0 - np.asarray(s.torque_margin, dtype=float), (n,))  # per joint
         for name in ("env", "env_mid"):
             sl = self.slices[name]
-            lbg[sl] = -lim
-            ubg[sl] = lim
+            count = (sl.stop - sl.start) // n
+            lbg[sl] = -np.tile(lim, count)  # point-major: joint i of point k at k * n + i
+            ubg[sl] = np.tile(lim, count)
         return lbw, ubw, lbg, ubg
 
     def initial_guess(
@@ -541,6 +557,11 @@ def _select(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
     """Point k = column ``columns[k]``."""
     cnt = len(columns)
     return sps.csr_matrix((np.ones(cnt), (np.arange(cnt), columns)), shape=(cnt, ncol))
+
+
+def _identity(d: int) -> ca.Function:
+    z = ca.SX.sym("z", d)
+    return ca.Function("identity", [z, ca.SX.sym("c", 0)], [z])
 
 
 def _difference(d: int) -> ca.Function:

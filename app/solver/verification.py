@@ -12,7 +12,9 @@ Figures (rad, N m):
   point-to-point the final-point error ``max_k |q_k(t_f) - q_goal,k|``;
 * ``max_torque_violation``: max over time and joints of the distance of the commanded torque
   outside the speed-dependent envelope at the actual speed (0 when inside);
-* ``passed``: error <= tolerance and violation <= ``torque_tolerance`` x the largest stall torque.
+* ``passed``: error <= tolerance and violation <= ``torque_tolerance`` x the largest stall torque;
+* ``tracking_error_per_joint``, ``torque_violation_per_joint``: the same maxima joint by joint
+  (the pipeline grows each joint's design margins by its own overshoot).
 """
 
 from __future__ import annotations
@@ -162,11 +164,13 @@ def figures(sim: Simulation, reference: Reference, tolerance: float, torque_limi
     q_d, _, _ = reference.sample(sim.t)
     q = sim.x[:, :n]
     if reference.kind == "point-to-point":
-        err = float(np.max(np.abs(q[-1] - reference.x_goal[:n])))
+        per_joint = np.abs(q[-1] - reference.x_goal[:n])
+        err = float(np.max(per_joint))
         where = reference.duration
         first_exit = None
     else:
         dev = np.abs(q - q_d)
+        per_joint = np.max(dev, axis=0)
         outside = np.flatnonzero(np.max(dev, axis=1) > tolerance)
         first_exit = float(sim.t[outside[0]]) if outside.size else None
         k = int(np.argmax(np.max(dev, axis=1)))
@@ -183,6 +187,8 @@ def figures(sim: Simulation, reference: Reference, tolerance: float, torque_limi
         "leaves_tolerance_at": first_exit,
         "max_torque_violation": v,
         "passed": passed,
+        "tracking_error_per_joint": [float(e) for e in per_joint],
+        "torque_violation_per_joint": [float(e) for e in (np.max(viol, axis=0) if viol.size else np.zeros(n))],
     }
     if v > 0:
         i, j = np.unravel_index(int(np.argmax(viol)), viol.shape)

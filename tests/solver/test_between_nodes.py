@@ -1,0 +1,49 @@
+"""What the NLP promises between collocation nodes, and how failed verifications grow margins."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.solver.pipeline import _next_margins
+from app.solver.problem import build_problem, validate_job
+from app.solver.transcription import StageSettings, Transcription
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(("name", "elements"), [("seed-harmonic", 10), ("seed-polynomial", 6), ("seed-waypoints", 6)])
+def test_state_polynomial_stays_in_the_tolerance_band_between_nodes(name: str, elements: int) -> None:
+    # Coarse meshes: with the band enforced only at the nodes the maximising solution's
+    # polynomial bulged 3-6 % of the tolerance outside it; the between-node checks keep it within
+    # ~1 % everywhere (sampled densely against the reference itself, not our grid).
+    doc = json.loads((ROOT / "examples" / f"{name}.json").read_text())
+    doc["discretization"]["elements"] = elements
+    p = build_problem(validate_job(doc))
+    tr = Transcription(p, "open-loop")
+    r = tr.solve(StageSettings((0.0, 1e3), initial={"w": tr.initial_guess(0.0)}))
+    assert r.success
+    t = np.linspace(0.0, p.reference.duration, 5001)
+    q_poly = p.grid.interpolate(r.X, t)[:, : p.dof]
+    worst = float(np.max(np.abs(q_poly - p.reference.sample(t)[0])))
+    assert worst <= 1.015 * p.tolerance
+
+
+def test_margins_grow_only_on_the_joints_that_overshot() -> None:
+    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
+    p = build_problem(validate_job(doc))
+    tm, em = np.array([0.01, 0.01]), np.array([0.005, 0.005])
+    fig = {
+        "tracking_error_per_joint": [0.5 * p.tolerance, 1.2 * p.tolerance],  # joint 2 20 % outside
+        "torque_violation_per_joint": [0.2 * p.stall[0], 0.0],  # joint 1 20 % of its stall torque outside
+    }
+    tm2, em2, beta2 = _next_margins(p, tm, em, 0.001, fig)
+    assert tm2[0] == pytest.approx(0.01 + 1.5 * 0.2) and tm2[1] == pytest.approx(0.02)
+    assert em2[0] == pytest.approx(0.01) and em2[1] == pytest.approx(0.005 + 1.5 * 0.2)
+    assert beta2 == pytest.approx(0.002)
+    # without figures: all doubled
+    tm3, em3, _ = _next_margins(p, tm, em, 0.001, None)
+    assert np.allclose(tm3, 0.02) and np.allclose(em3, 0.01)
