@@ -82,7 +82,7 @@ class AffineGroup:
 Group = PointGroup | AffineGroup
 
 
-def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray]], scale: list[float] | None = None):
+def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray]]) -> sps.csr_matrix:
     """``A`` of a point group whose input z_k is the concatenation of ``parts``.
 
     Each part is ``(W, idx)``: ``W`` (count, ncols) gives every point as a linear combination of
@@ -93,13 +93,12 @@ def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray
     nz = sum(dims)
     rows, cols, vals = [], [], []
     off = 0
-    for p, ((W, idx), d) in enumerate(zip(parts, dims, strict=True)):
+    for (W, idx), d in zip(parts, dims, strict=True):
         Wc = sps.coo_matrix(W)
-        s = 1.0 if scale is None else scale[p]
         for i in range(d):
             rows.append(Wc.row * nz + off + i)
             cols.append(idx[Wc.col, i])
-            vals.append(Wc.data * s)
+            vals.append(Wc.data)
         off += d
     A = sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(count * nz, nw))
     A.sum_duplicates()

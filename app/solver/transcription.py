@@ -18,9 +18,10 @@ Decision variables, per element i and node j = 0..K (tau_0 = 0 and the K colloca
 Constraints: collocation of ``D(q) qdd + C + G = u`` at the roots, continuity of states and of
 the control/coefficient polynomials at element boundaries, ``x(0) = x_0``, optional final state,
 joint limits, torque envelope ``-tau_s (1 - margin) <= u + k qdot <= tau_s (1 - margin)`` at every
-node, tolerance ``|q - q_d| <= eps (1 - margin)`` at every node (paths) or at t_f
-(point-to-point). The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` is integrated with the
-collocation quadrature, which is the Mayer form of Eq. 13-14 discretised by the same collocation.
+node and between nodes, tolerance ``|q - q_d| <= eps (1 - margin)`` at every node and midpoint
+(paths) or at t_f (point-to-point); margins per joint. The running cost
+``(x - x_d)' Q (x - x_d) + u' R u`` is integrated with the collocation quadrature, which is the
+Mayer form of Eq. 13-14 discretised by the same collocation.
 
 Every constraint group and the running cost are described as per-point functions of linear images
 of the decision vector (:mod:`structured`), which gives IPOPT the exact Jacobian and Hessian of
@@ -197,7 +198,7 @@ class Transcription:
         d_roots = d_roots.tocsr()
         iq, iqd = self.ix[:, :n], self.ix[:, n:]
         imp = np.full((1, 1), self.imp)
-        ones = lambda cnt: sps.csr_matrix(np.ones((cnt, 1)))  # noqa: E731
+        ones = lambda cnt: sps.csr_matrix(np.full((cnt, 1), self.m_scale))  # noqa: E731 - m_p = m_scale * w[imp]
         groups: list = []
 
         def point_group(name, F, parts, cnt, c=None):  # noqa: ANN001, ANN202
@@ -312,9 +313,8 @@ class Transcription:
         )
         st = self.structured
         w = st.w
-        run_values = ca.vec(F_run.map(ncol)(run.inputs(w), ca.DM(run.c)))
-        self.F_J = ca.Function("J", [w], [ca.mtimes(ca.DM(wq).T, run_values)])
         Z = run.inputs(w)  # rows: q, qdot, v, m_p at every column
+        self.F_J = ca.Function("J", [w], [ca.mtimes(ca.DM(wq).T, ca.vec(F_run.map(ncol)(Z, ca.DM(run.c))))])
         tau_all = self.F_tau.map(ncol)(Z[:n, :], Z[n : 2 * n, :], Z[2 * n : 2 * n + nv, :], Z[-1, :])
         self.F_tau_all = ca.Function("tau_all", [w], [tau_all])
 
