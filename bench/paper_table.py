@@ -36,7 +36,8 @@ def main() -> None:
     for title, file, paper in CASES:
         for fam in FAMILIES:
             doc = json.loads((ROOT / "examples" / file).read_text())
-            doc["controller"] = {"type": fam}
+            own = doc.get("controller") or {"type": "hjb-tracking"}
+            doc["controller"] = own if own.get("type", "hjb-tracking") == fam else {"type": fam}  # keep its options
             doc["verification"] = {"robustness": False}
             r = solve_job(doc)
             v = r.get("verification") or {}

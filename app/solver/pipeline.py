@@ -206,9 +206,10 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
     n = problem.dof
     tm, em = np.full(n, ctrl.torque_margin), np.full(n, ctrl.tolerance_margin)  # per joint
     beta = ctrl.payload_backoff
+    solvable = None  # margins of the last attempt whose margin stage solved
     for k in range(n_att):
         if k > 0:
-            # double first (cheap in payload); on the last attempt also grow by what was measured
+            # double first (cheap in payload); on the last attempt grow by what was measured
             last = final[2] if final and k == n_att - 1 else None
             tm, em, beta = _next_margins(problem, tm, em, beta, last)
         span = 0.45 / n_att
@@ -224,10 +225,24 @@ def _tracking(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, 
                 base,
                 base + span / 3,
             )
+            for retry in range(2):
+                # margins that leave no feasible motion: halve their growth since the last
+                # solvable ones (part of this attempt; near-infeasible arms need this)
+                if shrunk.success or solvable is None:
+                    break
+                tm, em = 0.5 * (tm + solvable[0]), 0.5 * (em + solvable[1])
+                shrunk = run.nlp(
+                    ol,
+                    StageSettings((0.0, bound.payload), tm, em, 1.0, 0.0, warm),
+                    f"margin #{k + 1} (growth halved{' again' if retry else ''})",
+                    base,
+                    base + span / 3,
+                )
             if not shrunk.success:
                 attempts.append({"attempt": k + 1, **_margins_record(tm, em), "status": shrunk.status})
                 continue
             warm = shrunk
+            solvable = (tm.copy(), em.copy())
             m_margin = shrunk.payload
             m_design = shrunk.payload * (1.0 - beta)
         design = run.nlp(
@@ -297,21 +312,24 @@ def _margins_record(tm: np.ndarray, em: np.ndarray) -> dict[str, Any]:
 def _next_margins(
     problem: Problem, tm: np.ndarray, em: np.ndarray, beta: float, fig: dict | None
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-joint margins for the next design attempt: doubled, and (given the last verification's
-    figures) grown joint by joint by what it measured: a torque overshoot of v N m on joint j adds
-    1.5 v / tau_s,j to joint j's torque margin, a tracking overshoot of joint j likewise to its
-    tolerance margin; joints that stayed inside keep the doubled margins, so one light wrist that
-    overshoots does not shrink the band of the joints that carry the payload. The overshoot does
-    not scale with the margin (a smaller margin often removes it), so the measured growth, which
-    costs more payload, is kept for the last attempt."""
-    tm2, em2, beta2 = 2 * tm, 2 * em, 2 * beta
-    if fig:
-        viol = np.asarray(fig.get("torque_violation_per_joint") or np.zeros(problem.dof), dtype=float)
-        tm2 = np.maximum(tm2, np.where(viol > 0, tm + 1.5 * viol / problem.stall, 0.0))
-        err = np.asarray(fig.get("tracking_error_per_joint") or np.zeros(problem.dof), dtype=float)
-        over = np.maximum(0.0, err - problem.tolerance) / problem.tolerance
-        em2 = np.maximum(em2, np.where(over > 0, em + 1.5 * over, 0.0))
-    return np.minimum(0.45, tm2), np.minimum(0.85, em2), min(0.45, beta2)
+    """Per-joint margins for the next design attempt.
+
+    Without figures: all doubled (cheap in payload; a slightly larger margin often removes a
+    small overshoot, which does not scale with the margin). With the last verification's
+    figures (used for the last attempt): grown joint by joint by what was measured, a torque
+    overshoot of v N m on joint j gives joint j the torque margin ``m_j + 1.5 v / tau_s,j``, a
+    tracking overshoot likewise its tolerance margin, and joints that stayed inside keep theirs:
+    one light wrist that overshoots does not shrink the band of the joints that carry the
+    payload, and a margin that would make the problem infeasible is not forced on every joint.
+    """
+    if fig and fig.get("torque_violation_per_joint") is not None:
+        viol = np.asarray(fig["torque_violation_per_joint"], dtype=float)
+        over = np.maximum(0.0, np.asarray(fig["tracking_error_per_joint"], dtype=float) - problem.tolerance)
+        if np.any(viol > 0) or np.any(over > 0):
+            tm2 = np.where(viol > 0, tm + 1.5 * viol / problem.stall, tm)
+            em2 = np.where(over > 0, em + 1.5 * over / problem.tolerance, em)
+            return np.minimum(0.45, tm2), np.minimum(0.85, em2), min(0.45, 2 * beta)
+    return np.minimum(0.45, 2 * tm), np.minimum(0.85, 2 * em), min(0.45, 2 * beta)
 
 
 def _open_loop(problem: Problem, run: _Run, ol: Transcription, bound: NlpResult, fixed: bool, t0: float) -> dict:

@@ -41,9 +41,31 @@ def test_margins_grow_only_on_the_joints_that_overshot() -> None:
         "torque_violation_per_joint": [0.2 * p.stall[0], 0.0],  # joint 1 20 % of its stall torque outside
     }
     tm2, em2, beta2 = _next_margins(p, tm, em, 0.001, fig)
-    assert tm2[0] == pytest.approx(0.01 + 1.5 * 0.2) and tm2[1] == pytest.approx(0.02)
-    assert em2[0] == pytest.approx(0.01) and em2[1] == pytest.approx(0.005 + 1.5 * 0.2)
+    # the overshooting joint gets its measured growth, the other keeps its margin
+    assert tm2[0] == pytest.approx(0.01 + 1.5 * 0.2) and tm2[1] == pytest.approx(0.01)
+    assert em2[0] == pytest.approx(0.005) and em2[1] == pytest.approx(0.005 + 1.5 * 0.2)
     assert beta2 == pytest.approx(0.002)
-    # without figures: all doubled
-    tm3, em3, _ = _next_margins(p, tm, em, 0.001, None)
-    assert np.allclose(tm3, 0.02) and np.allclose(em3, 0.01)
+    # without figures, or figures without an overshoot (e.g. a simulation stopped early): doubled
+    for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
+        tm3, em3, _ = _next_margins(p, tm, em, 0.001, f)
+        assert np.allclose(tm3, 0.02) and np.allclose(em3, 0.01)
+
+
+def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> None:
+    # The AX-12A datasheet arm barely follows its path unloaded: a 0.8 % torque margin leaves no
+    # feasible motion, 0.6 % does. Attempt 2 (of 3) doubles 0.4 % to 0.8 %; the attempt must then
+    # halve the growth (0.6 %) rather than give up.
+    from app.solver.pipeline import solve_job
+
+    doc = json.loads((ROOT / "examples" / "seed-experimental-datasheet.json").read_text())
+    doc["verification"] = {"robustness": False}
+    doc["controller"] = {"type": "hjb-tracking", "torque_margin": 0.004, "tolerance_margin": 0.01, "max_attempts": 3}
+    r = solve_job(doc)
+    stages = [(s["stage"], s["status"]) for s in r["stages"]]
+    assert ("margin #2", "Infeasible_Problem_Detected") in stages
+    assert ("margin #2 (growth halved)", "Solve_Succeeded") in stages
+    second = r["attempts"][1]
+    assert second["torque_margins"] == pytest.approx([0.006, 0.006])
+    assert second["tolerance_margins"] == pytest.approx([0.015, 0.015])
+    assert r["verification"]["passed"] is True
+    assert 0 < r["dlcc_kg"] < r["bounds"]["open_loop_dlcc_kg"]
