@@ -67,11 +67,6 @@ class Collocation:
         tau = np.asarray(tau, dtype=float)
         return np.stack([np.polyder(p)(tau) for p in self._polys], axis=-1)
 
-    @cached_property
-    def midpoints(self) -> np.ndarray:
-        """Points halfway between consecutive nodes (extra envelope checks), shape (K,)."""
-        return 0.5 * (self.tau[:-1] + self.tau[1:])
-
     def between_nodes(self, per_interval: int) -> np.ndarray:
         """``per_interval`` evenly spaced points strictly inside each gap between consecutive
         nodes (1: the midpoints), shape (K * per_interval,)."""

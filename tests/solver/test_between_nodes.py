@@ -69,3 +69,14 @@ def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> 
     assert second["tolerance_margins"] == pytest.approx([0.015, 0.015])
     assert r["verification"]["passed"] is True
     assert 0 < r["dlcc_kg"] < r["bounds"]["open_loop_dlcc_kg"]
+
+
+def test_between_node_points_split_every_gap_evenly() -> None:
+    from app.solver.collocation import Collocation
+
+    col = Collocation(3, "radau")
+    tau = col.tau
+    assert np.allclose(col.between_nodes(1), 0.5 * (tau[:-1] + tau[1:]))
+    three = col.between_nodes(3).reshape(3, 3)
+    assert np.allclose(three[:, 1], 0.5 * (tau[:-1] + tau[1:]))
+    assert np.all((three > tau[:-1, None]) & (three < tau[1:, None]))
