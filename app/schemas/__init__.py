@@ -1,0 +1,78 @@
+"""Pydantic models of the public documents.
+
+* :mod:`app.schemas.job`: the job document (input of ``POST /api/v1/jobs`` and ``dlcc solve``);
+* :mod:`app.schemas.result`: the result document (``GET /api/v1/jobs/{id}/result``);
+* :mod:`app.schemas.gateway`: request shapes of the arm-gateway endpoints.
+
+Everything is re-exported here, so ``from app.schemas import JobDocument`` is the import to use.
+"""
+
+from app.schemas.job import (
+    ActuatorSpec,
+    ControllerSpec,
+    DiscretizationSpec,
+    ExpressionTrajectory,
+    FeedbackWeights,
+    Finite,
+    FixedPayload,
+    HarmonicJoint,
+    HarmonicTrajectory,
+    HjbGalerkinController,
+    HjbTrackingController,
+    JobDocument,
+    JointLimitSpec,
+    LinkSpec,
+    MaximizePayload,
+    NonNegative,
+    OpenLoopController,
+    PayloadSpec,
+    PlanarRobotSpec,
+    PointToPointTrajectory,
+    PolynomialTrajectory,
+    Positive,
+    PresetRobotSpec,
+    RobotSpec,
+    StrictInt,
+    TrajectorySpec,
+    UrdfRobotSpec,
+    Vec3,
+    VerificationSpec,
+    WaypointsTrajectory,
+    WeightsSpec,
+    format_validation_errors,
+)
+
+__all__ = [
+    "ActuatorSpec",
+    "ControllerSpec",
+    "DiscretizationSpec",
+    "ExpressionTrajectory",
+    "FeedbackWeights",
+    "Finite",
+    "FixedPayload",
+    "HarmonicJoint",
+    "HarmonicTrajectory",
+    "HjbGalerkinController",
+    "HjbTrackingController",
+    "JobDocument",
+    "JointLimitSpec",
+    "LinkSpec",
+    "MaximizePayload",
+    "NonNegative",
+    "OpenLoopController",
+    "PayloadSpec",
+    "PlanarRobotSpec",
+    "PointToPointTrajectory",
+    "PolynomialTrajectory",
+    "Positive",
+    "PresetRobotSpec",
+    "RobotSpec",
+    "StrictInt",
+    "TrajectorySpec",
+    "UrdfRobotSpec",
+    "Vec3",
+    "VerificationSpec",
+    "WaypointsTrajectory",
+    "WeightsSpec",
+    "format_validation_errors",
+]
