@@ -41,6 +41,20 @@ from app.schemas.job import (
     WeightsSpec,
     format_validation_errors,
 )
+from app.schemas.result import (
+    Attempt,
+    BindingInterval,
+    BindingPoint,
+    Bounds,
+    Infeasibility,
+    JobStatus,
+    NominalVerification,
+    ResultDocument,
+    ResultStatus,
+    RobustnessCase,
+    Stage,
+    Verification,
+)
 
 __all__ = [
     "ActuatorSpec",
@@ -75,4 +89,16 @@ __all__ = [
     "WaypointsTrajectory",
     "WeightsSpec",
     "format_validation_errors",
+    "Attempt",
+    "BindingInterval",
+    "BindingPoint",
+    "Bounds",
+    "Infeasibility",
+    "JobStatus",
+    "NominalVerification",
+    "ResultDocument",
+    "ResultStatus",
+    "RobustnessCase",
+    "Stage",
+    "Verification",
 ]
