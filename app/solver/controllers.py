@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.schemas import HjbTrackingController
-from app.solver.gains import GainTable, quadratic_basis
+from app.solver.basis import quadratic_basis
+from app.solver.gains import GainTable
 from app.solver.problem import Problem
 from app.solver.riccati import coefficients_from_P, feedback_weights, solve_riccati, terminal_weight
 from app.solver.transcription import GALERKIN_SIGN, NlpResult, Transcription

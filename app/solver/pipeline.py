@@ -36,9 +36,10 @@ from app.schemas import (
     JobDocument,
     OpenLoopController,
 )
+from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table, tracking_table
 from app.solver.errors import Cancelled
-from app.solver.gains import GainTable, monomial_name, quadratic_basis, reaches_torque
+from app.solver.gains import GainTable
 from app.solver.problem import Problem, build_problem, job_errors, validate_job
 from app.solver.progress import Progress, ProgressCallback
 from app.solver.static_bound import static_dlcc

@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are
 
 from app.schemas import FeedbackWeights
-from app.solver.gains import quadratic_basis
+from app.solver.basis import quadratic_basis
 from app.solver.robots import PlanarArm
 
 

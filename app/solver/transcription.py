@@ -38,8 +38,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
+from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.errors import Cancelled
-from app.solver.gains import quadratic_basis, reaches_torque
 from app.solver.problem import Problem
 from app.solver.progress import Progress
 from app.solver.structured import PointGroup, StructuredNlp, affine, stack_inputs
@@ -336,7 +336,7 @@ class Transcription:
         if self.family == "open-loop":
             return ca.DM(self.stall) * v
         x = ca.vertcat(q, qd)
-        phi = ca.vertcat(*[_monomial(x, e) for e in self.basis])
+        phi = ca.vertcat(*[symbolic_monomial(x, e) for e in self.basis])
         W = ca.jacobian(phi, qd).T  # (n, nb): W[k, j] = dphi_j / dqdot_k
         Rinv = ca.DM(np.diag(1.0 / self.p.R))
         return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v)) + 0 * n
@@ -452,7 +452,7 @@ class Transcription:
         out = np.zeros((len(states), self.nv))
         Dfun = self.p.arm.mass_matrix
         for k, (x, u) in enumerate(zip(states, torque, strict=True)):
-            W = _velocity_gradients(x, self.basis, n)  # (n, nb)
+            W = velocity_gradient_matrix(self.basis, n)(x)  # (n, nb)
             D = np.asarray(Dfun(x[:n], payload))
             rhs = 2.0 * (self.p.R * (D @ u)) / GALERKIN_SIGN  # W c = 2 R D u
             c, *_ = np.linalg.lstsq(W, rhs, rcond=None)
@@ -519,26 +519,6 @@ class Transcription:
             out[name] = float(np.max(np.maximum(0, np.maximum(gv - ubg[sl], lbg[sl] - gv)), initial=0.0))
         out["bounds"] = float(np.max(np.maximum(0, np.maximum(r.w - ubw, lbw - r.w))))
         return out
-
-
-def _monomial(x: ca.SX, e: tuple[int, ...]) -> ca.SX:
-    out = 1
-    for k, pw in enumerate(e):
-        if pw:
-            out = out * x[k] ** pw
-    return out
-
-
-def _velocity_gradients(x: np.ndarray, basis: list[tuple[int, ...]], n: int) -> np.ndarray:
-    W = np.zeros((n, len(basis)))
-    for j, e in enumerate(basis):
-        for k in range(n):
-            pk = e[n + k]
-            if pk:
-                ee = list(e)
-                ee[n + k] -= 1
-                W[k, j] = pk * np.prod([x[i] ** ee[i] for i in range(2 * n)])
-    return W
 
 
 def progress_adapter(progress, stage: str, lo: float, hi: float, max_iter: int):  # noqa: ANN001, ANN201

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from app.solver.actuators import Actuator, envelope
+from app.solver.basis import symbolic_monomial
 from app.solver.gains import GainTable
 from app.solver.models import actuators_from_spec, arm_from_spec
 from app.solver.robots import PlanarArm
@@ -65,7 +66,7 @@ def closed_loop(table: GainTable, plant: PlanarArm, plant_payload: float) -> ca.
     c, uff, xref = row[:nb], row[nb : nb + n], row[nb + n :]
     z = x - xref if table.coordinates == "error" else x
     zs = ca.SX.sym("z", 2 * n)
-    phi = ca.vertcat(*[_monomial(zs, e) for e in table.basis])
+    phi = ca.vertcat(*[symbolic_monomial(zs, e) for e in table.basis])
     W = ca.Function("W", [zs], [ca.jacobian(phi, zs[n:]).T])
     qs = ca.SX.sym("q", n)
     vs = ca.SX.sym("v", n)
@@ -75,14 +76,6 @@ def closed_loop(table: GainTable, plant: PlanarArm, plant_payload: float) -> ca.
     qdd = plant.forward_dynamics(x[:n], x[n:], u, plant_payload)
     f = ca.Function("closed_loop", [t, x], [ca.vertcat(x[n:], qdd), u])
     return f.expand() if len(table.time) <= 1 else f
-
-
-def _monomial(z: ca.SX, e) -> ca.SX:  # noqa: ANN001
-    out = 1
-    for k, p in enumerate(e):
-        if p:
-            out = out * z[k] ** int(p)
-    return out
 
 
 def simulate(

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from app.gateway.virtual import VirtualGateway
-from app.solver.gains import GainTable, quadratic_basis
+from app.solver.basis import quadratic_basis
+from app.solver.gains import GainTable
 from app.solver.models import arm_from_spec
 
 ROBOT = {
