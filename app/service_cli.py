@@ -16,14 +16,18 @@ import sys
 import time
 from functools import partial
 from types import FrameType
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from app.settings import Settings
 
 log = logging.getLogger("dlcc.serve")
 
 
-def _settings():  # noqa: ANN202 - local import keeps `dlcc --help` fast
+def _settings() -> Settings:
+    """The process settings (imported here: keeps ``dlcc --help`` fast)."""
     from app.settings import get_settings
 
     return get_settings()

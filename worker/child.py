@@ -1,10 +1,11 @@
 """The solver child process: ``python -m worker.child FD``.
 
-Reads the job document (JSON) from stdin, runs :func:`app.solver.pipeline.solve_job` and writes
-JSON lines to file descriptor ``FD`` (stdout is left to the numerical libraries):
+Reads the job document (JSON) from stdin, runs the solver pipeline and writes JSON lines to file
+descriptor ``FD`` (stdout is left to the numerical libraries):
 
 - ``{"type": "progress", "stage", "fraction", "iteration", "message"}`` (throttled)
-- ``{"type": "result", "result": {...}}``
+- ``{"type": "result", "result": {...}}``: the result document, serialised once here through
+  :class:`app.schemas.ResultDocument` (so what the store keeps is a well-formed document)
 - ``{"type": "error", "kind": "spec" | "exception", "field", "message"}``
 
 The supervisor owns cancellation and the time limit: it kills this process.
@@ -12,24 +13,33 @@ The supervisor owns cancellation and the time limit: it kills this process.
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from typing import Any
 
 from app.db.jsonsafe import jsonable
 
 PROGRESS_MIN_INTERVAL = 0.1
-SOLVER_ENTRY_ENV = "DLCC_SOLVER_ENTRY"  # "module:function"; default app.solver.pipeline:solve_job
 
 
-def _load_solver() -> Any:
-    entry = os.environ.get(SOLVER_ENTRY_ENV, "app.solver.pipeline:solve_job")
-    module, _, func = entry.partition(":")
-    return getattr(importlib.import_module(module), func)
+Solver = Callable[[dict[str, Any], Callable[[Any], None]], dict[str, Any]]
+
+
+def _load_solver() -> Solver:
+    """The pipeline (imported here: the slow part of start-up, after the priority is lowered),
+    wrapped to serialise its result document once: the wire form the store keeps."""
+    from app.schemas import ResultDocument
+    from app.solver.pipeline import solve_job
+
+    def solve(document: dict[str, Any], progress: Callable[[Any], None]) -> dict[str, Any]:
+        # With app.solver.pipeline.solve (-> ResultDocument): return solve(document, progress).to_json()
+        return ResultDocument.from_json(solve_job(document, progress)).to_json()
+
+    return solve
 
 
 class _Channel:
@@ -77,9 +87,9 @@ def main(argv: list[str]) -> int:
     channel = _Channel(int(argv[0]))
     document = json.loads(sys.stdin.read())
     try:
-        solve_job = _load_solver()
+        solve = _load_solver()
         channel.send({"type": "ready"})
-        result = solve_job(document, channel.progress)
+        result = solve(document, channel.progress)
     except Exception as exc:  # reported to the supervisor, which records the job as failed
         from app.solver.errors import SpecError
 

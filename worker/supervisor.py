@@ -48,7 +48,7 @@ class Attempt:
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
             pass_fds=(write_fd,),
-            preexec_fn=partial(child_preexec, os.getpid()),  # noqa: PLW1509 - needed for PDEATHSIG
+            preexec_fn=partial(child_preexec, os.getpid()),  # needed for PDEATHSIG
             close_fds=True,
         )
         os.close(write_fd)

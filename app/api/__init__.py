@@ -1,23 +1,20 @@
-"""The HTTP API: ``create_app()`` builds the FastAPI application (routers under ``/api/v1``).
+"""The HTTP API: ``create_app()`` builds the FastAPI application: the jobs, service and gateway
+routers under ``/api/v1``, then the browser pages (:mod:`app.web.routes`: the pages, the plot
+endpoint and ``/static``). ``uvicorn --factory app.api:create_app`` serves it.
 
-Extra routers (browser pages, gateway) are mounted either by passing ``routers=[...]`` or by
-listing ``"module:attribute"`` in :data:`OPTIONAL_ROUTERS`: an ``APIRouter`` attribute is
-included, a callable is called as ``install(app)`` (for ``app.mount("/static", ...)``); a module
-or attribute that does not exist (yet) is skipped. ``uvicorn --factory app.api:create_app``
-serves it. Handlers reach the state through ``request.app.state.settings`` (``data_dir``),
-``.store`` (:class:`app.db.repo.JobStore`) and ``.queue`` (:class:`worker.queue.JobQueue`), or the
-dependencies in :mod:`app.api.deps` (``SettingsDep``, ``StoreDep``, ``QueueDep``, ``WriteAuth``).
+Handlers reach the state through ``request.app.state.settings`` (``data_dir``), ``.store``
+(:class:`app.db.repo.JobStore`) and ``.queue`` (:class:`worker.queue.JobQueue`), or the
+dependencies in :mod:`app.api.deps` (``SettingsDep``, ``StoreDep``, ``QueueDep``, ``WriteAuth``);
+the work itself is done by :mod:`app.services`.
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Any
 
-from fastapi import APIRouter, FastAPI
+from fastapi import FastAPI
 
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimit
@@ -29,12 +26,6 @@ from worker.queue import JobQueue
 
 log = logging.getLogger("dlcc.api")
 
-# "module:attribute" mounted when importable: an APIRouter (its own prefix) or an install(app) callable.
-OPTIONAL_ROUTERS: tuple[str, ...] = (
-    "app.web.routes:router",
-    "app.web.routes:install",
-)
-
 DESCRIPTION = """Dynamic load carrying capacity (DLCC) jobs.
 
 Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then fetch
@@ -42,25 +33,8 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 """
 
 
-def _optional_extensions() -> list[Any]:
-    out = []
-    for spec in OPTIONAL_ROUTERS:
-        module, _, attr = spec.partition(":")
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name is None or not module.startswith(exc.name):
-                raise
-            continue
-        obj = getattr(mod, attr, None)
-        if obj is not None:
-            out.append(obj)
-    return out
-
-
-def create_app(settings: Settings | None = None, routers: Sequence[Any] = ()) -> FastAPI:
-    """The application. ``settings`` defaults to the environment's (``DLCC_*``); ``routers`` are
-    extra ``APIRouter`` objects or ``install(app)`` callables."""
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The application. ``settings`` defaults to the environment's (``DLCC_*``)."""
     settings = settings or get_settings()
     settings.check_secrets()
     settings.ensure_data_dir()
@@ -94,14 +68,14 @@ def create_app(settings: Settings | None = None, routers: Sequence[Any] = ()) ->
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
 
+    # Imported here: the routers import app.api.deps, which imports this package first.
     from app.api import gateway, jobs, system
+    from app.web import routes as web
 
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(system.router, prefix=API_PREFIX)
     app.include_router(gateway.router, prefix=API_PREFIX)
-    for ext in [*_optional_extensions(), *routers]:
-        if isinstance(ext, APIRouter):
-            app.include_router(ext)
-        elif callable(ext):
-            ext(app)
+    app.include_router(web.router)
+    app.include_router(web.plots_router)
+    app.mount("/static", web.static_files(), name="static")
     return app

@@ -1,4 +1,5 @@
-"""Error responses: 422 bodies name the field path and the reason."""
+"""Error responses: 422 bodies name the field path and the reason; the services' domain errors
+(:mod:`app.services.errors`) become responses here, and only here."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 
 from app.schemas import format_validation_errors
+from app.services.errors import DeployRefused, DocumentRejected, GatewayFailure, ServiceError
 
 
 class FieldError(BaseModel):
@@ -68,5 +70,24 @@ async def _on_request_validation(_request: Request, exc: RequestValidationError)
     return JSONResponse(status_code=422, content=content)
 
 
+def service_error_response(exc: ServiceError) -> JSONResponse:
+    """The answer to a domain error: its status, and a body naming the field(s) on a 422."""
+    if isinstance(exc, DocumentRejected):
+        return validation_response(exc.problems)
+    if isinstance(exc, DeployRefused) and exc.status == 422:
+        return validation_response([(exc.field or "body", exc.reason)])
+    body: dict[str, Any] = {"detail": exc.detail}
+    if isinstance(exc, GatewayFailure):
+        body["error_type"] = exc.error_type
+        if exc.deployment_id is not None:
+            body["deployment_id"] = exc.deployment_id
+    return JSONResponse(body, status_code=exc.status)
+
+
+async def _on_service_error(_request: Request, exc: ServiceError) -> JSONResponse:
+    return service_error_response(exc)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _on_request_validation)  # type: ignore[arg-type]
+    app.add_exception_handler(ServiceError, _on_service_error)  # type: ignore[arg-type]

@@ -44,7 +44,7 @@ SEED_HARMONIC_SMALL: dict[str, Any] = {
 
 JOB_EXAMPLES: dict[str, dict[str, Any]] = {
     "seed": {
-        "summary": "Seed arm, polynomial path (DESIGN section 4)",
+        "summary": "Seed arm, polynomial path (README, 'Reproducing the paper')",
         "description": "The paper's Table I arm on the path t^2, 1 - t^2 with the paper's HJB-Galerkin law.",
         "value": SEED_DOCUMENT,
     },

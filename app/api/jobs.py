@@ -1,34 +1,24 @@
-"""``/api/v1/jobs``: submit, list, inspect, fetch result and gain table, cancel."""
+"""``/api/v1/jobs``: submit, list, inspect, fetch result and gain table, cancel.
+
+Thin adapters over :mod:`app.services.jobs`; its domain errors become responses in
+:mod:`app.api.errors`."""
 
 from __future__ import annotations
 
-import logging
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Header, HTTPException, Path, Query, Response
+from fastapi import APIRouter, Body, Header, Path, Query, Response
 from fastapi.responses import JSONResponse
 
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
-from app.api.errors import validation_response
 from app.api.examples import JOB_EXAMPLES
-from app.api.validation import check_document
 from app.api.views import API_PREFIX, JobList, JobView, job_view, responses
-from app.db.models import TERMINAL_STATUSES, Job, JobStatus
-from app.db.repo import IdempotencyConflict, JobStore
-from app.schemas import JobDocument
-
-log = logging.getLogger("dlcc.api")
+from app.schemas import JobDocument, JobStatus, ResultDocument
+from app.services import jobs
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 JobId = Annotated[str, Path(description="Job id (UUID).", pattern=r"^[0-9A-Za-z-]{1,64}$")]
-
-
-def _load(store: JobStore, job_id: str, full: bool = False) -> Job:
-    job = store.get(job_id, full=full)
-    if job is None:
-        raise HTTPException(status_code=404, detail=f"no job {job_id}")
-    return job
 
 
 @router.post(
@@ -57,27 +47,11 @@ def submit_job(
         ),
     ] = None,
 ) -> Any:
-    raw = document.model_dump(mode="json", exclude_unset=True)
-    problems = check_document(raw, settings)
-    if problems:
-        return validation_response(problems)
-    try:
-        job, created = store.create(raw, name=document.name, idempotency_key=idempotency_key)
-    except IdempotencyConflict as exc:
-        raise HTTPException(
-            status_code=409, detail=f"Idempotency-Key already used for job {exc.job_id} with a different body"
-        ) from exc
-    if created:  # enqueue only after the commit; a lost message is recovered by the sweeper
-        try:
-            queue.enqueue(job.id)
-            store.mark_enqueued(job.id)
-        except Exception:
-            log.exception("job %s stored but not enqueued; a worker's sweeper will pick it up", job.id)
-    else:
+    submitted = jobs.submit(store, queue, settings, document, idempotency_key=idempotency_key)
+    if not submitted.created:
         response.headers["Idempotent-Replayed"] = "true"
-        job = _load(store, job.id)
-    response.headers["Location"] = f"{API_PREFIX}/jobs/{job.id}"
-    return job_view(job)
+    response.headers["Location"] = f"{API_PREFIX}/jobs/{submitted.job.id}"
+    return job_view(submitted.job)
 
 
 @router.get(
@@ -90,7 +64,7 @@ def list_jobs(
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> JobList:
     """Newest first."""
-    items, total = store.list(status.value if status else None, limit, offset)
+    items, total = jobs.page(store, limit=limit, offset=offset, status=status)
     nxt = None
     if offset + len(items) < total:
         nxt = f"{API_PREFIX}/jobs?limit={limit}&offset={offset + limit}" + (
@@ -109,30 +83,19 @@ def list_jobs(
 def get_job(job_id: JobId, store: StoreDep) -> Response:
     """Status, progress (fraction, stage, IPOPT iteration), attempts, timestamps, error, summary."""
     # Serialised directly (skips a second validation pass): this is the hot polling endpoint.
-    return Response(job_view(_load(store, job_id)).model_dump_json(), media_type="application/json")
-
-
-def _result(store: JobStore, job_id: str) -> dict[str, Any]:
-    job = _load(store, job_id, full=True)
-    if job.result is None:
-        if job.status in TERMINAL_STATUSES:
-            raise HTTPException(
-                status_code=409, detail=f"job {job.status} without a result: {job.error or ''}".strip()
-            )
-        raise HTTPException(status_code=409, detail=f"job is {job.status}; no result yet")
-    return job.result
+    return Response(job_view(jobs.get(store, job_id)).model_dump_json(), media_type="application/json")
 
 
 @router.get(
     "/{job_id}/result",
     dependencies=[ReadAuth],
     responses=responses(401, 404, 409, 422),
-    response_model=dict[str, Any],
+    response_model=ResultDocument,
     summary="Full result document",
 )
 def get_result(job_id: JobId, store: StoreDep) -> JSONResponse:
-    """The result document (DESIGN section 4) of a finished job."""
-    return JSONResponse(_result(store, job_id))
+    """The result document of a finished job (README, "The result document"), as stored."""
+    return JSONResponse(jobs.result(store, job_id))
 
 
 @router.get(
@@ -151,9 +114,7 @@ def get_result(job_id: JobId, store: StoreDep) -> JSONResponse:
 def get_gains(
     job_id: JobId, store: StoreDep, format: Annotated[Literal["json", "csv"], Query()] = "json"
 ) -> Response:
-    gains = _result(store, job_id).get("gains")
-    if not gains:
-        raise HTTPException(status_code=409, detail="this job has no gain table")
+    gains = jobs.gains(store, job_id)
     if format == "csv":
         from app.solver.gains import GainTable
 
@@ -176,8 +137,4 @@ def get_gains(
 )
 def cancel_job(job_id: JobId, store: StoreDep) -> JobView:
     """Queued jobs are cancelled at once; running solves are stopped within about a second."""
-    job = _load(store, job_id)
-    if job.status in TERMINAL_STATUSES and job.status != JobStatus.cancelled:
-        raise HTTPException(status_code=409, detail=f"job already {job.status}")
-    updated = store.request_cancel(job_id)
-    return job_view(updated or job)
+    return job_view(jobs.cancel(store, job_id))

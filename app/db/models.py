@@ -1,9 +1,11 @@
 """SQLAlchemy models. The ``jobs`` row carries the document, the result and the live state; a
-``deployments`` row records one attempt to push a job's controller to an arm gateway."""
+``deployments`` row records one attempt to push a job's controller to an arm gateway.
+
+:class:`JobStatus` and :class:`DeploymentOutcome` are the public enums of :mod:`app.schemas`,
+re-exported here for the storage code."""
 
 from __future__ import annotations
 
-import enum
 from datetime import UTC, datetime
 from typing import Any
 
@@ -22,14 +24,19 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from app.schemas.gateway import DeploymentOutcome
+from app.schemas.result import JobStatus
 
-class JobStatus(enum.StrEnum):
-    queued = "queued"
-    running = "running"
-    succeeded = "succeeded"
-    infeasible = "infeasible"
-    failed = "failed"
-    cancelled = "cancelled"
+__all__ = [
+    "TERMINAL_STATUSES",
+    "Base",
+    "Deployment",
+    "DeploymentOutcome",
+    "Job",
+    "JobStatus",
+    "UTCDateTime",
+    "utcnow",
+]
 
 
 TERMINAL_STATUSES = frozenset(
@@ -102,14 +109,6 @@ class Job(Base):
         Index("ix_jobs_status_created", "status", "created_at"),
         Index("ix_jobs_created", "created_at"),
     )
-
-
-class DeploymentOutcome(enum.StrEnum):
-    verified = "verified"  # uploaded, CRC-32 read back and matching (and armed)
-    failed = "failed"  # the device answered wrongly or the port could not be used (HTTP 502)
-    timeout = "timeout"  # no answer / upload deadline passed (HTTP 504)
-    refused = "refused"  # refused by the API before any device was opened (no gains, unverified, ...)
-    forbidden = "forbidden"  # the port is not on DLCC_SERIAL_ALLOWLIST (HTTP 403, nothing opened)
 
 
 class Deployment(Base):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
 
+from pydantic import ValidationError
 from sqlalchemy import Engine, case, func, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, defer, sessionmaker
@@ -22,6 +23,7 @@ from sqlalchemy.orm import Session, defer, sessionmaker
 from app.db.engine import immediate, make_engine, make_sessionmaker
 from app.db.jsonsafe import jsonable
 from app.db.models import Job, JobStatus, utcnow
+from app.schemas.result import ResultDocument
 
 SOLVE_SECONDS_BUCKETS = (1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
 
@@ -144,6 +146,14 @@ class JobStore:
             items = list(s.scalars(q.limit(limit).offset(offset)))
             # Summaries only: the full document/result are fetched per job.
             return items, total
+
+    def documents(self, ids: list[str]) -> dict[str, dict[str, Any]]:
+        """The job documents (not the results) of the given jobs, in one query; ``{id: document}``."""
+        if not ids:
+            return {}
+        with self.session() as s:
+            rows = s.execute(select(Job.id, Job.document).where(Job.id.in_(ids))).all()
+        return {r[0]: r[1] or {} for r in rows}
 
     def request_cancel(self, job_id: str) -> Job | None:
         """Queued -> cancelled now; running -> cancel_requested (the supervisor stops it)."""
@@ -375,18 +385,29 @@ class JobStore:
 
 
 def summarize(result: dict[str, Any]) -> dict[str, Any]:
-    """Summary columns of a result document."""
-    verification = result.get("verification") or {}
+    """Summary columns of a result document.
+
+    ``verified`` is :attr:`ResultDocument.verified` (null when the document carries no
+    verification, or is not a well-formed result document)."""
     bounds = result.get("bounds") or {}
     out: dict[str, Any] = {
         "dlcc_kg": _num(result.get("dlcc_kg")),
         "open_loop_dlcc_kg": _num(bounds.get("open_loop_dlcc_kg")),
-        "verified": verification.get("passed") if isinstance(verification.get("passed"), bool) else None,
+        "verified": _verified(result),
         "solve_seconds": _num(result.get("solve_seconds")),
     }
     if result.get("message"):
         out["message"] = str(result["message"])[:2000]
     return out
+
+
+def _verified(result: dict[str, Any]) -> bool | None:
+    if not isinstance(result.get("verification"), dict):
+        return None
+    try:
+        return ResultDocument.from_json(result).verified
+    except ValidationError:
+        return None
 
 
 def _num(v: Any) -> float | None:

@@ -12,7 +12,6 @@ of successes); write the expected CRC-32; VERIFY; read back the device's CRC-32;
 
 from __future__ import annotations
 
-import math
 import struct
 import time
 from dataclasses import dataclass
@@ -22,55 +21,42 @@ import serial
 
 from app.gateway import control_table as ct
 from app.gateway import protocol as p
+from app.gateway.errors import (
+    ArmRefusedError,
+    DeviceError,
+    GatewayError,
+    LayoutMismatchError,
+    NoAnswerError,
+    PortError,
+    TableTooLargeError,
+    UploadTimeoutError,
+    VerificationError,
+    WrongDofError,
+    WrongModelError,
+)
 
-
-class GatewayError(Exception):
-    """Base class of every gateway failure."""
-
-
-class PortError(GatewayError):
-    """The serial port cannot be opened."""
-
-
-class NoAnswerError(GatewayError):
-    """No valid status packet after all retries (device absent, wrong id, or a link too noisy)."""
-
-
-class DeviceError(GatewayError):
-    """The device answered with an error in its status packet."""
-
-    def __init__(self, message: str, error: int, flags: int = 0) -> None:
-        super().__init__(message)
-        self.error = error
-        self.flags = flags
-
-
-class WrongModelError(GatewayError):
-    """The device at this id is not a DLCC gateway."""
-
-
-class LayoutMismatchError(GatewayError):
-    """The device's control-table layout version differs from the one this client speaks."""
-
-
-class WrongDofError(GatewayError):
-    """The controller has a different number of joints than the arm attached to the gateway."""
-
-
-class TableTooLargeError(GatewayError):
-    """The encoded controller does not fit in the device's slot."""
-
-
-class VerificationError(GatewayError):
-    """The device's CRC-32 of the uploaded slot does not match the host's."""
-
-
-class ArmRefusedError(DeviceError):
-    """The device refused to arm (slot CRC or header check failed)."""
-
-
-class UploadTimeoutError(NoAnswerError):
-    """The upload did not finish within its deadline."""
+__all__ = [
+    "ArmRefusedError",
+    "DeviceError",
+    "DeviceInfo",
+    "GatewayClient",
+    "GatewayError",
+    "LayoutMismatchError",
+    "LinkStats",
+    "NoAnswerError",
+    "PortError",
+    "TableTooLargeError",
+    "UploadTimeoutError",
+    "VerificationError",
+    "WrongDofError",
+    "WrongModelError",
+    "deploy",
+    "flag_list",
+    "probe",
+    "run",
+    "stop",
+    "telemetry",
+]
 
 
 @dataclass
@@ -135,7 +121,7 @@ class GatewayClient:
     def close(self) -> None:
         try:
             self.ser.close()
-        except Exception:  # noqa: BLE001 - closing must not raise
+        except Exception:  # closing must not raise
             pass
 
     def __enter__(self) -> GatewayClient:
@@ -360,130 +346,11 @@ class GatewayClient:
 
         Returns ``{"verified", "armed", "crc32", "crc32_hex", "bytes", "packets", "retries",
         "attempts", "duration_s", "chunk_bytes", "device"}``. Raises a :class:`GatewayError`
-        subclass on any failure; a device never arms a slot whose CRC does not match."""
-        t0 = time.monotonic()
-        stats0 = LinkStats(**self.stats.__dict__)
-        self._deadline = None if deadline_s is None else t0 + deadline_s
-        try:
-            data = table if isinstance(table, bytes | bytearray) else ct.encode_slot(table)
-            crc = ct.crc32(data)
-            info = self.info()
-            dof = data[8] if len(data) > 8 else 0
-            if dof != info.dof:
-                raise WrongDofError(f"controller has {dof} joints; the arm on this gateway has {info.dof}")
-            if len(data) > info.slot_capacity:
-                raise TableTooLargeError(
-                    f"controller slot is {len(data)} bytes; the device holds at most {info.slot_capacity}"
-                )
-            max_chunk = info.max_packet - p.FRAME_OVERHEAD - 3  # instruction + address
-            if max_chunk < min_chunk:
-                raise GatewayError(f"device packet limit {info.max_packet} is too small")
-            chunk = min(max_chunk, chunk_bytes or max_chunk)
-            self.write_u32(ct.ADDR_SLOT_LENGTH, len(data))
-            self.command(ct.CMD_LOAD)
-            window = 0
-            self.write_u32(ct.ADDR_WINDOW_OFFSET, 0)
-            pos = 0
-            fails = 0  # consecutive failed attempts at this position
-            sizer = _ChunkSizer(min_chunk, chunk)
-            while pos < len(data):
-                n = min(sizer.size() >> min(fails, 8), len(data) - pos)
-                n = max(n, min(min_chunk, len(data) - pos))
-                if not (window <= pos and pos + n <= window + ct.WINDOW_SIZE):
-                    window = pos
-                    self.write_u32(ct.ADDR_WINDOW_OFFSET, window)
-                params = p.write_params(ct.WINDOW_BASE + pos - window, data[pos : pos + n])
-                while p.encoded_length(p.WRITE, params) > info.max_packet and n > min_chunk:
-                    n = max(min_chunk, n - 8)  # byte stuffing made it too long
-                    params = p.write_params(ct.WINDOW_BASE + pos - window, data[pos : pos + n])
-                t_att = time.monotonic()
-                try:
-                    self.transact(p.WRITE, params, expect_len=0, retries=0)
-                except UploadTimeoutError:
-                    raise
-                except NoAnswerError as exc:
-                    # lost or corrupted: resend a smaller chunk (fewer bytes exposed to the fault)
-                    sizer.record(len(params) + 23, time.monotonic() - t_att, ok=False)
-                    fails += 1
-                    self.stats.retries += 1
-                    if fails > self.retries + 6 and n <= min_chunk:
-                        raise NoAnswerError(
-                            f"upload abandoned at byte {pos} of {len(data)}: {fails} consecutive failed "
-                            f"attempts, the last with {n}-byte chunks (link too unreliable or device gone)"
-                        ) from exc
-                    continue
-                sizer.record(len(params) + 23, time.monotonic() - t_att, ok=True)
-                fails = 0
-                pos += n
-            chunk = sizer.size()
-            self.write_u32(ct.ADDR_SLOT_CRC_EXPECTED, crc)
-            try:
-                self.command(ct.CMD_VERIFY)
-            except DeviceError as exc:
-                device_crc = self.read_u32(ct.ADDR_SLOT_CRC_COMPUTED)
-                raise VerificationError(
-                    f"slot CRC-32 mismatch after upload: host {crc:#010x}, device {device_crc:#010x} ({exc})"
-                ) from exc
-            device_crc = self.read_u32(ct.ADDR_SLOT_CRC_COMPUTED)
-            if device_crc != crc:
-                raise VerificationError(f"slot CRC-32 mismatch: host {crc:#010x}, device {device_crc:#010x}")
-            armed = False
-            if arm:
-                self.command(ct.CMD_ARM)
-                armed = self.status()["state"] == "armed"
-        finally:
-            self._deadline = None
-        return {
-            "verified": True,
-            "armed": armed,
-            "crc32": crc,
-            "crc32_hex": f"{crc:08x}",
-            "bytes": len(data),
-            "packets": self.stats.packets - stats0.packets,
-            "retries": self.stats.retries - stats0.retries,
-            "attempts": self.stats.attempts - stats0.attempts,
-            "duration_s": round(time.monotonic() - t0, 4),
-            "chunk_bytes": chunk,
-            "device": {**info.as_dict(), "port": self.port_name},
-        }
+        subclass on any failure; a device never arms a slot whose CRC does not match. The
+        procedure is :func:`app.gateway.upload.upload`."""
+        from app.gateway.upload import upload
 
-
-class _ChunkSizer:
-    """Chooses the WRITE chunk that minimises the expected time per byte on a lossy link.
-
-    Estimates the per-byte fault rate ``p`` (decayed counts of failed attempts over bytes
-    exposed, with a weak prior of 1e-5) and the mean times of a successful and a failed attempt,
-    then picks ``L`` minimising ``(T_ok + (1/P - 1) T_fail) / L`` with ``P = (1 - p)^(L + 23)``
-    (23 bytes of request and status overhead)."""
-
-    def __init__(self, min_chunk: int, max_chunk: int) -> None:
-        self.min, self.max = min_chunk, max_chunk
-        self.fails, self.exposed = 0.05, 5000.0
-        self.t_ok, self.t_fail = 0.001, 0.01
-        self._size = max_chunk
-        self._cands = sorted({*range(min_chunk, max_chunk + 1, 8), max_chunk})
-
-    def record(self, exposed: int, dt: float, ok: bool) -> None:
-        self.fails *= 0.995
-        self.exposed *= 0.995
-        self.exposed += exposed
-        if ok:
-            self.t_ok = 0.9 * self.t_ok + 0.1 * dt
-        else:
-            self.fails += 1
-            self.t_fail = 0.8 * self.t_fail + 0.2 * dt
-        p_hat = min(0.5, self.fails / self.exposed)
-        lq = math.log1p(-p_hat)
-        best, best_cost = self.max, math.inf
-        for L in self._cands:
-            P = math.exp(lq * (L + 23))
-            cost = (self.t_ok + (1.0 / P - 1.0) * self.t_fail) / L
-            if cost < best_cost:
-                best, best_cost = L, cost
-        self._size = best
-
-    def size(self) -> int:
-        return self._size
+        return upload(self, table, arm=arm, deadline_s=deadline_s, chunk_bytes=chunk_bytes, min_chunk=min_chunk)
 
 
 def flag_list(flags: int) -> list[str]:

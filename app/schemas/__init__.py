@@ -2,11 +2,24 @@
 
 * :mod:`app.schemas.job`: the job document (input of ``POST /api/v1/jobs`` and ``dlcc solve``);
 * :mod:`app.schemas.result`: the result document (``GET /api/v1/jobs/{id}/result``);
-* :mod:`app.schemas.gateway`: request shapes of the arm-gateway endpoints.
+* :mod:`app.schemas.gateway`: requests and responses of the arm-gateway endpoints.
 
 Everything is re-exported here, so ``from app.schemas import JobDocument`` is the import to use.
 """
 
+from app.schemas.gateway import (
+    DEFAULT_BAUDRATE,
+    DeploymentList,
+    DeploymentOutcome,
+    DeploymentView,
+    DeployRequest,
+    DeployResult,
+    GatewayErrorBody,
+    GatewayTarget,
+    PortList,
+    PortView,
+    RunRequest,
+)
 from app.schemas.job import (
     ActuatorSpec,
     ControllerSpec,
@@ -101,4 +114,15 @@ __all__ = [
     "RobustnessCase",
     "Stage",
     "Verification",
+    "DEFAULT_BAUDRATE",
+    "DeployRequest",
+    "DeploymentList",
+    "DeploymentOutcome",
+    "DeploymentView",
+    "DeployResult",
+    "GatewayErrorBody",
+    "GatewayTarget",
+    "PortList",
+    "PortView",
+    "RunRequest",
 ]

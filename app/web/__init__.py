@@ -2,17 +2,18 @@
 
 - :mod:`app.web.routes`: the HTML pages (``/``, ``/jobs/{id}``, ``/compare``), the server-side
   form submission (``POST /submit``) and the plot endpoint
-  ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``; picked up by ``app.api.create_app`` through
-  its optional-router hook (``router`` and ``install(app)``, which mounts ``/static``).
+  ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``; included by ``app.api.create_app``
+  (``router``, ``plots_router`` and ``static_files()`` at ``/static``).
 - :mod:`app.web.forms`: guided form <-> job document, with errors keyed by form field.
 - :mod:`app.web.plots`: matplotlib (Agg) figures drawn from a result document, cached under
   ``<data_dir>/plots``.
 - :mod:`app.web.explain`: results and failures in words.
-- :mod:`app.web.deploy`: the job page's "Deploy to arm" section (``static/deploy.js``), proxied
-  server-side to the gateway API's handlers under ``/jobs/{id}/deploy...``.
+- :mod:`app.web.deploy`: the job page's "Deploy to arm" section (``static/deploy.js``), served
+  server-side by the gateway services under ``/jobs/{id}/deploy...``.
 
 Token handling of the form: in development mode (``DLCC_ENV=development``) the page submits with
 the server's own token (it never reaches the browser); in any other mode the form has a token
 field and the server compares it with ``DLCC_API_TOKEN`` before creating the job. The deploy
 section does the same (token field sent as ``X-DLCC-Token`` to our own proxy, never to the API).
+Both rules live in :class:`app.api.deps.PageAuth`.
 """

@@ -1,11 +1,9 @@
-"""Server-side proxy of the job page's "Deploy to arm" section (``static/deploy.js``).
+"""The job page's "Deploy to arm" section (``static/deploy.js``), served server-side.
 
-The browser never holds the server's token: these endpoints run the gateway API's own handlers
-(:mod:`app.api.gateway`) in-process. In development mode (``DLCC_ENV=development``) they act with
-the server's token; in any other mode the page asks for the token and sends it in the
-``X-DLCC-Token`` header, compared here with ``DLCC_API_TOKEN``. Every call must carry the
-``X-DLCC-Page: 1`` header (a cross-site page cannot send it without a CORS preflight, which is
-never granted) and, when the browser sends one, a same-origin ``Origin``.
+The browser never holds the server's token: these endpoints call the gateway services
+(:mod:`app.services.deploy`, :mod:`app.services.devices`) in-process, behind
+:class:`app.api.deps.PageAuth` (``X-DLCC-Page: 1``, same origin, and outside development mode
+the token the user typed, sent as ``X-DLCC-Token``).
 
 - ``GET  /jobs/{id}/deploy/ports?device_id=&baudrate=``: allowlisted ports and what answers.
 - ``POST /jobs/{id}/deploy`` ``{port, device_id, baudrate, force, reason}``: upload, verify, arm.
@@ -18,52 +16,39 @@ Answers are the API's own (status code and JSON body), so the page shows the API
 
 from __future__ import annotations
 
-import hmac
 import json
-from typing import Annotated, Any
+from collections.abc import Callable
+from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
+from starlette.concurrency import run_in_threadpool
 
-from app.api import gateway as gw
-from app.api.deps import ReadAuth, SettingsDep, StoreDep
+from app.api.deps import PageScriptAuth, ReadAuth, SettingsDep, StoreDep
 from app.api.errors import validation_response
-from app.db.deployments import list_deployments
 from app.schemas import format_validation_errors
+from app.schemas.gateway import DEFAULT_BAUDRATE, DeployRequest, GatewayTarget, RunRequest
+from app.services import deploy as deploy_service
+from app.services import devices
 
 router = APIRouter(tags=["web"], include_in_schema=False)
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
 Baud = Annotated[int, Query(ge=1200, le=20_000_000)]
 DeviceId = Annotated[int, Query(ge=0, le=252)]
-HISTORY_LIMIT = 50
 
-
-def _refuse(request: Request, settings: Any) -> JSONResponse | None:
-    """403/401 unless the call comes from our page (and carries the token outside development)."""
-    origin = request.headers.get("origin")
-    if request.headers.get("x-dlcc-page") != "1" or (
-        origin is not None and origin.split("://", 1)[-1] != request.headers.get("host", "")
-    ):
-        return JSONResponse({"detail": "cross-site request refused"}, status_code=403)
-    if settings.development:
-        return None
-    token = request.headers.get("x-dlcc-token", "")
-    if not token or not hmac.compare_digest(token.encode(), (settings.api_token or "").encode()):
-        return JSONResponse({"detail": "missing or wrong API token (DLCC_API_TOKEN)"}, status_code=401)
-    return None
+Body = TypeVar("Body", bound=BaseModel)
 
 
 def _answer(out: Any) -> Response:
-    if isinstance(out, Response):
-        return out
     if isinstance(out, BaseModel):
         return JSONResponse(out.model_dump(mode="json"))
     return JSONResponse(out)
 
 
-async def _body(request: Request, model: type[BaseModel]) -> BaseModel | JSONResponse:
+async def _body(request: Request, model: type[Body]) -> Body | JSONResponse:
+    """The JSON body as ``model`` (keys the model does not know are dropped), or the error answer."""
     try:
         raw = json.loads(await request.body() or b"{}")
     except (ValueError, UnicodeDecodeError):
@@ -77,71 +62,58 @@ async def _body(request: Request, model: type[BaseModel]) -> BaseModel | JSONRes
         return validation_response(format_validation_errors(exc.errors()))
 
 
-async def _proxy_post(request: Request, settings, model, call) -> Response:  # noqa: ANN001
-    """Shared body of the page's POST proxies: refuse foreign or unauthenticated requests, parse
-    the JSON body into ``model``, then run the (blocking, serial-port) API handler in a thread."""
-    refused = _refuse(request, settings)
-    if refused is not None:
-        return refused
+async def _post(request: Request, model: type[Body], call: Callable[[Body], Any]) -> Response:
+    """Parse the body into ``model``, then run the (blocking, serial-port) service in a thread."""
     body = await _body(request, model)
     if isinstance(body, Response):
         return body
-    from starlette.concurrency import run_in_threadpool
-
     return _answer(await run_in_threadpool(call, body))
 
 
 @router.get("/jobs/{job_id}/deploy/ports")
 def deploy_ports(
-    request: Request, job_id: JobId, settings: SettingsDep, baudrate: Baud = 1_000_000, device_id: DeviceId = 1
+    job_id: JobId,
+    settings: SettingsDep,
+    _auth: PageScriptAuth,
+    baudrate: Baud = DEFAULT_BAUDRATE,
+    device_id: DeviceId = 1,
 ) -> Response:
-    refused = _refuse(request, settings)
-    if refused is not None:
-        return refused
-    return _answer(gw.gateway_ports(settings, baudrate, device_id))
+    return _answer(devices.ports(settings, baudrate, device_id))
 
 
 @router.post("/jobs/{job_id}/deploy")
-async def deploy(request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep) -> Response:
-    return await _proxy_post(
-        request, settings, gw.DeployRequest, lambda body: gw.deploy_job(job_id, body, store, settings)
-    )
+async def deploy(
+    request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep, _auth: PageScriptAuth
+) -> Response:
+    return await _post(request, DeployRequest, lambda body: deploy_service.deploy(store, settings, job_id, body))
 
 
 @router.get("/jobs/{job_id}/deploy/history", dependencies=[ReadAuth])
 def deploy_history(job_id: JobId, store: StoreDep) -> Response:
-    return _answer(gw.job_deployments(job_id, store, HISTORY_LIMIT, 0))
+    return _answer(deploy_service.history(store, job_id))
 
 
 @router.post("/jobs/{job_id}/deploy/run")
-async def deploy_run(request: Request, job_id: JobId, settings: SettingsDep) -> Response:
-    return await _proxy_post(request, settings, gw.RunRequest, lambda body: gw.gateway_run(body, settings))
+async def deploy_run(request: Request, job_id: JobId, settings: SettingsDep, _auth: PageScriptAuth) -> Response:
+    return await _post(request, RunRequest, lambda body: devices.run(settings, body))
 
 
 @router.post("/jobs/{job_id}/deploy/stop")
-async def deploy_stop(request: Request, job_id: JobId, settings: SettingsDep) -> Response:
-    return await _proxy_post(request, settings, gw.GatewayTarget, lambda body: gw.gateway_stop(body, settings))
+async def deploy_stop(request: Request, job_id: JobId, settings: SettingsDep, _auth: PageScriptAuth) -> Response:
+    return await _post(request, GatewayTarget, lambda body: devices.stop(settings, body))
 
 
 @router.get("/jobs/{job_id}/deploy/telemetry")
 def deploy_telemetry(
-    request: Request,
     job_id: JobId,
     settings: SettingsDep,
+    _auth: PageScriptAuth,
     port: Annotated[str, Query(min_length=1, max_length=1024)],
-    baudrate: Baud = 1_000_000,
+    baudrate: Baud = DEFAULT_BAUDRATE,
     device_id: DeviceId = 1,
 ) -> Response:
-    refused = _refuse(request, settings)
-    if refused is not None:
-        return refused
-    return _answer(gw.gateway_telemetry(settings, port, baudrate, device_id))
-
-
-def recent(store: Any, job_id: str) -> list[dict[str, Any]]:
-    """The job's deployment history for the first render of the page (best effort)."""
     try:
-        rows, _ = list_deployments(store, job_id, HISTORY_LIMIT, 0)
-        return [gw._deployment_view(r).model_dump(mode="json") for r in rows]  # noqa: SLF001
-    except Exception:  # noqa: BLE001 - the page renders without its history rather than fail
-        return []
+        target = GatewayTarget(port=port, baudrate=baudrate, device_id=device_id)
+    except ValueError:
+        return validation_response([("port", "port must not contain control characters")], prefix="query")
+    return _answer(devices.telemetry(settings, target))

@@ -3,7 +3,7 @@
 Form field names mirror the document's dotted paths (``robot.links.0.mass``,
 ``discretization.elements``); trajectory fields carry their type
 (``traj.harmonic.joints.0.amplitude``) because the types share document paths. A problem
-reported by :func:`app.api.validation.check_document` for a document path is shown next to the
+reported by :func:`app.services.validation.check_document` for a document path is shown next to the
 closest form field (:func:`field_for`).
 """
 

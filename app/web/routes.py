@@ -1,11 +1,12 @@
 """HTML pages and the plot endpoint.
 
 - ``GET /``: jobs list (newest first, select two or more to compare) and the submit form.
-- ``POST /submit``: the form, handled server-side: validated with the API's own checks
-  (:func:`app.api.validation.check_document`); on any problem the form comes back (422) with the
-  reasons next to the fields and no job is created; otherwise the job is stored, queued, and the
-  browser is sent to its page (303). Token: the server's own in development mode, else the form's
-  ``token`` field must equal ``DLCC_API_TOKEN``.
+- ``POST /submit``: the form, handled server-side: checked by the API's own checks
+  (:func:`app.services.validation.check`); on any problem the form comes back (422) with the
+  reasons next to the fields and no job is created; otherwise it is submitted
+  (:func:`app.services.jobs.submit`) and the browser is sent to its page (303). Same-origin posts
+  only; token: the server's own in development mode, else the form's ``token`` field must equal
+  ``DLCC_API_TOKEN`` (:class:`app.api.deps.PageAuth`).
 - ``GET /jobs/{id}``: live progress (``static/job.js`` polls ``GET /api/v1/jobs/{id}``), then the
   summary, plots, animation and downloads.
 - ``/jobs/{id}/deploy...``: the job page's "Deploy to arm" section, proxied server-side
@@ -16,24 +17,23 @@
 
 from __future__ import annotations
 
-import hmac
 import logging
 from pathlib import Path
 from typing import Annotated, Any
-from urllib.parse import urlsplit
 
-from fastapi import APIRouter, FastAPI, HTTPException, Query, Request
+from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
-from sqlalchemy import select
 
-from app.api.deps import ReadAuth, SettingsDep, StoreDep
-from app.api.validation import check_document
+from app.api.deps import PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.api.views import API_PREFIX, job_view, responses
 from app.db.models import Job
 from app.db.repo import JobStore
+from app.services import deploy as deploy_service
+from app.services import jobs, validation
+from app.services.errors import Conflict
 from app.web import deploy, explain, forms, plots
 
 log = logging.getLogger("dlcc.web")
@@ -63,35 +63,9 @@ plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
 
 
-def install(app: FastAPI) -> None:
-    """Static files and the plot endpoint (under the API prefix, documented in OpenAPI)."""
-    app.mount("/static", StaticFiles(directory=str(HERE / "static")), name="static")
-    app.include_router(plots_router)
-
-
-# ---------------------------------------------------------------------------- helpers
-def _documents(store: JobStore, ids: list[str]) -> dict[str, dict[str, Any]]:
-    """Job documents (not results) of a page of jobs, in one query."""
-    if not ids:
-        return {}
-    with store.session() as s:
-        rows = s.execute(select(Job.id, Job.document).where(Job.id.in_(ids))).all()
-    return {r[0]: r[1] or {} for r in rows}
-
-
-def _load(store: JobStore, job_id: str) -> Job:
-    job = store.get(job_id, full=True)
-    if job is None:
-        raise HTTPException(status_code=404, detail=f"no job {job_id}")
-    return job
-
-
-def _same_origin(request: Request) -> bool:
-    """Refuse cross-site form posts (the development form carries the server's token)."""
-    origin = request.headers.get("origin")
-    if not origin or origin == "null":
-        return origin is None
-    return urlsplit(origin).netloc == request.headers.get("host", "")
+def static_files() -> StaticFiles:
+    """The pages' scripts, styles and icon (mounted at ``/static`` by :func:`app.api.create_app`)."""
+    return StaticFiles(directory=str(HERE / "static"))
 
 
 def _job_context(job: Job) -> dict[str, Any]:
@@ -131,9 +105,8 @@ def _index(
     offset: int = 0,
     status_code: int = 200,
 ) -> HTMLResponse:
-    items, total = store.list(None, 50, offset)
-    docs = _documents(store, [j.id for j in items])
-    rows = [{"job": job_view(j), "doc": docs.get(j.id, {})} for j in items]
+    listed, total = jobs.listing(store, limit=50, offset=offset)
+    rows = [{"job": job_view(item.job), "doc": item.document} for item in listed]
     done = [r["job"].id for r in rows if r["job"].status.value == "succeeded"][:2]
     return templates.TemplateResponse(
         request,
@@ -170,12 +143,12 @@ def index(
 
 
 @router.post("/submit", response_class=HTMLResponse)
-async def submit(request: Request, store: StoreDep, settings: SettingsDep) -> Response:
-    """The submit form, validated server-side; a malformed submission creates no job."""
+async def submit(
+    request: Request, store: StoreDep, queue: QueueDep, settings: SettingsDep, token_ok: PageFormAuth
+) -> Response:
+    """The submit form, checked server-side; a malformed submission creates no job."""
     raw_form = await request.form()
     form = {k: str(v) for k, v in raw_form.items() if isinstance(v, str)}
-    if not _same_origin(request):
-        raise HTTPException(status_code=403, detail="cross-site form submission refused")
     read = (
         forms.document_from_json(form.get("document", ""))
         if form.get("mode") == "json"
@@ -183,45 +156,38 @@ async def submit(request: Request, store: StoreDep, settings: SettingsDep) -> Re
     )
     errors = dict(read.errors)
     document = read.document
+    checked = None
     if document is not None:  # all problems at once, token or not
+        checked = validation.check(document, settings)
         known = forms.known_fields()
-        for path, reason in check_document(document, settings):
+        for path, reason in checked.problems:
             key = forms.field_for(path, form, known)
             errors.setdefault(key, []).append(reason if key == path else f"{path}: {reason}")
-    if not settings.development:
-        token = form.get("token", "")
-        if not token or not hmac.compare_digest(token.encode(), (settings.api_token or "").encode()):
-            errors.setdefault("token", []).append("missing or wrong API token (DLCC_API_TOKEN)")
-    if errors or document is None:
+    if not token_ok:
+        errors.setdefault("token", []).append("missing or wrong API token (DLCC_API_TOKEN)")
+    if errors or checked is None:
         values = {k: v for k, v in form.items() if k != "token"}  # never echo the token back
         values.setdefault("document", forms.values_from_document(document)["document"] if document else "")
         return _index(request, store, settings, values, errors, status_code=422)
-    from app.schemas import JobDocument
-
-    clean = JobDocument.model_validate(document).model_dump(mode="json", exclude_unset=True)
-    job, _ = store.create(clean, name=clean.get("name", ""))
-    try:
-        request.app.state.queue.enqueue(job.id)
-        store.mark_enqueued(job.id)
-    except Exception:
-        log.exception("job %s stored but not enqueued; a worker's sweeper will pick it up", job.id)
+    job = jobs.submit(store, queue, settings, checked).job
     return RedirectResponse(f"/jobs/{job.id}", status_code=303)
 
 
 @router.get("/jobs/{job_id}", response_class=HTMLResponse, dependencies=[ReadAuth])
 def job_page(request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
     """One job: live progress, then summary, plots, animation, downloads, deploy to arm."""
-    job = _load(store, job_id)
+    job = jobs.get(store, job_id, full=True)
     ctx = _job_context(job)
-    ver = ((job.result or {}).get("verification") or {}) if isinstance(job.result, dict) else {}
+    result = jobs.result_document(job)
+    verification = result.verification if result is not None else None
     ctx["deploy"] = {
-        "has_gains": bool(isinstance(job.result, dict) and job.result.get("gains")),
-        "verified": str(job.status) == "succeeded" and ver.get("passed") is True,
-        "figure": ver.get("max_tracking_error"),
-        "tolerance": ver.get("tolerance"),
+        "has_gains": bool(result is not None and result.gains),
+        "verified": result is not None and result.verified,
+        "figure": verification.max_tracking_error if verification is not None else None,
+        "tolerance": verification.tolerance if verification is not None else None,
         "ask_token": not settings.development,
         "allowlist": list(settings.serial_allowlist),
-        "history": deploy.recent(store, job.id) if ctx["terminal"] else [],
+        "history": deploy_service.recent(store, job.id) if ctx["terminal"] else [],
     }
     return templates.TemplateResponse(request, "job.html", ctx)
 
@@ -230,10 +196,10 @@ def job_page(request: Request, job_id: JobId, store: StoreDep, settings: Setting
 def compare(
     request: Request,
     store: StoreDep,
-    ids: Annotated[list[str], Query(max_length=2000)] = [],  # noqa: B006
+    ids: Annotated[list[str] | None, Query(max_length=2000)] = None,
 ) -> HTMLResponse:
     """Jobs side by side: ``?ids=a,b`` (or ``?ids=a&ids=b`` from the list's checkboxes)."""
-    wanted = [i.strip() for chunk in ids for i in chunk.split(",") if i.strip()][:6]
+    wanted = [i.strip() for chunk in ids or [] for i in chunk.split(",") if i.strip()][:6]
     jobs = []
     missing = []
     for i in dict.fromkeys(wanted):
@@ -273,13 +239,13 @@ def get_plot(
         raise HTTPException(status_code=404, detail=f"no plot '{name}'; plots: {', '.join(plots.PLOTS)}")
     path = plots.cache_path(settings.data_dir, job_id, name, fmt)
     if not path.exists():
-        job = _load(store, job_id)
+        job = jobs.get(store, job_id, full=True)
         if job.result is None:
-            raise HTTPException(status_code=409, detail=f"job is {job.status}; no result to plot yet")
+            raise Conflict(f"job is {job.status}; no result to plot yet")
         try:
             path = plots.cached_plot(settings.data_dir, job_id, job.result, name, fmt)
         except plots.PlotUnavailable as exc:
-            raise HTTPException(status_code=409, detail=str(exc)) from exc
+            raise Conflict(str(exc)) from exc
     return FileResponse(
         path,
         media_type=plots.FORMATS[fmt],

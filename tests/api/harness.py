@@ -200,7 +200,7 @@ class Service:
         raise TimeoutError(f"job {job_id} not in {wanted} after {timeout} s: {job}\n{self.worker_logs()}")
 
 
-_PASS = {"DLCC_SOLVER_ENTRY", "DLCC_REQUIRE_SERVICES"}
+_PASS = {"DLCC_REQUIRE_SERVICES"}
 
 
 def solver_children(worker_pid: int) -> list[int]:

@@ -33,7 +33,7 @@ from typing import Any
 import httpx
 import pytest
 
-from app.api.gateway import expand_allowlist, port_allowed, port_lock
+from app.gateway.ports import expand_allowlist, port_allowed, port_lock
 from app.gateway import control_table as ct
 from app.gateway.virtual import VirtualGateway
 from app.settings import Settings

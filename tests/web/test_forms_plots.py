@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from app.api.validation import check_document
+from app.services.validation import check_document
 from app.settings import Settings
 from app.web import explain, forms, plots
 
