@@ -33,8 +33,8 @@ from typing import Any
 import httpx
 import pytest
 
-from app.gateway.ports import expand_allowlist, port_allowed, port_lock
 from app.gateway import control_table as ct
+from app.gateway.ports import expand_allowlist, port_allowed, port_lock
 from app.gateway.virtual import VirtualGateway
 from app.settings import Settings
 from tests.api.harness import AUTH, REPO, Service

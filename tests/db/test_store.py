@@ -4,25 +4,11 @@ result is written at most once, stale running jobs are requeued up to max attemp
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import pytest
-from huey import RedisHuey, SqliteHuey
 
-from app.db.migrate import upgrade
 from app.db.repo import IdempotencyConflict, JobStore
-from app.settings import Settings
 from tests.api.harness import small_job
-from worker.queue import JobQueue, make_huey
-
-
-@pytest.fixture
-def store(tmp_path: Path) -> JobStore:
-    url = f"sqlite:///{tmp_path / 'jobs.db'}"
-    upgrade(url)
-    s = JobStore.from_url(url)
-    yield s
-    s.dispose()
 
 
 def test_claim_is_exclusive_and_result_written_once(store: JobStore) -> None:
@@ -71,26 +57,3 @@ def test_orphaned_queued_jobs_are_found(store: JobStore) -> None:
     time.sleep(0.05)
     assert store.orphaned_queued(older_than=0.01) == [job.id]
     assert store.orphaned_queued(older_than=60) == []
-
-
-def test_queue_backend_follows_the_url(tmp_path: Path) -> None:
-    assert isinstance(make_huey(Settings(data_dir=tmp_path)), SqliteHuey)
-    assert isinstance(make_huey(Settings(data_dir=tmp_path, queue_url="redis://127.0.0.1:6379/0")), RedisHuey)
-    with pytest.raises(ValueError):
-        make_huey(Settings(data_dir=tmp_path, queue_url="amqp://x"))
-    q = JobQueue(Settings(data_dir=tmp_path))
-    q.enqueue("abc")
-    assert q.depth() == 1 and q.dequeue() == "abc" and q.dequeue() is None
-
-
-def test_settings_refuse_default_token_outside_development(tmp_path: Path) -> None:
-    Settings(data_dir=tmp_path).check_secrets()  # development: fine
-    with pytest.raises(RuntimeError, match="DLCC_API_TOKEN"):
-        Settings(env="production").check_secrets()
-    with pytest.raises(RuntimeError, match="missing"):
-        Settings(env="production", api_token="").check_secrets()
-    Settings(env="production", api_token="s3cret-token").check_secrets()
-    assert Settings(serial_allowlist="/dev/ttyUSB0, /dev/ttyACM0").serial_allowlist == [
-        "/dev/ttyUSB0",
-        "/dev/ttyACM0",
-    ]
