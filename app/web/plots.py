@@ -20,9 +20,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 VERSION = "v1"  # bump when the drawings change: old cache files are then ignored
 FORMATS = {"png": "image/png", "svg": "image/svg+xml"}

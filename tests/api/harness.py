@@ -96,7 +96,7 @@ class Service:
 
     # ------------------------------------------------------------------ processes
     def _spawn(self, args: list[str], log_name: str) -> subprocess.Popen[bytes]:
-        log = open(self.data_dir / log_name, "ab")  # noqa: SIM115 - closed in stop()
+        log = open(self.data_dir / log_name, "ab")  # closed in stop()
         self._logs.append(log)
         return subprocess.Popen(
             [sys.executable, *args], cwd=REPO, env=self.env, stdout=log, stderr=subprocess.STDOUT

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 import schemathesis
@@ -65,7 +66,7 @@ def test_openapi_fuzzing_finds_no_server_errors(fuzz_service: Service) -> None:
                 database=None,
             )
             @given(case=op.as_strategy(generation_mode=mode))
-            def run(case) -> None:  # noqa: ANN001 - schemathesis Case
+            def run(case: Any) -> None:  # a schemathesis Case
                 counted.append(case.operation.label)
                 response = case.call(base_url=fuzz_service.base, headers=AUTH, timeout=30)
                 case.validate_response(response, checks=checks)

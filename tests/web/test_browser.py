@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -82,7 +83,7 @@ def test_submit_form_progress_result_downloads(
                 page.text_content("#p-stage") or "",
                 page.text_content("#p-elapsed") or "",
             )
-        except Exception:  # noqa: BLE001 - the page is reloading at the end of the job
+        except Exception:  # the page is reloading at the end of the job
             continue
         if not seen or seen[-1] != state:
             seen.append(state)
@@ -118,7 +119,7 @@ def test_submit_form_progress_result_downloads(
     # downloads: gains CSV (and the other links answer)
     with page.expect_download() as dl:
         page.click("#dl-gains-csv")
-    csv = open(dl.value.path()).read()  # noqa: SIM115
+    csv = Path(dl.value.path()).read_text()
     assert csv.splitlines()[0].startswith("#") or "time" in csv.splitlines()[0]
     assert len(csv.splitlines()) > 100
     for href in page.eval_on_selector_all("#downloads a", "els => els.map(a => a.getAttribute('href'))"):

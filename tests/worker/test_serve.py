@@ -30,7 +30,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _serve(svc: Service, workers: int) -> subprocess.Popen[bytes]:
-    log = open(svc.data_dir / "serve.log", "ab")  # noqa: SIM115
+    log = open(svc.data_dir / "serve.log", "ab")  # closed by Service.stop()
     svc._logs.append(log)
     args = [
         "-m",
