@@ -114,17 +114,13 @@ def get_result(job_id: JobId, store: StoreDep) -> JSONResponse:
 def get_gains(
     job_id: JobId, store: StoreDep, format: Annotated[Literal["json", "csv"], Query()] = "json"
 ) -> Response:
-    gains = jobs.gains(store, job_id)
     if format == "csv":
-        from app.solver.gains import GainTable
-
-        csv = GainTable.from_document(gains).to_csv()
         return Response(
-            csv,
+            jobs.gains_csv(store, job_id),
             media_type="text/csv; charset=utf-8",
             headers={"Content-Disposition": f'attachment; filename="gains-{job_id}.csv"'},
         )
-    return JSONResponse(gains)
+    return JSONResponse(jobs.gains(store, job_id))
 
 
 @router.post(

@@ -109,6 +109,13 @@ def gains(store: JobStore, job_id: str) -> dict[str, Any]:
     return table
 
 
+def gains_csv(store: JobStore, job_id: str) -> str:
+    """The gain table as CSV (:meth:`app.solver.gains.GainTable.to_csv`)."""
+    from app.solver.gains import GainTable
+
+    return GainTable.from_document(gains(store, job_id)).to_csv()
+
+
 def result_document(job: Job) -> ResultDocument | None:
     """The job's result as a :class:`ResultDocument`, or None (no result, or not a well-formed one)."""
     if not isinstance(job.result, dict):

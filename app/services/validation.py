@@ -16,7 +16,6 @@ from pydantic import ValidationError
 from app.schemas import JobDocument, format_validation_errors
 from app.settings import Settings
 from app.solver.errors import SpecError
-from app.solver.problem import build_problem
 
 log = logging.getLogger("dlcc.services")
 
@@ -45,6 +44,9 @@ def check(document: Any, settings: Settings) -> CheckedDocument:
             job = JobDocument.model_validate(document)
         except ValidationError as exc:
             return CheckedDocument(None, format_validation_errors(exc.errors()))
+    # Imported on the first check, not at API start-up: the solver modules load CasADi.
+    from app.solver.problem import build_problem
+
     try:
         build_problem(job)
     except SpecError as exc:
