@@ -82,6 +82,29 @@ class AffineGroup:
 Group = PointGroup | AffineGroup
 
 
+def select_columns(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
+    """``W`` of a part read at single columns: point k = column ``columns[k]``."""
+    cnt = len(columns)
+    return sps.csr_matrix((np.ones(cnt), (np.arange(cnt), columns)), shape=(cnt, ncol))
+
+
+def ones_column(count: int) -> sps.csr_matrix:
+    """``W`` of a part every one of ``count`` points reads from one column (e.g. the payload)."""
+    return sps.csr_matrix(np.ones((count, 1)))
+
+
+def identity_function(d: int) -> ca.Function:
+    """z -> z, size d (no per-point constants)."""
+    z = ca.SX.sym("z", d)
+    return ca.Function("identity", [z, ca.SX.sym("c", 0)], [z])
+
+
+def difference_function(d: int) -> ca.Function:
+    """z = (a, b) -> a - b, both of size d (no per-point constants)."""
+    z = ca.SX.sym("z", 2 * d)
+    return ca.Function("difference", [z, ca.SX.sym("c", 0)], [z[:d] - z[d:]])
+
+
 def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray]]) -> sps.csr_matrix:
     """``A`` of a point group whose input z_k is the concatenation of ``parts``.
 

@@ -1,8 +1,8 @@
 """Direct collocation NLP of the DLCC problem (Algorithms 1-3 of the paper), CasADi + IPOPT.
 
 One transcription serves every stage of a family: the payload ``m_p`` is always a decision
-variable (fixed payloads pin its bounds), the objective is ``-w_payload * m_p / m_scale +
-w_effort * J / J_scale`` with the two weights as NLP parameters, and the torque and tolerance
+variable (fixed payloads pin its bounds), the objective is ``-w_payload * m_p + w_effort *
+J / J_scale`` with the two weights as NLP parameters, and the torque and tolerance
 margins enter only through bounds. So the maximise stage, the margin-shrunk stage, the
 minimum-effort design stage and bisection feasibility solves reuse one compiled NLP.
 
@@ -31,7 +31,8 @@ the Lagrangian without differentiating the whole expanded graph.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -39,271 +40,278 @@ import numpy as np
 import scipy.sparse as sps
 
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
-from app.solver.errors import Cancelled
+from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
-from app.solver.progress import Progress
-from app.solver.structured import PointGroup, StructuredNlp, affine, stack_inputs
+from app.solver.structured import (
+    PointGroup,
+    StructuredNlp,
+    affine,
+    difference_function,
+    identity_function,
+    ones_column,
+    select_columns,
+    stack_inputs,
+)
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 
 
-@dataclass
-class NlpResult:
-    status: str
-    success: bool
-    iterations: int
-    seconds: float
-    payload: float
-    objective: float
-    w: np.ndarray
-    lam_w: np.ndarray
-    lam_g: np.ndarray
-    X: np.ndarray  # (nodes + 1, 2n)
-    U: np.ndarray  # (nodes + 1, n) joint torques (N m)
-    V: np.ndarray  # (nodes + 1, nv) raw control variables (scaled)
-    stage: str = ""
+@dataclass(frozen=True)
+class _Symbols:
+    """The per-point symbols and functions every constraint group is built from.
+
+    ``z_env = (q, qdot, v, m_p)`` is the input of the envelope and the running cost; ``tau`` is
+    the joint torque (N m) the raw controls ``v`` produce at that point.
+    """
+
+    q: ca.SX
+    qd: ca.SX
+    qdd: ca.SX
+    v: ca.SX
+    m: ca.SX
+    none: ca.SX  # an empty per-point constant
+    tau: ca.SX
+    z_env: ca.SX
+    F_tau: ca.Function  # (q, qdot, v, m_p) -> tau (N m)
+    F_dyn: ca.Function  # (q, qdot, qddot, v, m_p) -> (inverse dynamics - tau) / tau_s
+    F_env: ca.Function  # z_env -> (tau + k qdot) / tau_s, inside [-(1 - margin), 1 - margin]
 
 
-@dataclass
-class StageSettings:
-    """Bounds and weights of one NLP stage. Margins are fractions of the stall torque and of the
-    tolerance, one number for every joint or one per joint."""
+@dataclass(frozen=True)
+class _BetweenNodes:
+    """Linear maps from the node columns to the points between nodes (``mid_times``)."""
 
-    payload_bounds: tuple[float, float]
-    torque_margin: float | np.ndarray = 0.0
-    tolerance_margin: float | np.ndarray = 0.0
-    w_payload: float = 1.0
-    w_effort: float = 0.0
-    warm: NlpResult | None = None
-    initial: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-class _IterationCallback(ca.Callback):
-    """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
-    user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after."""
-
-    def __init__(self, nx: int, ng: int, np_: int) -> None:
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.np_ = nx, ng, np_
-        self.handler = None
-        self.iteration = 0
-        self.cancelled: Cancelled | None = None
-        self.construct("iteration_callback", {"enable_fd": False})
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "ret"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        n = ca.nlpsol_out(i)
-        if n == "f":
-            return ca.Sparsity.scalar()
-        if n in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if n in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        if n == "lam_p":
-            return ca.Sparsity.dense(self.np_)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg):  # noqa: ANN001
-        self.iteration += 1
-        if self.handler is not None and self.cancelled is None:
-            try:
-                self.handler(self.iteration)
-            except Cancelled as exc:
-                self.cancelled = exc
-        return [1 if self.cancelled is not None else 0]
+    W: sps.csr_matrix  # value of the element polynomial, (N * nm, columns)
+    dW: sps.csr_matrix  # its time derivative (1/s)
+    count: int  # N * nm
 
 
 class Transcription:
-    """The collocation NLP of one problem for one family (``open-loop`` or ``hjb-galerkin``)."""
+    """The collocation NLP of one problem for one family (``open-loop`` or ``hjb-galerkin``).
+
+    Built once per family and reused by every stage (the stage settings only change bounds and
+    the two objective weights). The construction runs the steps below in order; each adds its
+    constraint groups in the order of ``g``: kinematics and dynamics at the roots, continuity,
+    the envelope at the nodes and between them, the tolerance band between nodes.
+    """
 
     def __init__(self, problem: Problem, family: str, time_limit: float = 600.0) -> None:
         if family not in ("open-loop", "hjb-galerkin"):
             raise ValueError(family)
         self.p = problem
         self.family = family
-        self.time_limit = time_limit
-        n = problem.dof
-        self.n = n
-        grid = problem.grid
-        self.grid = grid
-        col = grid.colloc
-        K, N = col.degree, grid.elements
-        K1 = K + 1
-        self.K, self.N, self.K1 = K, N, K1
-        self.nodes = N * K1  # element nodes; column `nodes` is x_f
-        self.times = grid.node_times  # (nodes + 1,)
-        self.m_scale = 1.0
-        self.stall = problem.stall
-        self.slope = problem.slope
+        self.time_limit = time_limit  # s, IPOPT wall time per solve
+        self._layout()
+        sym = self._point_functions()
+        between = self._between_node_maps()
+        groups = [
+            *self._dynamics_groups(sym),
+            *self._continuity_groups(),
+            *self._envelope_groups(sym, between),
+            *self._tolerance_groups(between),
+        ]
+        run, wq, H0 = self._objective(sym)
+        self._assemble(groups, run, wq, H0, sym)
 
-        # Galerkin basis: monomials of the full state that reach the torque.
+    def _layout(self) -> None:
+        """Sizes and the index layout of the decision vector ``w = (X, V, m_p)``.
+
+        ``ix[node, state]`` and ``iv[node, control]`` index the node columns (``nodes`` element
+        nodes, then ``x_f`` at t_f); ``imp`` is the payload (kg). Galerkin controls are the
+        coefficients of the monomials of the full state that reach the torque.
+        """
+        problem = self.p
+        n = self.n = problem.dof
+        self.grid = problem.grid
+        K, N = self.grid.colloc.degree, self.grid.elements
+        self.K, self.N, self.K1 = K, N, K + 1
+        self.nodes = N * self.K1  # element nodes; column `nodes` is x_f
+        self.times = self.grid.node_times  # (nodes + 1,) s
+        self.stall, self.slope = problem.stall, problem.slope  # N m, N m s/rad per joint
         full = quadratic_basis(2 * n)
-        mask = reaches_torque(full, n)
-        self.basis_full = full
-        self.basis = [e for e, m in zip(full, mask, strict=True) if m]
+        self.basis = [e for e, m in zip(full, reaches_torque(full, n), strict=True) if m]
         self.c_scale = 100.0
-        nv = n if family == "open-loop" else len(self.basis)
-        self.nv = nv
-
+        self.nv = n if self.family == "open-loop" else len(self.basis)
         nX = 2 * n * (self.nodes + 1)
-        nV = nv * (self.nodes + 1)
-        nw = nX + nV + 1
+        nV = self.nv * (self.nodes + 1)
         self.ix = np.arange(nX).reshape(self.nodes + 1, 2 * n)  # [node, state]
-        self.iv = nX + np.arange(nV).reshape(self.nodes + 1, nv)
+        self.iv = nX + np.arange(nV).reshape(self.nodes + 1, self.nv)
         self.imp = nX + nV
-        self.nw = nw
+        self.nw = nX + nV + 1
+        self.ncol = self.nodes + 1
 
-        # ---------------------------------------------------------------- point functions
-        q = ca.SX.sym("q", n)
-        qd = ca.SX.sym("qd", n)
-        a = ca.SX.sym("qdd", n)
-        v = ca.SX.sym("v", nv)
-        m = ca.SX.sym("m")
-        none = ca.SX.sym("c", 0)
-        arm = problem.arm
-        Dq = arm.mass_matrix(q, m)
-        tau = self._torque_expr(q, qd, v, m, Dq)
-        self.F_tau = ca.Function("tau", [q, qd, v, m], [tau])
-        res = arm.inverse_dynamics(q, qd, a, m) - tau  # recursive Newton-Euler: far fewer operations
-        z_dyn = ca.vertcat(q, qd, a, v, m)
-        F_dyn = ca.Function("dyn", [z_dyn, none], [res / ca.DM(self.stall)])
+    def _point_functions(self) -> _Symbols:
+        """The torque of the raw controls, the scaled dynamics residual and the scaled envelope
+        expression at one point (recursive Newton-Euler for the inverse dynamics: far fewer
+        operations than the Lagrangian form)."""
+        n = self.n
+        q, qd, a = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+        v, m, none = ca.SX.sym("v", self.nv), ca.SX.sym("m"), ca.SX.sym("c", 0)
+        arm = self.p.arm
+        tau = self._torque_expr(q, qd, v, m, arm.mass_matrix(q, m))
+        res = arm.inverse_dynamics(q, qd, a, m) - tau
         z_env = ca.vertcat(q, qd, v, m)
-        F_env = ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)])
+        return _Symbols(
+            q=q,
+            qd=qd,
+            qdd=a,
+            v=v,
+            m=m,
+            none=none,
+            tau=tau,
+            z_env=z_env,
+            F_tau=ca.Function("tau", [q, qd, v, m], [tau]),
+            F_dyn=ca.Function("dyn", [ca.vertcat(q, qd, a, v, m), none], [res / ca.DM(self.stall)]),
+            F_env=ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)]),
+        )
 
-        # ---------------------------------------------------------------- point maps
-        # W matrices give every point of a group as a linear combination of the node columns.
-        C = col.derivative  # (K1, K)
-        h = grid.h
-        ncol = self.nodes + 1
+    def _group(
+        self,
+        name: str,
+        F: ca.Function,
+        parts: list[tuple[sps.spmatrix, np.ndarray]],
+        count: int,
+        c: np.ndarray | None = None,
+    ) -> PointGroup:
+        """``count`` points of ``F``; ``parts`` are (W, indices): the point inputs are the rows of
+        ``W @ w[indices]`` stacked in the order of ``F``'s input. ``c``: per-point constants."""
+        A = stack_inputs(count, self.nw, parts)
+        cc = np.zeros((F.size1_in(1), count)) if c is None else c
+        return PointGroup(name, F, A, np.zeros(A.shape[0]), cc)
+
+    def _dynamics_groups(self, sym: _Symbols) -> list:
+        """``q' = qdot`` (affine) and ``D(q) qdd + C + G = u`` at the collocation roots, plus the
+        dynamics at t = 0 (node tau_0 of element 0 enters no collocation equation; pinning it
+        makes the exported u_ff(0) the consistent torque, not an arbitrary point of the envelope)."""
+        n, N, K, K1, ncol = self.n, self.N, self.K, self.K1, self.ncol
+        col, h = self.grid.colloc, self.grid.h
         roots = np.array([i * K1 + 1 + j for i in range(N) for j in range(K)])
         NK = N * K
-        sel_roots = _select(roots, ncol)
+        sel_roots = select_columns(roots, ncol)
         d_roots = sps.lil_matrix((NK, ncol))  # time derivative at the roots
         for i in range(N):
             for j in range(K):
-                d_roots[i * K + j, i * K1 : (i + 1) * K1] = C[:, j] / h
+                d_roots[i * K + j, i * K1 : (i + 1) * K1] = col.derivative[:, j] / h
         d_roots = d_roots.tocsr()
-        iq, iqd = self.ix[:, :n], self.ix[:, n:]
-        imp = np.full((1, 1), self.imp)
-        ones = lambda cnt: sps.csr_matrix(np.full((cnt, 1), self.m_scale))  # noqa: E731 - m_p = m_scale * w[imp]
-        groups: list = []
-
-        def point_group(name, F, parts, cnt, c=None):  # noqa: ANN001, ANN202
-            A = stack_inputs(cnt, nw, parts)
-            cc = np.zeros((F.size1_in(1), cnt)) if c is None else c
-            return PointGroup(name, F, A, np.zeros(A.shape[0]), cc)
-
-        # q' = qdot at the roots (affine)
-        F_kin = _difference(n)
-        groups.append(affine(point_group("kin", F_kin, [(d_roots, iq), (sel_roots, iqd)], NK)))
-        # D(q) qdd + C + G = u at the roots
-        groups.append(
-            point_group(
-                "dyn",
-                F_dyn,
-                [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones(NK), imp)],
-                NK,
-            )
-        )
-        # The torque at t = 0 (node tau_0 of element 0) enters no collocation equation; pin it to
-        # the dynamics there (state-polynomial acceleration at tau = 0) so the exported u_ff(t)
-        # is the consistent one rather than an arbitrary point inside the envelope.
-        C0 = np.array([np.polyder(pr)(0.0) for pr in col._polys])
+        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
+        kin = affine(self._group("kin", difference_function(n), [(d_roots, iq), (sel_roots, iqd)], NK))
+        dyn_parts = [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones_column(NK), imp)]
+        dyn = self._group("dyn", sym.F_dyn, dyn_parts, NK)
         d0 = sps.lil_matrix((1, ncol))
-        d0[0, :K1] = C0 / h
-        s0 = _select(np.array([0]), ncol)
-        groups.append(
-            point_group("dyn0", F_dyn, [(s0, iq), (s0, iqd), (d0.tocsr(), iqd), (s0, self.iv), (ones(1), imp)], 1)
-        )
-        # continuity: start of element i+1 (or x_f) equals end of element i
+        d0[0, :K1] = col.basis_derivative_at(np.array([0.0]))[0] / h
+        s0 = select_columns(np.array([0]), ncol)
+        dyn0_parts = [(s0, iq), (s0, iqd), (d0.tocsr(), iqd), (s0, self.iv), (ones_column(1), imp)]
+        return [kin, dyn, self._group("dyn0", sym.F_dyn, dyn0_parts, 1)]
+
+    def _continuity_groups(self) -> list:
+        """The start of element i+1 (or ``x_f``) equals the end of element i, for the states and
+        for the control (or coefficient) polynomials."""
+        n, N, K1, ncol = self.n, self.N, self.K1, self.ncol
         E_start = sps.lil_matrix((N, ncol))
         E_end = sps.lil_matrix((N, ncol))
         for i in range(N):
             E_start[i, (i + 1) * K1 if i < N - 1 else self.nodes] = 1.0
-            E_end[i, i * K1 : (i + 1) * K1] = col.end
+            E_end[i, i * K1 : (i + 1) * K1] = self.grid.colloc.end
         E_start, E_end = E_start.tocsr(), E_end.tocsr()
-        groups.append(affine(point_group("cont_x", _difference(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)))
-        groups.append(affine(point_group("cont_v", _difference(nv), [(E_start, self.iv), (E_end, self.iv)], N)))
+        return [
+            affine(self._group("cont_x", difference_function(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)),
+            affine(self._group("cont_v", difference_function(self.nv), [(E_start, self.iv), (E_end, self.iv)], N)),
+        ]
 
-        # envelope at every distinct node (Radau: element starts after the first coincide with the
-        # previous element's last root, and x_f with the last root)
-        if col.end_is_node:
+    def _between_node_maps(self) -> _BetweenNodes:
+        """Where the envelope and the tolerance are checked between nodes: ``CHECKS_PER_INTERVAL``
+        points per gap (open-loop also at tau = 0, where the element's own acceleration is an
+        extrapolation). Sets ``mid_times`` (s)."""
+        N, K1, ncol, h = self.N, self.K1, self.ncol, self.grid.h
+        col = self.grid.colloc
+        inner = col.between_nodes(CHECKS_PER_INTERVAL)
+        mids = np.concatenate([[0.0], inner]) if self.family == "open-loop" else inner
+        self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
+        nm = len(mids)
+        Lm = col.basis_at(mids)  # (nm, K1)
+        dLm = col.basis_derivative_at(mids) / h
+        W = sps.lil_matrix((N * nm, ncol))
+        dW = sps.lil_matrix((N * nm, ncol))
+        for i in range(N):
+            W[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = Lm
+            dW[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = dLm
+        return _BetweenNodes(W.tocsr(), dW.tocsr(), N * nm)
+
+    def _envelope_groups(self, sym: _Symbols, between: _BetweenNodes) -> list:
+        """The torque envelope, scaled by the stall torque, at every distinct node (Radau:
+        element starts after the first coincide with the previous element's last root, and
+        ``x_f`` with the last root) and between nodes, where it is the torque the plant needs to
+        follow the state polynomial (open-loop: inverse dynamics; Galerkin: the law with
+        interpolated coefficients). Sets ``env_nodes``."""
+        n, N, K1, ncol = self.n, self.N, self.K1, self.ncol
+        if self.grid.colloc.end_is_node:
             env_nodes = [0] + [i * K1 + j for i in range(N) for j in range(1, K1)]
         else:
             env_nodes = list(range(self.nodes + 1))
         self.env_nodes = np.array(env_nodes)
         ne = len(env_nodes)
-        se = _select(self.env_nodes, ncol)
-        env = point_group("env", F_env, [(se, iq), (se, iqd), (se, self.iv), (ones(ne), imp)], ne)
-        groups.append(affine(env) if family == "open-loop" else env)
-
-        # envelope between nodes: the torque the plant needs to follow the state polynomial
-        # (open-loop: inverse dynamics; Galerkin: the law with interpolated coefficients)
-        # (open-loop also at tau = 0, where the element's own acceleration is an extrapolation)
-        inner = col.between_nodes(CHECKS_PER_INTERVAL)
-        mids = np.concatenate([[0.0], inner]) if family == "open-loop" else inner
-        self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
-        nm = len(mids)
-        Lm = col.basis_at(mids)  # (nm, K1)
-        dLm = col.basis_derivative_at(mids) / h
-        W_mid = sps.lil_matrix((N * nm, ncol))
-        dW_mid = sps.lil_matrix((N * nm, ncol))
-        for i in range(N):
-            W_mid[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = Lm
-            dW_mid[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = dLm
-        W_mid, dW_mid = W_mid.tocsr(), dW_mid.tocsr()
-        if family == "open-loop":
-            tau_mid = arm.inverse_dynamics(q, qd, a, m)
-            z_mid = ca.vertcat(q, qd, a, m)
-            F_mid = ca.Function("env_mid", [z_mid, none], [(tau_mid + ca.DM(self.slope) * qd) / ca.DM(self.stall)])
-            parts = [(W_mid, iq), (W_mid, iqd), (dW_mid, iqd), (ones(N * nm), imp)]
+        se = select_columns(self.env_nodes, ncol)
+        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
+        env = self._group("env", sym.F_env, [(se, iq), (se, iqd), (se, self.iv), (ones_column(ne), imp)], ne)
+        W, dW, count = between.W, between.dW, between.count
+        if self.family == "open-loop":
+            tau_mid = self.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
+            z_mid = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
+            expr = (tau_mid + ca.DM(self.slope) * sym.qd) / ca.DM(self.stall)
+            parts = [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)]
         else:
-            z_mid = ca.vertcat(q, qd, a, v, m)
-            F_mid = ca.Function("env_mid", [z_mid, none], [F_env(z_env, none)])
-            parts = [(W_mid, iq), (W_mid, iqd), (dW_mid, iqd), (W_mid, self.iv), (ones(N * nm), imp)]
-        groups.append(point_group("env_mid", F_mid, parts, N * nm))
-        # the tolerance band between nodes too (the state polynomial can bulge out of it)
-        groups.append(affine(point_group("tol_mid", _identity(n), [(W_mid, iq)], N * nm)))
+            z_mid = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.v, sym.m)
+            expr = sym.F_env(sym.z_env, sym.none)
+            parts = [(W, iq), (W, iqd), (dW, iqd), (W, self.iv), (ones_column(count), imp)]
+        F_mid = ca.Function("env_mid", [z_mid, sym.none], [expr])
+        env_mid = self._group("env_mid", F_mid, parts, count)
+        return [affine(env) if self.family == "open-loop" else env, env_mid]
 
-        # ---------------------------------------------------------------- objective
-        Bq = col.quadrature
-        wq = np.concatenate([np.tile(Bq, N) * h, [0.0]])  # quadrature weight per column
+    def _tolerance_groups(self, between: _BetweenNodes) -> list:
+        """The tolerance band between nodes (the state polynomial can bulge out of it); at the
+        nodes the band is a simple bound on ``q`` (see :meth:`bounds`)."""
+        iq = self.ix[:, : self.n]
+        return [affine(self._group("tol_mid", identity_function(self.n), [(between.W, iq)], between.count))]
+
+    def _objective(self, sym: _Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
+        """The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` at every column, its quadrature
+        weights ``wq`` (s) and, for Galerkin, a constant ridge Hessian on the coefficients.
+
+        Galerkin has more coefficients than torques per node, so the coefficients are not unique;
+        the tiny ridge (it moves the payload by ~1e-6 relative) makes the reduced Hessian
+        definite, which takes IPOPT from hundreds of iterations to tens. Sets ``J_scale``
+        (N^2 m^2 s, the effort of the stall torques over the motion).
+        """
+        n, N, ncol, problem = self.n, self.N, self.ncol, self.p
+        wq = np.concatenate([np.tile(self.grid.colloc.quadrature, N) * self.grid.h, [0.0]])
         xd = problem.reference.desired_state(self.times)  # (nodes+1, 2n)
-        Qd, Rd = problem.Q, problem.R
         xref = ca.SX.sym("xd", 2 * n)
-        dx = ca.vertcat(q, qd) - xref
-        F_run = ca.Function("run", [z_env, xref], [ca.sum1(ca.DM(Qd) * dx**2) + ca.sum1(ca.DM(Rd) * tau**2)])
-        s_all = _select(np.arange(ncol), ncol)
-        run = point_group(
-            "run", F_run, [(s_all, iq), (s_all, iqd), (s_all, self.iv), (ones(ncol), imp)], ncol, xd.T.copy()
-        )
-        self.J_scale = float(np.sum(Rd * self.stall**2) * problem.reference.duration + 1e-12)
-        J_scale = self.J_scale
+        dx = ca.vertcat(sym.q, sym.qd) - xref
+        cost = ca.sum1(ca.DM(problem.Q) * dx**2) + ca.sum1(ca.DM(problem.R) * sym.tau**2)
+        F_run = ca.Function("run", [sym.z_env, xref], [cost])
+        s_all = select_columns(np.arange(ncol), ncol)
+        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
+        parts = [(s_all, iq), (s_all, iqd), (s_all, self.iv), (ones_column(ncol), imp)]
+        run = self._group("run", F_run, parts, ncol, xd.T.copy())
+        self.J_scale = float(np.sum(problem.R * self.stall**2) * problem.reference.duration + 1e-12)
         H0 = None
-        if family == "hjb-galerkin":
-            # n torques per node, more coefficients than that: the coefficients are not unique.
-            # A tiny ridge term (it moves the payload by ~1e-6 relative) makes the reduced Hessian
-            # definite, which takes IPOPT from hundreds of iterations to tens.
-            d = np.zeros(nw)
-            d[self.iv.ravel()] = 2.0 * GALERKIN_RIDGE / nV
+        if self.family == "hjb-galerkin":
+            d = np.zeros(self.nw)
+            d[self.iv.ravel()] = 2.0 * GALERKIN_RIDGE / self.iv.size
             H0 = sps.diags(d).tocsr()
             H0.eliminate_zeros()
-        # objective: -w_payload * m_p + w_effort * J / J_scale (+ ridge)
+        return run, wq, H0
+
+    def _assemble(
+        self, groups: list, run: PointGroup, wq: np.ndarray, H0: sps.csr_matrix | None, sym: _Symbols
+    ) -> None:
+        """The structured NLP with objective ``-w_payload m_p + w_effort J / J_scale`` (+ ridge),
+        the slices of ``g`` per group, the torque at every column and the iteration callback."""
+        J_scale = self.J_scale
         self.structured = StructuredNlp(
-            nw,
+            self.nw,
             groups,
             run,
             weights=lambda p: p[1] / J_scale * ca.DM(wq).T,
@@ -311,35 +319,29 @@ class Transcription:
             H0=H0,
             n_p=2,
         )
-        st = self.structured
-        w = st.w
-        Z = run.inputs(w)  # rows: q, qdot, v, m_p at every column
-        self.F_J = ca.Function("J", [w], [ca.mtimes(ca.DM(wq).T, ca.vec(F_run.map(ncol)(Z, ca.DM(run.c))))])
-        tau_all = self.F_tau.map(ncol)(Z[:n, :], Z[n : 2 * n, :], Z[2 * n : 2 * n + nv, :], Z[-1, :])
-        self.F_tau_all = ca.Function("tau_all", [w], [tau_all])
-
-        # ---------------------------------------------------------------- assemble
+        n, nv = self.n, self.nv
+        Z = run.inputs(self.structured.w)  # rows: q, qdot, v, m_p at every column
+        tau_all = sym.F_tau.map(self.ncol)(Z[:n, :], Z[n : 2 * n, :], Z[2 * n : 2 * n + nv, :], Z[-1, :])
+        self.F_tau_all = ca.Function("tau_all", [self.structured.w], [tau_all])
         self.slices: dict[str, slice] = {}
         start = 0
         for gr in groups:
             self.slices[gr.name] = slice(start, start + gr.size)
             start += gr.size
         self.ng = start
-        self.nlp = st.nlp()
+        self.nlp = self.structured.nlp()
         self._solver_obj: Any = None
-        self.callback = _IterationCallback(self.nw, self.ng, 2)
-        self.build_seconds = 0.0
+        self.callback = IterationCallback(self.nw, self.ng, 2)
 
-    # ------------------------------------------------------------------ pieces
     def _torque_expr(self, q: ca.SX, qd: ca.SX, v: ca.SX, m: ca.SX, Dq: ca.SX) -> ca.SX:
-        n = self.n
+        """Joint torque (N m) of the raw controls: ``tau_s v`` or the law of Eq. 12."""
         if self.family == "open-loop":
             return ca.DM(self.stall) * v
         x = ca.vertcat(q, qd)
         phi = ca.vertcat(*[symbolic_monomial(x, e) for e in self.basis])
         W = ca.jacobian(phi, qd).T  # (n, nb): W[k, j] = dphi_j / dqdot_k
         Rinv = ca.DM(np.diag(1.0 / self.p.R))
-        return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v)) + 0 * n
+        return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v))
 
     def _solver(self) -> Any:
         """One IPOPT instance per transcription (building it costs more than a warm re-solve).
@@ -349,36 +351,23 @@ class Transcription:
         The Jacobian and the Hessian of the Lagrangian are the block-structured ones of
         :mod:`structured` (exact, and built in milliseconds instead of CasADi differentiating the
         whole expanded graph), evaluated without SX expansion (measured: same iteration time,
-        build 0.016 s instead of 0.11 s at N = 40). MUMPS with the QAMD ordering
-        (``mumps_pivot_order`` 6) factorises the collocation KKT systems ~20 % faster than its
-        default at N = 160 (same iterates)."""
+        build 0.016 s instead of 0.11 s at N = 40). IPOPT settings: :func:`ipopt_options`."""
         if self._solver_obj is None:
-            t0 = time.perf_counter()
             opts = {
                 "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
-                "ipopt": {
-                    "print_level": 0,
-                    "sb": "yes",
-                    "tol": 1e-8,
-                    "acceptable_tol": 1e-6,
-                    "acceptable_iter": 10,
-                    "linear_solver": "mumps",
-                    "mumps_pivot_order": 6,
-                    "mu_strategy": "adaptive",
-                    "max_iter": 3000,
-                    "max_wall_time": float(self.time_limit),
-                },
+                "ipopt": ipopt_options(self.time_limit),
+                "jac_g": self.structured.jac_g(),
+                "hess_lag": self.structured.hess_lag(),
             }
-            opts["jac_g"] = self.structured.jac_g()
-            opts["hess_lag"] = self.structured.hess_lag()
             self._solver_obj = ca.nlpsol("dlcc", "ipopt", self.nlp, opts)
-            self.build_seconds += time.perf_counter() - t0
         return self._solver_obj
 
     # ------------------------------------------------------------------ bounds & guesses
     def bounds(self, s: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbw, ubw, lbg, ubg) of stage ``s``: joint limits, the tolerance band at the nodes,
+        the initial and final states, the payload bounds and the margined envelope."""
         p = self.p
         n = self.n
         lbw = np.full(self.nw, -np.inf)
@@ -404,8 +393,8 @@ class Transcription:
             xf = ref.x_goal if ref.kind == "point-to-point" else ref.desired_state(np.array([ref.duration]))[0]
             lbw[self.ix[-1]] = xf
             ubw[self.ix[-1]] = xf
-        lbw[self.imp] = s.payload_bounds[0] / self.m_scale
-        ubw[self.imp] = s.payload_bounds[1] / self.m_scale
+        lbw[self.imp] = s.payload_bounds[0]
+        ubw[self.imp] = s.payload_bounds[1]
         lbg = np.zeros(self.ng)
         ubg = np.zeros(self.ng)
         sl = self.slices["tol_mid"]
@@ -440,7 +429,7 @@ class Transcription:
             ID = p.arm.inverse_dynamics.map(len(self.times))
             torque = np.asarray(ID(q.T, qd.T, qdd.T, payload)).T
         w0[self.iv] = self.controls_for_torque(states, torque, payload)
-        w0[self.imp] = payload / self.m_scale
+        w0[self.imp] = payload
         return w0
 
     def controls_for_torque(self, states: np.ndarray, torque: np.ndarray, payload: float) -> np.ndarray:
@@ -459,8 +448,9 @@ class Transcription:
             out[k] = c / self.c_scale
         return out
 
-    # ------------------------------------------------------------------ solve
-    def solve(self, s: StageSettings, stage: str = "", progress=None) -> NlpResult:  # noqa: ANN001
+    def solve(self, s: StageSettings, stage: str = "", progress: Callable[[int], None] | None = None) -> NlpResult:
+        """Solve one stage from ``s.warm`` (or ``s.initial``); ``progress(iteration)`` is called
+        at every IPOPT iteration and may raise :class:`Cancelled`."""
         warm = s.warm is not None
         solver = self._solver()
         lbw, ubw, lbg, ubg = self.bounds(s)
@@ -498,8 +488,7 @@ class Transcription:
             success=ok,
             iterations=int(stats.get("iter_count", 0)),
             seconds=seconds,
-            payload=float(w[self.imp] * self.m_scale),
-            objective=float(sol["f"]),
+            payload=float(w[self.imp]),
             w=w,
             lam_w=np.asarray(sol["lam_x"]).ravel(),
             lam_g=np.asarray(sol["lam_g"]).ravel(),
@@ -508,43 +497,3 @@ class Transcription:
             V=w[self.iv],
             stage=stage,
         )
-
-    def max_violations(self, r: NlpResult, s: StageSettings) -> dict[str, float]:
-        """Largest constraint violations of a returned point (for diagnosing failures)."""
-        g = np.asarray(ca.Function("g", [self.nlp["x"], self.nlp["p"]], [self.nlp["g"]])(r.w, [0, 0])).ravel()
-        lbw, ubw, lbg, ubg = self.bounds(s)
-        out = {}
-        for name, sl in self.slices.items():
-            gv = g[sl]
-            out[name] = float(np.max(np.maximum(0, np.maximum(gv - ubg[sl], lbg[sl] - gv)), initial=0.0))
-        out["bounds"] = float(np.max(np.maximum(0, np.maximum(r.w - ubw, lbw - r.w))))
-        return out
-
-
-def progress_adapter(progress, stage: str, lo: float, hi: float, max_iter: int):  # noqa: ANN001, ANN201
-    """Maps IPOPT iterations of one stage onto [lo, hi] of the pipeline's progress."""
-    if progress is None:
-        return None
-
-    def handler(iteration: int) -> None:
-        frac = lo + (hi - lo) * min(1.0, iteration / max(1, max_iter))
-        progress(Progress(stage=stage, fraction=frac, iteration=iteration, message=f"IPOPT iteration {iteration}"))
-
-    return handler
-
-
-def _select(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
-    """Point k = column ``columns[k]``."""
-    cnt = len(columns)
-    return sps.csr_matrix((np.ones(cnt), (np.arange(cnt), columns)), shape=(cnt, ncol))
-
-
-def _identity(d: int) -> ca.Function:
-    z = ca.SX.sym("z", d)
-    return ca.Function("identity", [z, ca.SX.sym("c", 0)], [z])
-
-
-def _difference(d: int) -> ca.Function:
-    """z = (a, b) -> a - b, both of size d."""
-    z = ca.SX.sym("z", 2 * d)
-    return ca.Function("difference", [z, ca.SX.sym("c", 0)], [z[:d] - z[d:]])

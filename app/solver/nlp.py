@@ -1,0 +1,155 @@
+"""The IPOPT side of one NLP stage: its settings, its result and the iteration callback.
+
+A :class:`~app.solver.transcription.Transcription` is compiled once per family; every stage
+(maximise, margin-shrunk maximise, minimum-effort design, bisection feasibility, diagnosis) is
+one :class:`StageSettings` (payload bounds, margins, objective weights, warm start) handed to
+:meth:`Transcription.solve`, which returns an :class:`NlpResult`. Units: kg, N m, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from app.solver.errors import Cancelled
+
+
+def ipopt_options(time_limit: float) -> dict[str, Any]:
+    """IPOPT settings of every stage. MUMPS with the QAMD ordering (``mumps_pivot_order`` 6)
+    factorises the collocation KKT systems ~20 % faster than its default at N = 160 (same
+    iterates). ``time_limit``: wall time per solve (s)."""
+    return {
+        "print_level": 0,
+        "sb": "yes",
+        "tol": 1e-8,
+        "acceptable_tol": 1e-6,
+        "acceptable_iter": 10,
+        "linear_solver": "mumps",
+        "mumps_pivot_order": 6,
+        "mu_strategy": "adaptive",
+        "max_iter": 3000,
+        "max_wall_time": float(time_limit),
+    }
+
+
+@dataclass
+class NlpResult:
+    """One IPOPT solve: status, the primal-dual point and its states and torques per column."""
+
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    payload: float  # kg
+    w: np.ndarray
+    lam_w: np.ndarray
+    lam_g: np.ndarray
+    X: np.ndarray  # (nodes + 1, 2n)
+    U: np.ndarray  # (nodes + 1, n) joint torques (N m)
+    V: np.ndarray  # (nodes + 1, nv) raw control variables (scaled)
+    stage: str = ""
+
+
+@dataclass
+class StageSettings:
+    """Bounds and weights of one NLP stage. Margins are fractions of the stall torque and of the
+    tolerance, one number for every joint or one per joint (a negative torque margin widens the
+    envelope). The objective is ``-w_payload m_p + w_effort J / J_scale``.
+
+    Build them by what the stage does: :meth:`maximize`, :meth:`min_effort`, :meth:`feasibility`.
+    ``warm`` restarts from a previous solve (primal and dual); otherwise ``initial["w"]`` if given.
+    """
+
+    payload_bounds: tuple[float, float]
+    torque_margin: float | np.ndarray = 0.0
+    tolerance_margin: float | np.ndarray = 0.0
+    w_payload: float = 1.0
+    w_effort: float = 0.0
+    warm: NlpResult | None = None
+    initial: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @classmethod
+    def maximize(
+        cls,
+        max_payload: float,
+        torque_margin: float | np.ndarray = 0.0,
+        tolerance_margin: float | np.ndarray = 0.0,
+        warm: NlpResult | None = None,
+        initial: dict[str, np.ndarray] | None = None,
+    ) -> StageSettings:
+        """The payload (kg) maximised alone over ``[0, max_payload]``."""
+        return cls((0.0, max_payload), torque_margin, tolerance_margin, 1.0, 0.0, warm, initial or {})
+
+    @classmethod
+    def min_effort(
+        cls,
+        payload: float,
+        torque_margin: float | np.ndarray = 0.0,
+        tolerance_margin: float | np.ndarray = 0.0,
+        warm: NlpResult | None = None,
+        initial: dict[str, np.ndarray] | None = None,
+    ) -> StageSettings:
+        """The minimum-effort motion at a fixed ``payload`` (kg)."""
+        return cls((payload, payload), torque_margin, tolerance_margin, 0.0, 1.0, warm, initial or {})
+
+    @classmethod
+    def feasibility(
+        cls,
+        payload: float,
+        torque_margin: float | np.ndarray = 0.0,
+        tolerance_margin: float | np.ndarray = 0.0,
+        warm: NlpResult | None = None,
+        initial: dict[str, np.ndarray] | None = None,
+    ) -> StageSettings:
+        """Whether ``payload`` (kg) can be carried: a minimum-effort solve read only for its
+        success (the effort objective keeps the problem well posed)."""
+        return cls.min_effort(payload, torque_margin, tolerance_margin, warm, initial)
+
+
+class IterationCallback(ca.Callback):
+    """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
+    user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after."""
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.np_ = nx, ng, np_
+        self.handler = None
+        self.iteration = 0
+        self.cancelled: Cancelled | None = None
+        self.construct("iteration_callback", {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        if n == "lam_p":
+            return ca.Sparsity.dense(self.np_)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list[int]:
+        self.iteration += 1
+        if self.handler is not None and self.cancelled is None:
+            try:
+                self.handler(self.iteration)
+            except Cancelled as exc:
+                self.cancelled = exc
+        return [1 if self.cancelled is not None else 0]
