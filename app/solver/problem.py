@@ -1,4 +1,7 @@
-"""A validated job document turned into the numerical problem the pipeline solves."""
+"""A validated job document turned into the numerical problem the pipeline solves.
+
+Units: rad, rad/s, N m, s, kg. Torques are joint torques (after the gear).
+"""
 
 from __future__ import annotations
 
@@ -8,21 +11,23 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from app.schemas import JobDocument, PlanarRobotSpec
-from app.solver.actuators import Actuator
+from app.schemas import JobDocument, PlanarRobotSpec, UrdfRobotSpec
+from app.solver.actuators import Actuator, envelope
 from app.solver.collocation import Collocation, Grid
 from app.solver.errors import SpecError
 from app.solver.models import actuators_from_spec, arm_from_spec, resolve_robot
-from app.solver.robots import PlanarArm
+from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
 
 
 @dataclass
 class Problem:
+    """The robot model, actuators, reference, tolerance, weights and mesh of one job."""
+
     spec: JobDocument
-    robot_spec: PlanarRobotSpec
+    robot_spec: PlanarRobotSpec | UrdfRobotSpec
     robot_note: str
-    arm: PlanarArm
+    arm: ArmFunctions  # a PlanarArm or a UrdfArm
     actuators: list[Actuator]
     reference: Reference
     tolerance: float  # rad
@@ -37,11 +42,17 @@ class Problem:
 
     @property
     def stall(self) -> np.ndarray:
+        """Joint stall torque per joint (N m)."""
         return np.array([a.joint_stall_torque for a in self.actuators])
 
     @property
     def slope(self) -> np.ndarray:
+        """Envelope slope per joint, (N m)/(rad/s), positive."""
         return np.array([a.slope for a in self.actuators])
+
+    def envelope(self, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u_min, u_max) joint torque envelope (N m) at joint speeds ``qdot`` of shape (..., n)."""
+        return envelope(self.actuators, qdot)
 
     def robot_document(self) -> dict[str, Any]:
         return self.robot_spec.model_dump(mode="json", exclude_none=True)

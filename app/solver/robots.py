@@ -1,6 +1,6 @@
 """Rigid-body models of planar serial arms with a point payload at the tool.
 
-Conventions (the job-document contract, DESIGN section 4):
+Conventions (the job-document contract, README "The job document"):
 
 * The arm moves in a vertical plane; gravity acts along -y with magnitude ``gravity`` (m/s^2).
   ``gravity = 0`` models a horizontal plane.
@@ -54,13 +54,13 @@ def function_table(
     tau: ca.SX,
     mp: ca.SX,
     *,
-    D,
-    C,
-    G,
-    ID,
-    qdd,
-    tool,
-    J,  # noqa: ANN001
+    D: ca.SX,
+    C: ca.SX,
+    G: ca.SX,
+    ID: ca.SX,
+    qdd: ca.SX,
+    tool: ca.SX,
+    J: ca.SX,
 ) -> dict[str, ca.Function]:
     """The compiled functions every arm model exposes (see :class:`ArmFunctions`), from its
     symbolic D, C, G, inverse dynamics ``ID(q, qd, a)``, forward dynamics ``qdd(q, qd, tau)``,
@@ -79,11 +79,34 @@ def function_table(
 
 
 class ArmFunctions:
-    """The dynamics accessors shared by every arm model (planar, URDF): each property returns a
-    compiled ``casadi.Function`` from the model's ``_functions`` table, usable on numbers and on
-    SX symbols alike."""
+    """The common interface of every arm model (:class:`PlanarArm`,
+    :class:`app.solver.urdf.UrdfArm`): ``dof``, ``limits``, ``gravity`` (m/s^2: a magnitude
+    along -y for planar arms, a vector in the root frame for URDF arms), ``scaled``,
+    ``link_points``, ``reach``, and the dynamics accessors below, each a compiled
+    ``casadi.Function`` from the model's ``_functions`` table, usable on numbers and on SX
+    symbols alike."""
 
     _functions: dict[str, ca.Function]
+    limits: tuple[JointLimits, ...]
+    gravity: float | tuple[float, float, float]
+
+    @property
+    def dof(self) -> int:
+        """Number of joints n."""
+        raise NotImplementedError
+
+    def scaled(self, mass_factor: float = 1.0) -> ArmFunctions:
+        """The same arm with every link mass and inertia multiplied by ``mass_factor``."""
+        raise NotImplementedError
+
+    def link_points(self, q: np.ndarray) -> np.ndarray:
+        """Base, joints and tool point at ``q`` (m), base first; for drawing."""
+        raise NotImplementedError
+
+    @property
+    def reach(self) -> float:
+        """Upper bound on the distance of the tool point from the base (m)."""
+        raise NotImplementedError
 
     @property
     def mass_matrix(self) -> ca.Function:

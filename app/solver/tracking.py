@@ -1,0 +1,196 @@
+"""The ``hjb-tracking`` design loop and its margin policy.
+
+For attempt k = 1, 2, ... (at most ``max_attempts``):
+
+1. ``margin #k``: re-solve the open-loop bound with per-joint torque and tolerance margins
+   (fractions of the stall torque and of the tolerance); a maximising payload m_margin;
+2. back the payload off: ``m_design = m_margin (1 - payload_backoff)`` (fixed payloads: the
+   job's mass, no margin stage);
+3. ``design #k``: the minimum-effort motion at ``m_design`` inside the margined envelope;
+4. ``riccati #k``: the error-coordinate HJB coefficients along it (:func:`tracking_table`);
+5. ``verify #k``: simulate the exported gain table; the first attempt that verifies is the result.
+
+Between attempts the margins grow (:func:`next_margins`): doubled, except before the last
+attempt, where they grow joint by joint by what the last verification measured. Margins that
+leave no feasible motion have their growth halved (twice at most) towards the last solvable ones.
+See the README, "Controllers", for the method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from app.schemas import HjbTrackingController
+from app.solver.controllers import tracking_table
+from app.solver.gains import GainTable
+from app.solver.nlp import NlpResult, StageSettings
+from app.solver.problem import Problem
+from app.solver.run import Run
+from app.solver.transcription import Transcription
+
+MAX_TORQUE_MARGIN = 0.45  # of the stall torque
+MAX_TOLERANCE_MARGIN = 0.85  # of the tolerance
+MAX_PAYLOAD_BACKOFF = 0.45
+GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
+TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE = 0.35, 0.45  # of the pipeline's progress, all attempts
+
+
+@dataclass
+class DesignAttempt:
+    """An attempt that produced a controller: the design solve, its exported gain table, the
+    table's verification figures (``checks``) and the solve time up to verification (s)."""
+
+    design: NlpResult
+    table: GainTable
+    checks: dict[str, Any]
+    solve_seconds: float
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks["passed"])
+
+
+def next_margins(
+    problem: Problem,
+    torque_margins: np.ndarray,
+    tolerance_margins: np.ndarray,
+    payload_backoff: float,
+    checks: dict[str, Any] | None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-joint margins (and the payload back-off) for the next design attempt.
+
+    Without figures: all doubled (cheap in payload; a slightly larger margin often removes a
+    small overshoot, which does not scale with the margin). With the last verification's
+    figures (used for the last attempt): grown joint by joint by what was measured, a torque
+    overshoot of v N m on joint j gives joint j the torque margin ``m_j + 1.5 v / tau_s,j``, a
+    tracking overshoot likewise its tolerance margin, and joints that stayed inside keep theirs:
+    one light wrist that overshoots does not shrink the band of the joints that carry the
+    payload, and a margin that would make the problem infeasible is not forced on every joint.
+    Capped at 0.45 (torque), 0.85 (tolerance) and 0.45 (back-off).
+    """
+    backoff = min(MAX_PAYLOAD_BACKOFF, 2 * payload_backoff)
+    if checks and checks.get("torque_violation_per_joint") is not None:
+        violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
+        tracking = np.asarray(checks["tracking_error_per_joint"], dtype=float)
+        over = np.maximum(0.0, tracking - problem.tolerance)
+        if np.any(violation > 0) or np.any(over > 0):
+            torque = np.where(violation > 0, torque_margins + GROWTH_SAFETY * violation / problem.stall, torque_margins)
+            tolerance = np.where(
+                over > 0, tolerance_margins + GROWTH_SAFETY * over / problem.tolerance, tolerance_margins
+            )
+            return np.minimum(MAX_TORQUE_MARGIN, torque), np.minimum(MAX_TOLERANCE_MARGIN, tolerance), backoff
+    return (
+        np.minimum(MAX_TORQUE_MARGIN, 2 * torque_margins),
+        np.minimum(MAX_TOLERANCE_MARGIN, 2 * tolerance_margins),
+        backoff,
+    )
+
+
+def margins_record(torque_margins: np.ndarray, tolerance_margins: np.ndarray) -> dict[str, Any]:
+    """An attempt's margins: the largest (one number, as in the job document) and per joint."""
+    return {
+        "torque_margin": float(np.max(torque_margins)),
+        "tolerance_margin": float(np.max(tolerance_margins)),
+        "torque_margins": [float(v) for v in torque_margins],
+        "tolerance_margins": [float(v) for v in tolerance_margins],
+    }
+
+
+class TrackingDesign:
+    """One run of the design loop on the open-loop transcription, from the bound's solution."""
+
+    def __init__(self, problem: Problem, run: Run, open_loop: Transcription, bound: NlpResult, fixed: bool) -> None:
+        self.problem, self.run, self.open_loop, self.bound, self.fixed = problem, run, open_loop, bound, fixed
+        self.controller: HjbTrackingController = run.spec.controller  # type: ignore[assignment]
+        n = problem.dof
+        self.torque_margins = np.full(n, self.controller.torque_margin)
+        self.tolerance_margins = np.full(n, self.controller.tolerance_margin)
+        self.payload_backoff = self.controller.payload_backoff
+        self.warm = bound
+        self.solvable: tuple[np.ndarray, np.ndarray] | None = None  # margins of the last solvable margin stage
+        self.records: list[dict[str, Any]] = []  # one per attempt, for the result document
+
+    def run_attempts(self) -> DesignAttempt | None:
+        """The design loop: the first attempt that verifies, else the last one that produced a
+        controller (``None`` if none did). ``records`` holds every attempt."""
+        attempts = self.controller.max_attempts
+        final: DesignAttempt | None = None
+        for k in range(attempts):
+            if k > 0:
+                # double first (cheap in payload); on the last attempt grow by what was measured
+                last = final.checks if final and k == attempts - 1 else None
+                self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
+                    self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, last
+                )
+            attempt = self._attempt(k)
+            if attempt is not None:
+                final = attempt
+                if attempt.passed:
+                    break
+        return final
+
+    def _progress(self, k: int) -> tuple[float, float]:
+        """Start and share of attempt k (0-based) on the pipeline's progress."""
+        span = TRACKING_PROGRESS_SHARE / self.controller.max_attempts
+        return TRACKING_PROGRESS_START + span * k, span
+
+    def _attempt(self, k: int) -> DesignAttempt | None:
+        """Attempt k + 1: margin stage, design stage, Riccati table, verification."""
+        base, span = self._progress(k)
+        record = {"attempt": k + 1}
+        if self.fixed:
+            m_design, m_margin = self.run.spec.payload.mass, None
+        else:
+            shrunk = self._margin_stage(k, base, span)
+            if not shrunk.success:
+                self.records.append({**record, **self._margins(), "status": shrunk.status})
+                return None
+            self.warm = shrunk
+            self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
+            m_margin = shrunk.payload
+            m_design = shrunk.payload * (1.0 - self.payload_backoff)
+        settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, self.warm)
+        design = self.run.nlp(self.open_loop, settings, f"design #{k + 1}", base + span / 3, base + 2 * span / 3)
+        if not design.success:
+            self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
+            return None
+        self.run.report(f"riccati #{k + 1}", base + 2 * span / 3, 0, "HJB (Riccati) coefficients")
+        table = tracking_table(self.problem, design, self.controller)
+        solve_seconds = self.run.elapsed()
+        checks = self.run.verify(self.problem, table, f"verify #{k + 1}", base + span)
+        self.records.append(
+            {
+                **record,
+                **self._margins(),
+                "payload_backoff": self.payload_backoff,
+                "margin_payload_kg": m_margin,
+                "design_payload_kg": m_design,
+                "status": design.status,
+                "verification": checks,
+            }
+        )
+        return DesignAttempt(design, table, checks, solve_seconds)
+
+    def _margin_stage(self, k: int, base: float, span: float) -> NlpResult:
+        """The bound re-solved inside the margins. Margins that leave no feasible motion have
+        their growth since the last solvable ones halved, at most twice (part of this attempt;
+        near-infeasible arms need this)."""
+        shrunk = self._maximize_within_margins(f"margin #{k + 1}", base, span)
+        for retry in range(2):
+            if shrunk.success or self.solvable is None:
+                break
+            self.torque_margins = 0.5 * (self.torque_margins + self.solvable[0])
+            self.tolerance_margins = 0.5 * (self.tolerance_margins + self.solvable[1])
+            stage = f"margin #{k + 1} (growth halved{' again' if retry else ''})"
+            shrunk = self._maximize_within_margins(stage, base, span)
+        return shrunk
+
+    def _maximize_within_margins(self, stage: str, base: float, span: float) -> NlpResult:
+        settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
+        return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
+
+    def _margins(self) -> dict[str, Any]:
+        return margins_record(self.torque_margins, self.tolerance_margins)
