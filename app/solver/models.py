@@ -7,7 +7,7 @@ from typing import Any
 from app.schemas import ActuatorSpec, PlanarRobotSpec, PresetRobotSpec, UrdfRobotSpec
 from app.solver.actuators import Actuator
 from app.solver.errors import SpecError
-from app.solver.robots import JointLimits, Link, PlanarArm
+from app.solver.robots import ArmFunctions, JointLimits, Link, PlanarArm
 
 # Table I of the paper: the simulated arm.
 _SEED_2R = {
@@ -95,7 +95,7 @@ def _resolve_urdf(
 ) -> tuple[UrdfRobotSpec, list[ActuatorSpec], str]:
     """URDF robots: actuators default to the URDF's effort/velocity limits (stall torque = effort,
     no-load speed = velocity, gear ratio 1); rotor inertias become the robot's ``armature``."""
-    from app.solver.urdf import parse_chain
+    from app.solver.urdf_parse import parse_chain
 
     chain = parse_chain(robot.urdf, robot.joints, robot.tool)
     note = ""
@@ -126,7 +126,8 @@ def _resolve_urdf(
     return robot, list(actuators), note
 
 
-def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | dict[str, Any]):  # noqa: ANN201 - PlanarArm | UrdfArm
+def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | dict[str, Any]) -> ArmFunctions:
+    """The arm model of a robot document: a :class:`PlanarArm` or a (cached) ``UrdfArm``."""
     if isinstance(spec, dict):
         cls = UrdfRobotSpec if spec.get("type") == "urdf" else PlanarRobotSpec
         spec = cls.model_validate(spec)

@@ -13,8 +13,8 @@ Conventions:
 * ``armature`` (kg m^2, at the joint) is the reflected rotor inertia ``gear_ratio^2 x
   rotor_inertia`` per joint, added to the diagonal of ``D``.
 
-``D(q) qdd + C(q, qd) + G(q) = tau`` as for the planar model. The URDF is parsed and checked here
-with :mod:`xml.etree` (clear :class:`SpecError` for anything unsupported) before adam sees it.
+``D(q) qdd + C(q, qd) + G(q) = tau`` as for the planar model. The URDF is parsed and checked by
+:mod:`app.solver.urdf_parse` (clear :class:`SpecError` for anything unsupported) before adam sees it.
 """
 
 from __future__ import annotations
@@ -23,261 +23,16 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from app.solver.errors import SpecError
 from app.solver.robots import ArmFunctions, JointLimits, function_table
+from app.solver.urdf_parse import INERTIA_ATTRIBUTES, UrdfChain, UrdfJoint, inertia_matrix, parse_chain, scale_inertials
 
-MOVABLE = ("revolute", "continuous", "prismatic")
-KNOWN = (*MOVABLE, "fixed", "floating", "planar")
-
-
-@dataclass(frozen=True)
-class UrdfJoint:
-    name: str
-    type: str
-    parent: str
-    child: str
-    lower: float | None = None
-    upper: float | None = None
-    effort: float | None = None
-    velocity: float | None = None
-
-
-@dataclass(frozen=True)
-class UrdfChain:
-    """The checked structure of a URDF: the root link, the movable joints to the tool (in order)
-    and the links along the way."""
-
-    name: str
-    root: str
-    joints: tuple[UrdfJoint, ...]
-    chain_links: tuple[str, ...]  # root .. tool, every link on the path
-
-
-def _float(el: ET.Element, attr: str, where: str, default: float | None = None) -> float | None:
-    v = el.get(attr)
-    if v is None:
-        return default
-    try:
-        x = float(v)
-    except ValueError:
-        raise SpecError("robot.urdf", f"{where}: attribute {attr}={v!r} is not a number") from None
-    if not math.isfinite(x):
-        raise SpecError("robot.urdf", f"{where}: attribute {attr}={v!r} is not finite")
-    return x
-
-
-def parse_chain(text: str, joints: list[str] | tuple[str, ...], tool: str) -> UrdfChain:
-    """Check the URDF text and extract the serial chain from the root link to ``tool``.
-
-    Raises :class:`SpecError` naming ``robot.urdf``, ``robot.joints.<i>`` or ``robot.tool``.
-    """
-    if "<!DOCTYPE" in text or "<!ENTITY" in text:
-        raise SpecError("robot.urdf", "DOCTYPE and ENTITY declarations are not accepted in URDF text")
-    try:
-        root_el = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise SpecError("robot.urdf", f"not well-formed XML: {exc}") from None
-    if root_el.tag != "robot":
-        raise SpecError("robot.urdf", f"the root element is <{root_el.tag}>; a URDF has <robot>")
-    links: dict[str, ET.Element] = {}
-    for el in root_el.findall("link"):
-        name = el.get("name")
-        if not name:
-            raise SpecError("robot.urdf", "a <link> has no name")
-        if name in links:
-            raise SpecError("robot.urdf", f"link '{name}' is defined twice")
-        links[name] = el
-    if not links:
-        raise SpecError("robot.urdf", "the URDF has no <link>")
-    by_name: dict[str, UrdfJoint] = {}
-    parent_of: dict[str, UrdfJoint] = {}  # child link -> joint
-    for el in root_el.findall("joint"):
-        name = el.get("name")
-        jtype = el.get("type")
-        if not name:
-            raise SpecError("robot.urdf", "a <joint> has no name")
-        if name in by_name:
-            raise SpecError("robot.urdf", f"joint '{name}' is defined twice")
-        if jtype not in KNOWN:
-            raise SpecError("robot.urdf", f"joint '{name}' has unknown type {jtype!r}")
-        if jtype in ("floating", "planar"):
-            raise SpecError(
-                "robot.urdf",
-                f"joint '{name}' is of type {jtype}: floating-base and planar joints are not supported "
-                "(fixed-base serial arms only)",
-            )
-        p, c = el.find("parent"), el.find("child")
-        parent = p.get("link") if p is not None else None
-        child = c.get("link") if c is not None else None
-        if not parent or not child:
-            raise SpecError("robot.urdf", f"joint '{name}' needs <parent link=...> and <child link=...>")
-        for lk in (parent, child):
-            if lk not in links:
-                raise SpecError("robot.urdf", f"joint '{name}' refers to link '{lk}', which is not defined")
-        if child in parent_of:
-            raise SpecError(
-                "robot.urdf",
-                f"link '{child}' is the child of joints '{parent_of[child].name}' and '{name}': "
-                "closed kinematic chains are not supported",
-            )
-        where = f"joint '{name}'"
-        lower = upper = effort = velocity = None
-        lim = el.find("limit")
-        if lim is not None:
-            effort = _float(lim, "effort", where)
-            velocity = _float(lim, "velocity", where)
-            if jtype != "continuous":
-                lower = _float(lim, "lower", where, 0.0)
-                upper = _float(lim, "upper", where, 0.0)
-                if lower == upper == 0.0:  # URDF default: no position limit given
-                    lower = upper = None
-                elif not lower < upper:
-                    raise SpecError("robot.urdf", f"{where}: limit lower={lower} must be below upper={upper}")
-        elif jtype in ("revolute", "prismatic"):
-            raise SpecError("robot.urdf", f"{where} ({jtype}) has no <limit> element (required by URDF)")
-        ax = el.find("axis")
-        if ax is not None and jtype in MOVABLE:
-            try:
-                axis = [float(v) for v in (ax.get("xyz") or "1 0 0").split()]
-            except ValueError:
-                raise SpecError("robot.urdf", f"{where}: axis xyz is not three numbers") from None
-            if len(axis) != 3 or not all(math.isfinite(v) for v in axis) or np.linalg.norm(axis) < 1e-9:
-                raise SpecError("robot.urdf", f"{where}: axis xyz must be three finite numbers, not all zero")
-        for tag in ("origin",):
-            o = el.find(tag)
-            if o is not None:
-                for attr in ("xyz", "rpy"):
-                    val = o.get(attr)
-                    if val is not None:
-                        try:
-                            nums = [float(v) for v in val.split()]
-                        except ValueError:
-                            nums = []
-                        if len(nums) != 3 or not all(math.isfinite(v) for v in nums):
-                            raise SpecError("robot.urdf", f"{where}: origin {attr} must be three finite numbers")
-        j = UrdfJoint(name, jtype, parent, child, lower, upper, effort, velocity)
-        by_name[name] = j
-        parent_of[child] = j
-    roots = [lk for lk in links if lk not in parent_of]
-    if len(roots) != 1:
-        what = "no root link (a cycle)" if not roots else f"{len(roots)} root links ({', '.join(roots[:5])})"
-        raise SpecError("robot.urdf", f"the URDF has {what}; it must be one connected tree")
-    root = roots[0]
-    if tool not in links:
-        raise SpecError("robot.tool", f"no link named '{tool}' in the URDF (links: {', '.join(list(links)[:20])})")
-    # path root -> tool (walk up from the tool; a cycle would never reach the root)
-    path: list[UrdfJoint] = []
-    lk = tool
-    seen = {lk}
-    while lk != root:
-        j = parent_of[lk]
-        path.append(j)
-        lk = j.parent
-        if lk in seen:
-            raise SpecError("robot.urdf", f"link '{lk}' is its own ancestor: closed kinematic chains are not supported")
-        seen.add(lk)
-    path.reverse()
-    chain_links = (root, *[j.child for j in path])
-    movable_on_path = [j.name for j in path if j.type in MOVABLE]
-    movable_names = [n for n, j in by_name.items() if j.type in MOVABLE]
-    if not joints:
-        raise SpecError("robot.joints", "list the movable joints, base to tool")
-    if len(set(joints)) != len(joints):
-        raise SpecError("robot.joints", "a joint is listed twice")
-    for i, name in enumerate(joints):
-        if name not in by_name:
-            raise SpecError(
-                f"robot.joints.{i}",
-                f"no joint named '{name}' in the URDF (movable joints: {', '.join(movable_names[:20])})",
-            )
-        if by_name[name].type not in MOVABLE:
-            raise SpecError(f"robot.joints.{i}", f"joint '{name}' is {by_name[name].type}, not movable")
-        if name not in movable_on_path:
-            raise SpecError(
-                f"robot.joints.{i}",
-                f"joint '{name}' is not on the chain from '{root}' to the tool link '{tool}' "
-                "(only serial chains to the tool are supported)",
-            )
-    for name in movable_on_path:
-        if name not in joints:
-            raise SpecError(
-                "robot.joints",
-                f"the chain from '{root}' to '{tool}' passes through movable joint '{name}', which is not listed",
-            )
-    if list(joints) != movable_on_path:
-        raise SpecError("robot.joints", f"list the joints in chain order, base to tool: {movable_on_path}")
-    for name in movable_names:
-        if name not in joints:
-            raise SpecError(
-                "robot.urdf",
-                f"movable joint '{name}' is not on the chain to the tool: branched robots are not supported "
-                "(make it fixed or remove it)",
-            )
-    # inertials: every link moved through a movable joint must have one
-    chain_set = {by_name[n].child for n in joints}
-    for name in chain_set:
-        _check_inertial(links[name], name, required=True)
-    for name, el in links.items():
-        if el.find("inertial") is not None:
-            _check_inertial(el, name, required=False)
-    ordered = tuple(by_name[n] for n in joints)
-    for j in ordered:
-        if j.velocity is not None and j.velocity <= 0:
-            raise SpecError("robot.urdf", f"joint '{j.name}': limit velocity must be > 0")
-        if j.effort is not None and j.effort < 0:
-            raise SpecError("robot.urdf", f"joint '{j.name}': limit effort must be >= 0")
-    return UrdfChain(root_el.get("name", ""), root, ordered, chain_links)
-
-
-def _check_inertial(el: ET.Element, name: str, required: bool) -> None:
-    inertial = el.find("inertial")
-    where = f"link '{name}'"
-    if inertial is None:
-        if required:
-            raise SpecError("robot.urdf", f"{where} moves with a joint but has no <inertial> (mass and inertia)")
-        return
-    mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
-    if mass_el is None or mass_el.get("value") is None:
-        raise SpecError("robot.urdf", f"{where}: <inertial> needs <mass value=...>")
-    if inertia_el is None:
-        raise SpecError("robot.urdf", f"{where}: <inertial> needs <inertia ixx= ... izz=...>")
-    mass = _float(mass_el, "value", where)
-    if mass < 0:
-        raise SpecError("robot.urdf", f"{where}: mass must be >= 0")
-    vals = {}
-    for attr in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-        v = _float(inertia_el, attr, where)
-        if v is None:
-            raise SpecError("robot.urdf", f"{where}: <inertia> needs attribute {attr}")
-        vals[attr] = v
-    inertia = np.array(
-        [
-            [vals["ixx"], vals["ixy"], vals["ixz"]],
-            [vals["ixy"], vals["iyy"], vals["iyz"]],
-            [vals["ixz"], vals["iyz"], vals["izz"]],
-        ]
-    )
-    if np.min(np.linalg.eigvalsh(inertia)) < -1e-9 * max(1.0, float(np.abs(inertia).max())):
-        raise SpecError("robot.urdf", f"{where}: the inertia tensor is not positive semi-definite")
-
-
-def scale_inertials(text: str, factor: float) -> str:
-    """The URDF text with every link mass and inertia multiplied by ``factor``."""
-    root = ET.fromstring(text)
-    for inertial in root.iter("inertial"):
-        m = inertial.find("mass")
-        if m is not None and m.get("value") is not None:
-            m.set("value", repr(float(m.get("value")) * factor))
-        i = inertial.find("inertia")
-        if i is not None:
-            for attr in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-                if i.get(attr) is not None:
-                    i.set(attr, repr(float(i.get(attr)) * factor))
-    return ET.tostring(root, encoding="unicode")
+__all__ = ["UrdfArm", "UrdfChain", "UrdfJoint", "parse_chain", "rigid_bodies", "rnea", "scale_inertials", "urdf_arm"]
 
 
 @dataclass(frozen=True)
@@ -339,7 +94,7 @@ class UrdfArm(ArmFunctions):
 
     # ------------------------------------------------------------------ symbolic core
     @cached_property
-    def _kindyn(self):  # noqa: ANN202 - adam KinDynComputations
+    def _kindyn(self) -> Any:  # adam.casadi.KinDynComputations (imported lazily)
         try:
             from adam.casadi import KinDynComputations
         except ImportError as exc:  # pragma: no cover - dependency missing
@@ -467,7 +222,8 @@ def urdf_arm(
 
 
 # ----------------------------------------------------------------------------- compact RNEA
-def _rpy(rpy) -> np.ndarray:  # noqa: ANN001
+def _rpy(rpy: list[float]) -> np.ndarray:
+    """Rotation matrix of URDF roll-pitch-yaw angles (rad): R = Rz(y) Ry(p) Rx(r)."""
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -557,10 +313,7 @@ def rigid_bodies(text: str, chain: UrdfChain, tool: str, mass_factor: float = 1.
             To = T @ _origin(inertial)
             m = float(inertial.find("mass").get("value")) * mass_factor
             ie = inertial.find("inertia")
-            v = {a: float(ie.get(a)) * mass_factor for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-            Ic = np.array(
-                [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
-            )
+            Ic = inertia_matrix({a: float(ie.get(a)) * mass_factor for a in INERTIA_ATTRIBUTES})
             R = To[:3, :3]
             parts.append((m, To[:3, 3], R @ Ic @ R.T))
             m_tot += m
@@ -585,7 +338,16 @@ def _skew_rot(axis: np.ndarray, q: ca.SX) -> ca.SX:
     )
 
 
-def rnea(bodies: list[_Body], armature, gravity, payload_point: np.ndarray, q, qd, qdd, mp):  # noqa: ANN001, ANN201
+def rnea(
+    bodies: list[_Body],
+    armature: tuple[float, ...],
+    gravity: tuple[float, float, float],
+    payload_point: np.ndarray,
+    q: ca.SX,
+    qd: ca.SX,
+    qdd: ca.SX,
+    mp: ca.SX,
+) -> ca.SX:
     """Recursive Newton-Euler for revolute joints in body frames: tau for (q, qd, qdd) with the
     point payload ``mp`` at ``payload_point`` (last body frame). Gravity as a base acceleration."""
     n = len(bodies)
