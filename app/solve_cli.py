@@ -18,6 +18,7 @@ from rich.table import Table
 
 from app.solver.gains import GainTable
 from app.solver.problem import job_errors
+from app.solver.progress import Progress as SolverProgress
 
 
 def _load(path: Path) -> Any:
@@ -124,7 +125,7 @@ def register(app: typer.Typer) -> None:
             ) as bar:
                 task = bar.add_task("solve", total=1.0, stage="start", detail="")
 
-                def on_progress(p) -> None:  # noqa: ANN001
+                def on_progress(p: SolverProgress) -> None:
                     bar.update(task, completed=p.fraction, stage=p.stage[:22], detail=p.message[:40])
 
                 result = solve_job(doc, on_progress)

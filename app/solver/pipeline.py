@@ -1,4 +1,4 @@
-"""The DLCC pipeline: job document -> result document (README, "How it works").
+"""The DLCC pipeline: job document -> result document (README, "How the capacity is computed").
 
 Stages, for every job:
 

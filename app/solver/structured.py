@@ -23,6 +23,7 @@ The result is checked against CasADi's own automatic derivatives in the tests.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -142,8 +143,8 @@ class StructuredNlp:
         nw: int,
         groups: list[Group],
         objective: PointGroup | None,
-        weights,  # noqa: ANN001 - callable p -> MX (1, count)
-        f_lin,  # noqa: ANN001 - callable (w, p) -> MX scalar
+        weights: Callable[[ca.MX], ca.MX],  # p -> (1, count) objective weight per point
+        f_lin: Callable[[ca.MX, ca.MX], ca.MX],  # (w, p) -> scalar, linear in w
         H0: sps.spmatrix | None = None,
         n_p: int = 0,
     ) -> None:
@@ -258,13 +259,17 @@ def _assemble(
     return ca.MX(sp, ca.mtimes(_dm(P), vals))
 
 
-def _jacobian_entries(out_row, a_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+def _jacobian_entries(
+    out_row: np.ndarray, a_row: np.ndarray, src: np.ndarray, A: sps.csr_matrix
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Entry (out_row, col) += vals[src] * A[a_row, col] for every nonzero of A's row."""
     req, pos = _expand(a_row, A.indptr)
     return out_row[req], A.indices[pos], A.data[pos], src[req]
 
 
-def _hessian_entries(a_row, b_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+def _hessian_entries(
+    a_row: np.ndarray, b_row: np.ndarray, src: np.ndarray, A: sps.csr_matrix
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Entry (c1, c2) += vals[src] * A[a_row, c1] * A[b_row, c2], kept where c1 <= c2 (triu)."""
     i1, p1 = _expand(a_row, A.indptr)
     i2, p2 = _expand(b_row[i1], A.indptr)  # every nonzero of row a paired with every one of row b

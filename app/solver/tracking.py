@@ -13,7 +13,7 @@ For attempt k = 1, 2, ... (at most ``max_attempts``):
 Between attempts the margins grow (:func:`next_margins`): doubled, except before the last
 attempt, where they grow joint by joint by what the last verification measured. Margins that
 leave no feasible motion have their growth halved (twice at most) towards the last solvable ones.
-See the README, "Controllers", for the method.
+See the README, "How the capacity is computed", items 2-3, for the method.
 """
 
 from __future__ import annotations

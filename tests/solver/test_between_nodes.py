@@ -1,4 +1,4 @@
-"""What the NLP promises between collocation nodes, and how failed verifications grow margins."""
+"""What the NLP promises between collocation nodes, and infeasible margins pulled back."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.pipeline import _next_margins
 from app.solver.problem import build_problem, validate_job
 from app.solver.transcription import StageSettings, Transcription
 
@@ -30,25 +29,6 @@ def test_state_polynomial_stays_in_the_tolerance_band_between_nodes(name: str, e
     q_poly = p.grid.interpolate(r.X, t)[:, : p.dof]
     worst = float(np.max(np.abs(q_poly - p.reference.sample(t)[0])))
     assert worst <= 1.015 * p.tolerance
-
-
-def test_margins_grow_only_on_the_joints_that_overshot() -> None:
-    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
-    p = build_problem(validate_job(doc))
-    tm, em = np.array([0.01, 0.01]), np.array([0.005, 0.005])
-    fig = {
-        "tracking_error_per_joint": [0.5 * p.tolerance, 1.2 * p.tolerance],  # joint 2 20 % outside
-        "torque_violation_per_joint": [0.2 * p.stall[0], 0.0],  # joint 1 20 % of its stall torque outside
-    }
-    tm2, em2, beta2 = _next_margins(p, tm, em, 0.001, fig)
-    # the overshooting joint gets its measured growth, the other keeps its margin
-    assert tm2[0] == pytest.approx(0.01 + 1.5 * 0.2) and tm2[1] == pytest.approx(0.01)
-    assert em2[0] == pytest.approx(0.005) and em2[1] == pytest.approx(0.005 + 1.5 * 0.2)
-    assert beta2 == pytest.approx(0.002)
-    # without figures, or figures without an overshoot (e.g. a simulation stopped early): doubled
-    for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
-        tm3, em3, _ = _next_margins(p, tm, em, 0.001, f)
-        assert np.allclose(tm3, 0.02) and np.allclose(em3, 0.01)
 
 
 def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> None:

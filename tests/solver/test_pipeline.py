@@ -17,6 +17,7 @@ from scipy.integrate import solve_ivp
 from app.solver.errors import Cancelled
 from app.solver.gains import GainTable
 from app.solver.pipeline import solve_job
+from app.solver.progress import Progress
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -67,8 +68,9 @@ def test_maximize_and_bisection_agree() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("example", ["seed-polynomial.json", "seed-harmonic.json"])
 def test_algorithm1_nlp_capacity_equals_open_loop_capacity(example: str) -> None:
-    """DESIGN section 3: with free c(t) in absolute-state coordinates the Galerkin NLP can realise
-    any torque history along the path, so its DLCC is the open-loop DLCC."""
+    """README, "How the capacity is computed", item 4: with free c(t) in absolute-state
+    coordinates the Galerkin NLP can realise any torque history along the path, so its DLCC is
+    the open-loop DLCC."""
     r = solve_job(load(example, elements=None, controller={"type": "hjb-galerkin"}))
     assert r["status"] == "succeeded", r["message"]
     gal, ol = r["nlp_dlcc_kg"], r["bounds"]["open_loop_dlcc_kg"]
@@ -109,7 +111,7 @@ def test_infeasible_payload_names_joint_and_time() -> None:
 def test_cancel_from_progress_callback() -> None:
     seen = []
 
-    def cb(p) -> None:  # noqa: ANN001
+    def cb(p: Progress) -> None:
         seen.append(p)
         if p.iteration >= 3:
             raise Cancelled("user asked")
@@ -198,7 +200,7 @@ def test_gain_table_is_complete_and_csv_round_trips(harmonic_result: dict) -> No
 
 def test_riccati_value_function_is_positive_semidefinite(harmonic_result: dict) -> None:
     table = GainTable.from_document(harmonic_result["gains"])
-    P = table._P  # noqa: SLF001 - the assembled value-function matrices
+    P = table._P  # the assembled value-function matrices (private: no public accessor)
     eig = np.linalg.eigvalsh(P)
     assert eig.min() > -1e-8 * np.abs(eig).max()
 

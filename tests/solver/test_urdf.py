@@ -27,7 +27,7 @@ SHIPPED = [
 ]
 
 
-def _pin_q(model, q: np.ndarray) -> np.ndarray:  # noqa: ANN001
+def _pin_q(model: pin.Model, q: np.ndarray) -> np.ndarray:
     out = []
     for j, qi in zip(list(model.joints)[1:], q, strict=True):
         out += [np.cos(qi), np.sin(qi)] if j.nq == 2 else [qi]  # continuous joints: (cos, sin)
@@ -40,7 +40,9 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize("backend", ["rnea", "adam"])
 @pytest.mark.parametrize(("name", "joints", "tool", "gravity"), SHIPPED)
-def test_dynamics_match_pinocchio(name, joints, tool, gravity, backend) -> None:  # noqa: ANN001
+def test_dynamics_match_pinocchio(
+    name: str, joints: tuple[str, ...], tool: str, gravity: tuple[float, float, float], backend: str
+) -> None:
     text = (URDF / f"{name}.urdf").read_text()
     offset = np.array([0.01, -0.02, 0.03])
     armature = tuple(0.05 * (k + 1) for k in range(len(joints)))
@@ -119,7 +121,7 @@ def test_seed_2r_urdf_same_dlcc() -> None:
 GOOD = (URDF / "seed2r.urdf").read_text()
 
 
-def _robot(text: str = GOOD, joints=("shoulder", "elbow"), tool: str = "tool") -> dict:  # noqa: ANN001
+def _robot(text: str = GOOD, joints: tuple[str, ...] = ("shoulder", "elbow"), tool: str = "tool") -> dict:
     return {"type": "urdf", "urdf": text, "joints": list(joints), "tool": tool, "gravity": [0, -9.81, 0]}
 
 
@@ -163,7 +165,7 @@ def _robot(text: str = GOOD, joints=("shoulder", "elbow"), tool: str = "tool") -
         (_robot('<!DOCTYPE r [<!ENTITY a "b">]>' + GOOD.split("?>", 1)[1]), "robot.urdf", "DOCTYPE"),
     ],
 )
-def test_malformed_urdf_names_the_field(robot, field, words) -> None:  # noqa: ANN001
+def test_malformed_urdf_names_the_field(robot: dict, field: str, words: str) -> None:
     with pytest.raises(SpecError) as exc:
         arm_from_spec(robot)
     assert exc.value.field == field

@@ -1,0 +1,45 @@
+"""The margin policy of the hjb-tracking design loop (:mod:`app.solver.tracking`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.solver.problem import build_problem, validate_job
+from app.solver.tracking import next_margins
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_margins_grow_only_on_the_joints_that_overshot() -> None:
+    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
+    p = build_problem(validate_job(doc))
+    tm, em = np.array([0.01, 0.01]), np.array([0.005, 0.005])
+    checks = {
+        "tracking_error_per_joint": [0.5 * p.tolerance, 1.2 * p.tolerance],  # joint 2 20 % outside
+        "torque_violation_per_joint": [0.2 * p.stall[0], 0.0],  # joint 1 20 % of its stall torque outside
+    }
+    tm2, em2, beta2 = next_margins(p, tm, em, 0.001, checks)
+    # the overshooting joint gets its measured growth, the other keeps its margin
+    assert tm2[0] == pytest.approx(0.01 + 1.5 * 0.2) and tm2[1] == pytest.approx(0.01)
+    assert em2[0] == pytest.approx(0.005) and em2[1] == pytest.approx(0.005 + 1.5 * 0.2)
+    assert beta2 == pytest.approx(0.002)
+    # without figures, or figures without an overshoot (e.g. a simulation stopped early): doubled
+    for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
+        tm3, em3, _ = next_margins(p, tm, em, 0.001, f)
+        assert np.allclose(tm3, 0.02) and np.allclose(em3, 0.01)
+
+
+def test_margins_and_backoff_are_capped() -> None:
+    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
+    p = build_problem(validate_job(doc))
+    # doubling 0.3 / 0.6 / 0.3 would give 0.6 / 1.2 / 0.6: capped at 0.45, 0.85, 0.45
+    tm, em, beta = next_margins(p, np.array([0.3, 0.1]), np.array([0.6, 0.2]), 0.3, None)
+    assert tm == pytest.approx([0.45, 0.2]) and em == pytest.approx([0.85, 0.4]) and beta == pytest.approx(0.45)
+    # a measured overshoot of 10 stall torques on joint 1 is capped too; joint 2 keeps its margin
+    checks = {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [10.0 * p.stall[0], 0.0]}
+    tm, em, _ = next_margins(p, np.array([0.01, 0.02]), np.array([0.1, 0.1]), 0.001, checks)
+    assert tm == pytest.approx([0.45, 0.02]) and em == pytest.approx([0.1, 0.1])
