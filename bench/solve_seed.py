@@ -134,8 +134,8 @@ def main() -> None:
     runs_p, runs_b = ", ".join(f"{v:.3f}" for v in pipe), ", ".join(f"{v:.3f}" for v in base)
     print(f"seed harmonic, N=40: default pipeline solve_seconds median {mp:.3f} s (runs {runs_p})")
     print(f"plain open-loop direct-collocation DLCC solve median {mb:.3f} s (runs {runs_b})")
-    d, ol, plain = payloads[-1]
-    print(f"  verified DLCC {d:.4f} kg, pipeline open-loop bound {ol:.4f} kg, plain solve {plain:.4f} kg")
+    d, open_loop, plain = payloads[-1]
+    print(f"  verified DLCC {d:.4f} kg, pipeline open-loop bound {open_loop:.4f} kg, plain solve {plain:.4f} kg")
     print(f"RATIO pipeline / plain = {mp / mb:.3f}  (target <= 1.5, goal <= 1.0)")
     scaling = {}
     for n in (20, 40, 80, 160):

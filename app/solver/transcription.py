@@ -345,13 +345,10 @@ class Transcription:
 
     def _solver(self) -> Any:
         """One IPOPT instance per transcription (building it costs more than a warm re-solve).
-        Later stages restart from the previous primal solution; IPOPT's own warm-start mode did
-        not reduce iterations here.
-
-        The Jacobian and the Hessian of the Lagrangian are the block-structured ones of
-        :mod:`structured` (exact, and built in milliseconds instead of CasADi differentiating the
-        whole expanded graph), evaluated without SX expansion (measured: same iteration time,
-        build 0.016 s instead of 0.11 s at N = 40). IPOPT settings: :func:`ipopt_options`."""
+        Later stages restart from the previous primal solution (IPOPT's own warm-start mode did
+        not reduce iterations here). Jacobian and Hessian of the Lagrangian: the exact
+        block-structured ones of :mod:`structured`, without SX expansion (measured: same
+        iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
         if self._solver_obj is None:
             opts = {
                 "expand": False,
@@ -364,9 +361,8 @@ class Transcription:
             self._solver_obj = ca.nlpsol("dlcc", "ipopt", self.nlp, opts)
         return self._solver_obj
 
-    # ------------------------------------------------------------------ bounds & guesses
-    def bounds(self, s: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lbw, ubw, lbg, ubg) of stage ``s``: joint limits, the tolerance band at the nodes,
+    def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbw, ubw, lbg, ubg) of one stage: joint limits, the tolerance band at the nodes,
         the initial and final states, the payload bounds and the margined envelope."""
         p = self.p
         n = self.n
@@ -374,7 +370,8 @@ class Transcription:
         ubw = np.full(self.nw, np.inf)
         ref = p.reference
         qd_ref, _, _ = ref.sample(self.times)
-        eps = p.tolerance * (1.0 - np.broadcast_to(np.asarray(s.tolerance_margin, dtype=float), (n,)))  # per joint
+        tolerance_margins = np.broadcast_to(np.asarray(settings.tolerance_margin, dtype=float), (n,))
+        eps = p.tolerance * (1.0 - tolerance_margins)  # per joint
         # joint limits (Omega)
         for k, lim in enumerate(p.arm.limits):
             if lim.position is not None:
@@ -393,8 +390,8 @@ class Transcription:
             xf = ref.x_goal if ref.kind == "point-to-point" else ref.desired_state(np.array([ref.duration]))[0]
             lbw[self.ix[-1]] = xf
             ubw[self.ix[-1]] = xf
-        lbw[self.imp] = s.payload_bounds[0]
-        ubw[self.imp] = s.payload_bounds[1]
+        lbw[self.imp] = settings.payload_bounds[0]
+        ubw[self.imp] = settings.payload_bounds[1]
         lbg = np.zeros(self.ng)
         ubg = np.zeros(self.ng)
         sl = self.slices["tol_mid"]
@@ -404,7 +401,7 @@ class Transcription:
             ubg[sl] = (q_mid + eps).ravel()
         else:
             lbg[sl], ubg[sl] = -np.inf, np.inf
-        lim = np.broadcast_to(1.0 - np.asarray(s.torque_margin, dtype=float), (n,))  # per joint
+        lim = np.broadcast_to(1.0 - np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
         for name in ("env", "env_mid"):
             sl = self.slices[name]
             count = (sl.stop - sl.start) // n
@@ -448,19 +445,22 @@ class Transcription:
             out[k] = c / self.c_scale
         return out
 
-    def solve(self, s: StageSettings, stage: str = "", progress: Callable[[int], None] | None = None) -> NlpResult:
-        """Solve one stage from ``s.warm`` (or ``s.initial``); ``progress(iteration)`` is called
-        at every IPOPT iteration and may raise :class:`Cancelled`."""
-        warm = s.warm is not None
+    def solve(
+        self, settings: StageSettings, stage: str = "", progress: Callable[[int], None] | None = None
+    ) -> NlpResult:
+        """Solve one stage from ``settings.warm`` (or ``settings.initial``); ``progress(iteration)``
+        is called at every IPOPT iteration and may raise :class:`Cancelled`."""
+        warm = settings.warm is not None
         solver = self._solver()
-        lbw, ubw, lbg, ubg = self.bounds(s)
+        lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
-            w0 = s.warm.w.copy()
-            lam_x0, lam_g0 = s.warm.lam_w, s.warm.lam_g
+            w0 = settings.warm.w.copy()
+            lam_x0, lam_g0 = settings.warm.lam_w, settings.warm.lam_g
         else:
-            w0 = s.initial.get("w")
+            w0 = settings.initial.get("w")
             if w0 is None:
-                w0 = self.initial_guess(0.5 * (s.payload_bounds[0] + min(s.payload_bounds[1], 1.0)))
+                lo, hi = settings.payload_bounds
+                w0 = self.initial_guess(0.5 * (lo + min(hi, 1.0)))
             lam_x0 = np.zeros(self.nw)
             lam_g0 = np.zeros(self.ng)
         w0 = np.clip(w0, lbw, ubw)
@@ -468,7 +468,7 @@ class Transcription:
         cb.iteration = 0
         cb.cancelled = None
         cb.handler = progress
-        opts_p = np.array([s.w_payload, s.w_effort])
+        opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
         seconds = time.perf_counter() - t0
