@@ -2,7 +2,7 @@
 
 A callback receives :class:`Progress` snapshots. It may raise :class:`~app.solver.errors.Cancelled`
 to stop the pipeline: the exception is raised from inside the IPOPT iteration callback and
-propagates out of :func:`app.solver.pipeline.solve_job`.
+propagates out of :func:`app.solver.pipeline.solve` (and :func:`~app.solver.pipeline.solve_job`).
 """
 
 from __future__ import annotations
