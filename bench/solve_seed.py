@@ -11,7 +11,8 @@ Prints, with medians over ``--repeat`` interleaved runs in this one process:
 3. the peak resident memory of a whole ``dlcc solve examples/seed-harmonic.json`` process
    (target < 400 MB).
 
-Usage: ``.venv/bin/python bench/solve_seed.py [--repeat 3]``
+Usage: ``.venv/bin/python bench/solve_seed.py [--repeat 3]`` (the memory figure runs ``dlcc solve`` with
+this interpreter on this tree's code)
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -99,10 +101,14 @@ def pipeline(elements: int = 40) -> dict:
 def peak_memory_mb() -> float:
     """Peak RSS (VmHWM) of a ``dlcc solve`` child, polled from /proc while it runs (getrusage's
     child figure would include the memory of this process that the fork copied)."""
+    # this interpreter and this tree's code (a worktree has no .venv/bin/dlcc of its own)
+    cli = "from app.cli import main; main()"
     proc = subprocess.Popen(
-        [str(ROOT / ".venv" / "bin" / "dlcc"), "solve", str(ROOT / "examples" / "seed-harmonic.json"), "--json"],
+        [sys.executable, "-c", cli, "solve", str(ROOT / "examples" / "seed-harmonic.json"), "--json"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     peak_kb = 0
     status = Path(f"/proc/{proc.pid}/status")

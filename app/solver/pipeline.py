@@ -173,7 +173,7 @@ def _tracking(problem: Problem, run: Run, open_loop: Transcription, bound: NlpRe
         if fixed:
             out.infeasibility = _diagnose(problem, open_loop, run.spec.payload.mass, run)
         return out
-    out = _finish(problem, run, final.table, final.checks, final.design.payload, bound)
+    out = _controller_result(problem, run, final.table, final.checks, final.design.payload, bound)
     out.attempts = report.attempts(loop.records)
     out.solve_seconds = final.solve_seconds
     return out
@@ -190,7 +190,7 @@ def _open_loop(problem: Problem, run: Run, open_loop: Transcription, bound: NlpR
     table = open_loop_table(problem, design, run.spec.controller.rate_hz)
     solve_seconds = run.elapsed()
     checks = run.verify(problem, table, "verify", 0.9)
-    out = _finish(problem, run, table, checks, design.payload, bound)
+    out = _controller_result(problem, run, table, checks, design.payload, bound)
     out.solve_seconds = solve_seconds
     return out
 
@@ -214,7 +214,7 @@ def _galerkin(problem: Problem, run: Run, bound: NlpResult, fixed: bool) -> Resu
     table = galerkin_table(problem, galerkin, r, spec.controller.rate_hz)
     solve_seconds = run.elapsed()
     checks = run.verify(problem, table, "verify", 0.9)
-    out = _finish(problem, run, table, checks, r.payload, bound)
+    out = _controller_result(problem, run, table, checks, r.payload, bound)
     out.solve_seconds = solve_seconds
     full = quadratic_basis(2 * problem.dof)
     dropped = [monomial_name(e, "x") for e, m in zip(full, reaches_torque(full, problem.dof), strict=True) if not m]
@@ -226,7 +226,7 @@ def _galerkin(problem: Problem, run: Run, bound: NlpResult, fixed: bool) -> Resu
     return out
 
 
-def _finish(
+def _controller_result(
     problem: Problem, run: Run, table: GainTable, checks: dict[str, Any], payload: float, bound: NlpResult
 ) -> ResultDocument:
     """The final controller: robustness on perturbed plants, then its result document."""
