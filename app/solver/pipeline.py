@@ -68,6 +68,7 @@ def solve(document: dict[str, Any] | JobDocument, progress: ProgressCallback | N
     except Exception as exc:  # a failed job must say why, never crash the caller
         result = report.document(problem, run, status=ResultStatus.failed, message=f"{type(exc).__name__}: {exc}")
         result.solve_seconds = run.elapsed()
+    result.stages = run.stages  # every stage, also those solved after the document was begun
     run.report("done", 1.0, 0, result.status.value)
     return result
 
