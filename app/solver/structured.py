@@ -23,6 +23,7 @@ The result is checked against CasADi's own automatic derivatives in the tests.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -82,6 +83,29 @@ class AffineGroup:
 Group = PointGroup | AffineGroup
 
 
+def select_columns(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
+    """``W`` of a part read at single columns: point k = column ``columns[k]``."""
+    cnt = len(columns)
+    return sps.csr_matrix((np.ones(cnt), (np.arange(cnt), columns)), shape=(cnt, ncol))
+
+
+def ones_column(count: int) -> sps.csr_matrix:
+    """``W`` of a part every one of ``count`` points reads from one column (e.g. the payload)."""
+    return sps.csr_matrix(np.ones((count, 1)))
+
+
+def identity_function(d: int) -> ca.Function:
+    """z -> z, size d (no per-point constants)."""
+    z = ca.SX.sym("z", d)
+    return ca.Function("identity", [z, ca.SX.sym("c", 0)], [z])
+
+
+def difference_function(d: int) -> ca.Function:
+    """z = (a, b) -> a - b, both of size d (no per-point constants)."""
+    z = ca.SX.sym("z", 2 * d)
+    return ca.Function("difference", [z, ca.SX.sym("c", 0)], [z[:d] - z[d:]])
+
+
 def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray]]) -> sps.csr_matrix:
     """``A`` of a point group whose input z_k is the concatenation of ``parts``.
 
@@ -119,8 +143,8 @@ class StructuredNlp:
         nw: int,
         groups: list[Group],
         objective: PointGroup | None,
-        weights,  # noqa: ANN001 - callable p -> MX (1, count)
-        f_lin,  # noqa: ANN001 - callable (w, p) -> MX scalar
+        weights: Callable[[ca.MX], ca.MX],  # p -> (1, count) objective weight per point
+        f_lin: Callable[[ca.MX, ca.MX], ca.MX],  # (w, p) -> scalar, linear in w
         H0: sps.spmatrix | None = None,
         n_p: int = 0,
     ) -> None:
@@ -235,13 +259,17 @@ def _assemble(
     return ca.MX(sp, ca.mtimes(_dm(P), vals))
 
 
-def _jacobian_entries(out_row, a_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+def _jacobian_entries(
+    out_row: np.ndarray, a_row: np.ndarray, src: np.ndarray, A: sps.csr_matrix
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Entry (out_row, col) += vals[src] * A[a_row, col] for every nonzero of A's row."""
     req, pos = _expand(a_row, A.indptr)
     return out_row[req], A.indices[pos], A.data[pos], src[req]
 
 
-def _hessian_entries(a_row, b_row, src, A: sps.csr_matrix):  # noqa: ANN001, ANN202
+def _hessian_entries(
+    a_row: np.ndarray, b_row: np.ndarray, src: np.ndarray, A: sps.csr_matrix
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Entry (c1, c2) += vals[src] * A[a_row, c1] * A[b_row, c2], kept where c1 <= c2 (triu)."""
     i1, p1 = _expand(a_row, A.indptr)
     i2, p2 = _expand(b_row[i1], A.indptr)  # every nonzero of row a paired with every one of row b
