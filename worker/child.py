@@ -31,15 +31,14 @@ Solver = Callable[[dict[str, Any], Callable[[Any], None]], dict[str, Any]]
 
 def _load_solver() -> Solver:
     """The pipeline (imported here: the slow part of start-up, after the priority is lowered),
-    wrapped to serialise its result document once: the wire form the store keeps."""
-    from app.schemas import ResultDocument
-    from app.solver.pipeline import solve_job
+    wrapped to serialise its :class:`~app.schemas.ResultDocument` once: the wire form the store
+    keeps."""
+    from app.solver.pipeline import solve
 
-    def solve(document: dict[str, Any], progress: Callable[[Any], None]) -> dict[str, Any]:
-        # With app.solver.pipeline.solve (-> ResultDocument): return solve(document, progress).to_json()
-        return ResultDocument.from_json(solve_job(document, progress)).to_json()
+    def run(document: dict[str, Any], progress: Callable[[Any], None]) -> dict[str, Any]:
+        return solve(document, progress).to_json()
 
-    return solve
+    return run
 
 
 class _Channel:

@@ -129,7 +129,7 @@ class Attempt(_Open):
     margin_payload_kg: float | None = None
     design_payload_kg: float | None = None
     status: str
-    verification: Verification | None = None
+    verification: NominalVerification | None = None
 
 
 class ResultDocument(_Open):
