@@ -4,7 +4,9 @@ Parsed with :mod:`xml.etree` before any dynamics library sees it; anything unsup
 :class:`SpecError` naming ``robot.urdf``, ``robot.joints.<i>`` or ``robot.tool``: DOCTYPE or
 ENTITY declarations, malformed XML, floating or planar joints, closed chains, several roots,
 movable joints off the chain to the tool, links moved by a joint without an inertial, inertia
-tensors that are not positive semi-definite, non-finite numbers. Lengths in m, angles in rad,
+inertials no rigid body can have (:func:`check_physical_inertia`: negative mass, an inertia
+tensor that is not positive semi-definite or breaks the triangle inequality, inertia on a
+massless link), non-finite numbers. Lengths in m, angles in rad,
 masses in kg, inertias in kg m^2.
 """
 
@@ -308,9 +310,65 @@ def _check_inertial(el: ET.Element, name: str, required: bool) -> None:
         if v is None:
             raise _error(f"{where}: <inertia> needs attribute {attr}")
         vals[attr] = v
-    inertia = inertia_matrix(vals)
-    if np.min(np.linalg.eigvalsh(inertia)) < -1e-9 * max(1.0, float(np.abs(inertia).max())):
-        raise _error(f"{where}: the inertia tensor is not positive semi-definite")
+    check_physical_inertia(name, mass, inertia_matrix(vals))
+
+
+# Relative slack of the physical checks: URDF numbers are printed with a few digits, so a thin rod
+# (Izz = 0, Ixx = Iyy) may miss the triangle inequality by a rounding error.
+PHYSICAL_RTOL = 1e-6
+
+
+def check_physical_inertia(name: str, mass: float, inertia: np.ndarray) -> None:
+    """Refuse an inertial no rigid body can have, naming the link (``robot.urdf``).
+
+    ``mass`` (kg) >= 0 and finite; ``inertia`` (kg m^2, about the centre of mass) finite,
+    symmetric, positive semi-definite, and its principal moments ``I1, I2, I3`` satisfy the
+    triangle inequality ``Ia <= Ib + Ic`` (each moment is an integral of ``r^2`` less one squared
+    coordinate, so no moment exceeds the sum of the other two). A massless link must have zero
+    inertia; a link with mass and zero inertia is a point mass (valid). Checks are relative to
+    the largest principal moment, with slack :data:`PHYSICAL_RTOL` for printed round-off.
+    """
+    where = f"link '{name}'"
+    if not math.isfinite(mass) or mass < 0:
+        raise _error(f"{where}: mass must be a finite number >= 0 (got {mass})")
+    inertia = np.asarray(inertia, dtype=float)
+    if not np.all(np.isfinite(inertia)):
+        raise _error(f"{where}: the inertia tensor has a non-finite entry")
+    scale = float(np.abs(inertia).max())
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=PHYSICAL_RTOL * scale):
+        raise _error(f"{where}: the inertia tensor is not symmetric")
+    moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    slack = PHYSICAL_RTOL * max(scale, 1e-300)
+    if moments[0] < -slack:
+        raise _error(
+            f"{where}: the inertia tensor is not positive semi-definite (principal moments "
+            f"{_moments(moments)} kg m^2)"
+        )
+    if moments[2] > moments[0] + moments[1] + slack:
+        raise _error(
+            f"{where}: principal moments {_moments(moments)} kg m^2 break the triangle inequality "
+            f"(the largest, {moments[2]:.6g}, exceeds the sum of the other two): no rigid body has this inertia"
+        )
+    if mass == 0 and scale > 0:
+        raise _error(f"{where}: mass 0 with a non-zero inertia tensor: a massless body has no inertia")
+
+
+def _moments(m: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:.6g}" for x in m) + ")"
+
+
+def massless_links(text: str, links: tuple[str, ...] | list[str]) -> list[str]:
+    """The links among ``links`` whose ``<inertial>`` has mass 0 (and, once checked, zero
+    inertia): accepted, but worth a note in the result (a frame, not a body)."""
+    root = ET.fromstring(text)
+    out = []
+    for el in root.findall("link"):
+        if el.get("name") not in links:
+            continue
+        m = el.find("inertial/mass")
+        if m is not None and m.get("value") is not None and float(m.get("value")) == 0.0:
+            out.append(el.get("name"))
+    return out
 
 
 def inertia_matrix(v: dict[str, float]) -> np.ndarray:
