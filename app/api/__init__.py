@@ -69,12 +69,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
 
     # Imported here: the routers import app.api.deps, which imports this package first.
-    from app.api import gateway, jobs, system
+    from app.api import gateway, jobs, robots, system
     from app.web import routes as web
 
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(system.router, prefix=API_PREFIX)
     app.include_router(gateway.router, prefix=API_PREFIX)
+    app.include_router(robots.router, prefix=API_PREFIX)
     app.include_router(web.router)
     app.include_router(web.plots_router)
     app.mount("/static", web.static_files(), name="static")

@@ -108,7 +108,28 @@ class UrdfRobotSpec(_Strict):
         return self
 
 
-RobotSpec = Annotated[PlanarRobotSpec | PresetRobotSpec | UrdfRobotSpec, Field(discriminator="type")]
+class LibraryRobotSpec(_Strict):
+    """An arm by name from the example-robot-data package (``pip install 'dlcc[robots]'``);
+    ``GET /api/v1/robots`` lists the names, joints and default tool links."""
+
+    type: Literal["library"]
+    name: str = Field(
+        min_length=1, max_length=64, description="Robot name: ur3, ur5, ur10, panda, kinova, xarm7, z1, so101."
+    )
+    tool_link: str | None = Field(
+        None, min_length=1, max_length=200, description="Link carrying the payload; default: the arm's flange or hand."
+    )
+    tool_offset: Vec3 | None = Field(None, description="Payload point in the tool link frame (m); default its origin.")
+    gravity: Vec3 = Field((0.0, 0.0, -9.81), description="Gravity acceleration in the robot's root frame (m/s^2).")
+    armature: list[NonNegative] | None = Field(
+        None, max_length=12, description="Reflected rotor inertia per joint (kg m^2, joint side), as for urdf robots."
+    )
+    dynamics: Literal["rnea", "adam"] = Field("rnea", description="As for urdf robots.")
+
+
+RobotSpec = Annotated[
+    PlanarRobotSpec | PresetRobotSpec | UrdfRobotSpec | LibraryRobotSpec, Field(discriminator="type")
+]
 
 
 class ActuatorSpec(_Strict):
@@ -337,7 +358,8 @@ class JobDocument(_Strict):
         None,
         min_length=1,
         max_length=12,
-        description="One per joint; presets supply their own; urdf robots default to the URDF effort/velocity limits.",
+        description="One per joint; presets supply their own; urdf and library robots default to actuators derived "
+        "from the URDF effort/velocity limits (stall torque = effort, no-load speed = 2 x velocity limit).",
     )
     trajectory: TrajectorySpec
     tolerance: Positive = Field(0.1, description="Allowed joint-angle tracking error (rad).")
@@ -378,6 +400,7 @@ _UNION_TAGS = {
     "planar",
     "preset",
     "urdf",
+    "library",
     "expression",
     "polynomial",
     "harmonic",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.schemas import ActuatorSpec, PlanarRobotSpec, PresetRobotSpec, UrdfRobotSpec
+from app.schemas import ActuatorSpec, LibraryRobotSpec, PlanarRobotSpec, PresetRobotSpec, UrdfRobotSpec
 from app.solver.actuators import Actuator
 from app.solver.errors import SpecError
 from app.solver.robots import ArmFunctions, JointLimits, Link, PlanarArm
@@ -62,11 +62,21 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+# Derived actuators: the no-load speed is this multiple of the URDF velocity limit (see
+# derived_actuator).
+NO_LOAD_PER_VELOCITY_LIMIT = 2.0
+
+
 def resolve_robot(
-    robot: PlanarRobotSpec | PresetRobotSpec | UrdfRobotSpec, actuators: list[ActuatorSpec] | None
+    robot: PlanarRobotSpec | PresetRobotSpec | UrdfRobotSpec | LibraryRobotSpec, actuators: list[ActuatorSpec] | None
 ) -> tuple[PlanarRobotSpec | UrdfRobotSpec, list[ActuatorSpec], str]:
-    """Presets expand to their planar document; returns (planar or urdf spec, actuators, note)."""
+    """Presets expand to their planar document, library robots to their urdf document; returns
+    (planar or urdf spec, actuators, note)."""
     note = ""
+    if isinstance(robot, LibraryRobotSpec):
+        urdf, library_note = library_robot(robot)
+        urdf, actuators, note = _resolve_urdf(urdf, actuators)
+        return urdf, actuators, " ".join(n for n in (library_note, note) if n)
     if isinstance(robot, UrdfRobotSpec):
         return _resolve_urdf(robot, actuators)
     for i, a in enumerate(actuators or []):
@@ -90,15 +100,58 @@ def resolve_robot(
     return planar, list(actuators), note
 
 
+def library_robot(robot: LibraryRobotSpec) -> tuple[UrdfRobotSpec, str]:
+    """The urdf robot document of a library arm (:mod:`app.solver.library`) and a note naming
+    its source."""
+    from app.solver.library import DISTRIBUTION, arm, library_urdf
+
+    text, joints, tool = library_urdf(robot.name, robot.tool_link)
+    if not joints:
+        raise SpecError("robot.tool_link", f"no movable joint between the root and '{tool}'")
+    if robot.armature is not None and len(robot.armature) != len(joints):
+        raise SpecError("robot.armature", f"{len(robot.armature)} entries; the arm has {len(joints)} joints")
+    urdf = UrdfRobotSpec(
+        type="urdf",
+        urdf=text,
+        joints=list(joints),
+        tool=tool,
+        gravity=robot.gravity,
+        payload_offset=robot.tool_offset,
+        armature=robot.armature,
+        dynamics=robot.dynamics,
+    )
+    note = (
+        f"{arm(robot.name).title} from {DISTRIBUTION} ({arm(robot.name).file}): {len(joints)} joints, "
+        f"payload at '{tool}'; meshes ignored."
+    )
+    return urdf, note
+
+
+def derived_actuator(effort: float, velocity: float) -> ActuatorSpec:
+    """The DC actuator of a joint from its URDF ``<limit effort velocity>`` (N m, rad/s), at the
+    joint (gear ratio 1, no rotor inertia): stall torque = ``effort``, no-load speed =
+    :data:`NO_LOAD_PER_VELOCITY_LIMIT` x ``velocity``.
+
+    Why not no-load speed = velocity: the envelope ``tau_s (1 - |qdot| / omega_s)`` is zero at
+    the no-load speed, so that reading would leave no torque at the joint's rated speed, and the
+    velocity limit (enforced separately as ``|qdot| <= velocity``) would never be usable; a URDF
+    velocity limit is a speed the joint reaches under load. With ``omega_s = 2 x velocity`` the
+    joint keeps the full effort at rest and half of it at its velocity limit, the DC motor's
+    maximum-power point: the envelope never exceeds the URDF effort, and at every allowed speed
+    it leaves at least half of it.
+    """
+    return ActuatorSpec(stall_torque=effort, no_load_speed=NO_LOAD_PER_VELOCITY_LIMIT * velocity)
+
+
 def _resolve_urdf(
     robot: UrdfRobotSpec, actuators: list[ActuatorSpec] | None
 ) -> tuple[UrdfRobotSpec, list[ActuatorSpec], str]:
-    """URDF robots: actuators default to the URDF's effort/velocity limits (stall torque = effort,
-    no-load speed = velocity, gear ratio 1); rotor inertias become the robot's ``armature``."""
-    from app.solver.urdf_parse import parse_chain
+    """URDF robots: actuators default to :func:`derived_actuator` of each joint's URDF limits;
+    rotor inertias become the robot's ``armature``. Massless links (zero inertia) are noted."""
+    from app.solver.urdf_parse import massless_links, parse_chain
 
     chain = parse_chain(robot.urdf, robot.joints, robot.tool)
-    note = ""
+    notes = []
     if actuators is None:
         actuators = []
         for i, j in enumerate(chain.joints):
@@ -108,11 +161,15 @@ def _resolve_urdf(
                     f"joint '{j.name}' (robot.joints.{i}) has no effort and velocity limit in the URDF: "
                     "give one actuator entry per joint",
                 )
-            actuators.append(ActuatorSpec(stall_torque=j.effort, no_load_speed=j.velocity))
-        note = (
-            "Actuators from the URDF <limit>: stall torque = effort, no-load speed = velocity, gear ratio 1 "
-            "(full effort at rest, none left at the velocity limit)."
+            actuators.append(derived_actuator(j.effort, j.velocity))
+        notes.append(
+            "Actuators from the URDF <limit>: stall torque = effort, no-load speed = "
+            f"{NO_LOAD_PER_VELOCITY_LIMIT:g} x velocity limit, gear ratio 1 (full effort at rest, half of it at the "
+            "velocity limit); listed in spec.actuators."
         )
+    massless = massless_links(robot.urdf, chain.chain_links)
+    if massless:
+        notes.append(f"Massless links (no mass, no inertia; frames only): {', '.join(massless)}.")
     if len(actuators) != len(chain.joints):
         raise SpecError("actuators", f"{len(actuators)} actuators given but the robot has {len(chain.joints)} joints")
     reflected = [a.gear_ratio**2 * a.rotor_inertia for a in actuators]
@@ -123,14 +180,16 @@ def _resolve_urdf(
                 "give the reflected rotor inertia either as robot.armature or as actuators' rotor_inertia, not both",
             )
         robot = robot.model_copy(update={"armature": reflected})
-    return robot, list(actuators), note
+    return robot, list(actuators), " ".join(notes)
 
 
-def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | dict[str, Any]) -> ArmFunctions:
+def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | LibraryRobotSpec | dict[str, Any]) -> ArmFunctions:
     """The arm model of a robot document: a :class:`PlanarArm` or a (cached) ``UrdfArm``."""
     if isinstance(spec, dict):
-        cls = UrdfRobotSpec if spec.get("type") == "urdf" else PlanarRobotSpec
-        spec = cls.model_validate(spec)
+        kinds = {"urdf": UrdfRobotSpec, "library": LibraryRobotSpec}
+        spec = kinds.get(spec.get("type"), PlanarRobotSpec).model_validate(spec)
+    if isinstance(spec, LibraryRobotSpec):
+        spec = library_robot(spec)[0]
     if isinstance(spec, UrdfRobotSpec):
         from app.solver.urdf import urdf_arm
 

@@ -59,7 +59,7 @@ def solve(document: dict[str, Any] | JobDocument, progress: ProgressCallback | N
     spec = validate_job(document)
     t0 = time.perf_counter()
     problem = build_problem(spec)
-    run = Run(spec, progress, started=t0)
+    run = Run(problem.spec, progress, started=t0)  # with the actuators derived from the model
     try:
         result = _solve(problem, run)
     except Cancelled as exc:

@@ -87,6 +87,8 @@ def build_problem(spec: JobDocument) -> Problem:
         raise SpecError("weights.R", "every torque weight must be > 0")
     d = spec.discretization
     grid = Grid(d.elements, reference.duration, Collocation(d.degree, d.scheme))
+    if spec.actuators is None:  # derived from the model: shown in the result's spec
+        spec = spec.model_copy(update={"actuators": act_specs})
     problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid)
     _check_limits(problem)
     return problem
