@@ -46,7 +46,14 @@ class LibraryArm:
     joints: tuple[str, ...]
 
 
-_UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+_UR_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 
 ARMS: dict[str, LibraryArm] = {
     a.name: a
@@ -69,10 +76,18 @@ ARMS: dict[str, LibraryArm] = {
             tuple(f"j2s6s200_joint_{i}" for i in range(1, 7)),
         ),
         LibraryArm(
-            "xarm7", "UFactory xArm 7", "xarm_description/urdf/xarm7.urdf", "link_eef", tuple(f"joint{i}" for i in range(1, 8))
+            "xarm7",
+            "UFactory xArm 7",
+            "xarm_description/urdf/xarm7.urdf",
+            "link_eef",
+            tuple(f"joint{i}" for i in range(1, 8)),
         ),
         LibraryArm(
-            "z1", "Unitree Z1 (flange, no gripper)", "z1_description/urdf/z1.urdf", "link06", tuple(f"joint{i}" for i in range(1, 7))
+            "z1",
+            "Unitree Z1 (flange, no gripper)",
+            "z1_description/urdf/z1.urdf",
+            "link06",
+            tuple(f"joint{i}" for i in range(1, 7)),
         ),
         LibraryArm(
             "so101",

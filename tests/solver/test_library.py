@@ -3,7 +3,6 @@ inertials no rigid body can have are refused naming the link; the PUMA 560 regro
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -12,13 +11,11 @@ import numpy as np
 import pytest
 
 from app.schemas import JobDocument, LibraryRobotSpec
+from app.solver import library
 from app.solver.errors import SpecError
 from app.solver.models import arm_from_spec, library_robot, resolve_robot
 
 pin = pytest.importorskip("pinocchio")
-if importlib.util.find_spec("cmeel") is None and not Path(pin.__file__).exists():  # pragma: no cover
-    pytest.skip("pinocchio unusable", allow_module_level=True)
-from app.solver import library  # noqa: E402
 
 try:
     ROBOTS = library.robots_dir()
@@ -72,7 +69,9 @@ def test_library_arm_dynamics_equal_pinocchio(name: str) -> None:
         for _ in range(10):
             q, qd, qdd = (rng.uniform(-2, 2, arm.dof) for _ in range(3))
             M, tau = _pin_terms(model, q, qd, qdd)
-            worst = max(worst, _rel(arm.mass_matrix(q, 0.0), M), _rel(np.ravel(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau))
+            worst = max(
+                worst, _rel(arm.mass_matrix(q, 0.0), M), _rel(np.ravel(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau)
+            )
     assert worst < 1e-10
 
 
@@ -127,7 +126,10 @@ def test_derived_actuators_follow_the_stated_rule_and_explicit_ones_win() -> Non
     assert [a.no_load_speed for a in acts] == pytest.approx([2 * v for v in velocity])
     assert "half of it at the velocity limit" in note and "ur_description" in note
     own = [{"stall_torque": 1.0, "no_load_speed": 2.0, "gear_ratio": 100.0}] * 6
-    _, acts2, _ = resolve_robot(JobDocument.model_validate({**doc, "actuators": own}).robot, JobDocument.model_validate({**doc, "actuators": own}).actuators)
+    _, acts2, _ = resolve_robot(
+        JobDocument.model_validate({**doc, "actuators": own}).robot,
+        JobDocument.model_validate({**doc, "actuators": own}).actuators,
+    )
     assert [a.gear_ratio for a in acts2] == [100.0] * 6
 
 
