@@ -48,7 +48,7 @@ class PlotSpec:
 
     title: str
     alt: str
-    needs: str  # "series", "gains" or "verification"
+    needs: str  # "series", "gains", "verification" or "spatial" (a urdf arm's 3-D series)
     draw: Callable[[Figure, dict[str, Any]], None]
 
 
@@ -305,12 +305,49 @@ def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
     )
 
 
+def _draw_arm_3d(fig: Figure, result: dict[str, Any]) -> None:
+    """A spatial (urdf or library) arm in two orthographic views of the base frame: top (x-y)
+    and side (x-z), drawn at six instants, with the simulated and desired tool paths (m)."""
+    s = _series(result)
+    tool, tool_d, q = _arr(s, "tool_xyz"), _arr(s, "tool_xyz_d"), _arr(s, "q")
+    arm = _arm(result)
+    if tool is None or q is None or arm is None:
+        raise PlotUnavailable("this job has no spatial arm")
+    t = np.asarray(s["time"], dtype=float)
+    picks = np.unique(np.linspace(0, len(t) - 1, 6).round().astype(int))
+    frames = [np.asarray(arm.link_points(q[i]), dtype=float) for i in picks]
+    views = (((0, 1), "top view (x-y)"), ((0, 2), "side view (x-z)"))
+    for ax, ((a, b), name) in zip(fig.subplots(1, 2), views, strict=True):
+        for j, pts in enumerate(frames):
+            shade = 0.25 + 0.75 * j / max(1, len(frames) - 1)
+            label = "arm (t = " + ", ".join(f"{t[k]:.2g}" for k in picks) + " s)" if j == 0 else None
+            ax.plot(pts[:, a], pts[:, b], "-o", color=(0.2, 0.2, 0.2, shade), lw=2.5, ms=4, zorder=3, label=label)
+        if tool_d is not None:
+            ax.plot(tool_d[:, a], tool_d[:, b], "--", color="C1", lw=2, label="desired tool path")
+        ax.plot(tool[:, a], tool[:, b], "-", color="C0", lw=2, label="simulated tool path")
+        ax.plot(tool[0, a], tool[0, b], "o", color="C2", ms=7, label="start")
+        ax.plot(tool[-1, a], tool[-1, b], "X", color="C3", ms=8, label="end")
+        ax.plot([0], [0], "ks", ms=9, zorder=4, label="base")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)" if b == 1 else "z (m)")
+        ax.set_title(name)
+    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.suptitle("The arm in 3-D: two projections of the base frame, six instants", fontsize=12)
+
+
 PLOTS: dict[str, PlotSpec] = {
     "path": PlotSpec(
         "Tool path",
         "Tool path in the x-y plane: simulated and desired, with the arm drawn at six instants",
         "series",
         _draw_path,
+    ),
+    "arm3d": PlotSpec(
+        "Arm in 3-D",
+        "The spatial arm seen from above (x-y) and from the side (x-z) at six instants, with the tool paths",
+        "spatial",
+        _draw_arm_3d,
     ),
     "angles": PlotSpec(
         "Joint angles",
@@ -353,7 +390,7 @@ PLOTS: dict[str, PlotSpec] = {
 
 # ---------------------------------------------------------------------------- API
 DPI = 110
-_WIDE = {"angles", "velocities", "torques", "coefficients", "robustness"}
+_WIDE = {"angles", "velocities", "torques", "coefficients", "robustness", "arm3d"}
 
 
 def _size(name: str) -> tuple[float, float]:
@@ -374,6 +411,7 @@ def available(result: dict[str, Any] | None) -> list[str]:
         "series": bool((result.get("series") or {}).get("time")),
         "gains": bool((result.get("gains") or {}).get("coefficients")),
         "verification": (result.get("verification") or {}).get("max_tracking_error") is not None,
+        "spatial": bool((result.get("series") or {}).get("tool_xyz")),
     }
     return [name for name, spec in PLOTS.items() if have[spec.needs]]
 
