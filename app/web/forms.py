@@ -16,12 +16,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.web import library_form
+
 MAX_JOINTS = 3  # rows of the guided form; more links: paste JSON
 ROBOT_CHOICES = {
     "seed-2r": "Seed arm, Table I (preset seed-2r)",
     "seed-experimental-2r": "Experimental arm, Table IV as printed (preset, flagged)",
     "seed-experimental-2r-datasheet": "Experimental arm, AX-12A datasheet actuators (preset)",
     "planar": "Planar arm: enter links and actuators",
+    **library_form.CHOICES,
 }
 TRAJECTORY_TYPES = {
     "harmonic": "Harmonic: offset + amplitude·sin(w t + phase)",
@@ -63,6 +66,8 @@ _TRAJECTORY_DEFAULTS = {
     "traj.point-to-point.start.1": "0",
     "traj.point-to-point.goal.0": "0",
     "traj.point-to-point.goal.1": "1.6",
+    "traj.point-to-point.start.2": "0.3",
+    "traj.point-to-point.goal.2": "0.35",
     "traj.point-to-point.elbow": "positive",
     "traj.waypoints.space": "joint",
     "traj.waypoints.times": "0, 0.5, 1",
@@ -123,7 +128,11 @@ def values_from_document(doc: Mapping[str, Any]) -> dict[str, str]:
     robot = doc.get("robot") or {}
     from app.solver.models import PRESETS
 
-    if robot.get("type") == "preset":
+    spatial = robot.get("type") == "library"
+    if spatial:
+        v["robot_choice"] = library_form.choice_of(robot)
+        links, gravity, acts = [], 9.81, []
+    elif robot.get("type") == "preset":
         v["robot_choice"] = str(robot.get("name", "seed-2r"))
         base = PRESETS.get(v["robot_choice"], PRESETS["seed-2r"])
         links, gravity, acts = base["robot"]["links"], base["robot"].get("gravity", 9.81), base["actuators"]
@@ -162,7 +171,7 @@ def values_from_document(doc: Mapping[str, Any]) -> dict[str, str]:
         v[f"{p}.parameters"] = ", ".join(f"{k}={_num(x)}" for k, x in (tr.get("parameters") or {}).items())
     elif kind == "point-to-point":
         for key in ("start", "goal"):
-            for i, x in enumerate(tr.get(key, [])[:2]):
+            for i, x in enumerate(tr.get(key, [])[:3]):
                 v[f"{p}.{key}.{i}"] = _num(x)
         v[f"{p}.elbow"] = str(tr.get("elbow", "positive"))
     elif kind == "waypoints":
@@ -186,7 +195,7 @@ def values_from_document(doc: Mapping[str, Any]) -> dict[str, str]:
     v["discretization.scheme"] = str(d.get("scheme", "radau"))
     v["verification.robustness"] = "on" if (doc.get("verification") or {}).get("robustness", True) else ""
     v["document"] = json.dumps(doc, indent=2)
-    if robot.get("type") not in ("preset", "planar") or len(links) > MAX_JOINTS:
+    if robot.get("type") not in ("preset", "planar", "library") or len(links) > MAX_JOINTS:
         v["mode"] = "json"  # beyond the guided form (URDF, many links): edit the document itself
     return v
 
@@ -250,7 +259,7 @@ class _Reader:
         return vals[0] if len(vals) == 1 else vals
 
 
-def _trajectory(r: _Reader, kind: str, n: int) -> dict[str, Any]:
+def _trajectory(r: _Reader, kind: str, n: int, spatial: bool = False) -> dict[str, Any]:
     p = f"traj.{kind}"
     tr: dict[str, Any] = {"type": kind}
     if kind == "harmonic":
@@ -286,7 +295,7 @@ def _trajectory(r: _Reader, kind: str, n: int) -> dict[str, Any]:
             tr["parameters"] = params
     elif kind == "point-to-point":
         for key in ("start", "goal"):
-            tr[key] = [r.number(f"{p}.{key}.{i}") for i in range(2)]
+            tr[key] = [r.number(f"{p}.{key}.{i}") for i in range(3 if spatial else 2)]
         tr["elbow"] = r.text(f"{p}.elbow") or "positive"
     elif kind == "waypoints":
         tr["space"] = r.text(f"{p}.space") or "joint"
@@ -322,6 +331,8 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
         doc["actuators"] = [
             {f: r.number(f"actuators.{i}.{f}") for f in ("stall_torque", "no_load_speed")} for i in range(n)
         ]
+    elif library_form.is_library(choice):
+        doc["robot"], n = library_form.robot(choice)
     elif choice in ROBOT_CHOICES:
         from app.solver.models import PRESETS
 
@@ -331,10 +342,13 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
         out.add("robot_choice", "choose a preset or 'planar'")
         n = 2
     kind = r.text("trajectory.type") or "harmonic"
+    spatial = library_form.is_library(choice)
     if kind not in TRAJECTORY_TYPES:
         out.add("trajectory.type", f"unknown trajectory type '{kind}'")
+    elif spatial and kind not in library_form.TRAJECTORIES:
+        out.add("trajectory.type", "library robots take a point-to-point move or waypoints here; paste JSON for others")
     else:
-        doc["trajectory"] = _trajectory(r, kind, n)
+        doc["trajectory"] = _trajectory(r, kind, n, spatial)
     tol = r.number("tolerance")
     if tol is not None:
         doc["tolerance"] = tol
@@ -442,7 +456,7 @@ def known_fields() -> set[str]:
         "traj.waypoints.points",
         "traj.waypoints.elbow",
     }
-    keys |= {f"traj.point-to-point.{k}.{i}" for k in ("start", "goal") for i in range(2)}
+    keys |= {f"traj.point-to-point.{k}.{i}" for k in ("start", "goal") for i in range(3)}
     return keys
 
 
@@ -461,7 +475,7 @@ def field_label(key: str) -> str:
     while i < len(parts):
         p = parts[i]
         if p in ("start", "goal") and i + 1 < len(parts):
-            words.append(f"{p} {'xy'[int(parts[i + 1]) % 2]}")
+            words.append(f"{p} {'xyz'[int(parts[i + 1]) % 3]}")
             i += 2
             continue
         if i + 1 < len(parts) and parts[i + 1].isdigit():

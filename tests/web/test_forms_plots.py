@@ -117,7 +117,7 @@ def _result(n_time: int = 41) -> dict[str, Any]:
     }
 
 
-@pytest.mark.parametrize("name", list(plots.PLOTS))
+@pytest.mark.parametrize("name", [n for n, p in plots.PLOTS.items() if p.needs != "spatial"])  # spatial: test_arms_3d
 def test_every_plot_renders_png_and_svg(name: str) -> None:
     result = _result()
     assert name in plots.available(result)

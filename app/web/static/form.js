@@ -19,6 +19,10 @@
     form.querySelectorAll("[data-mode]").forEach(function (el) { show(el, el.dataset.mode === mode); });
     var planar = val("robot_choice") === "planar";
     form.querySelectorAll("[data-robot]").forEach(function (el) { show(el, planar); });
+    var spatial = val("robot_choice").indexOf("library:") === 0;
+    form.querySelectorAll("[data-spatial]").forEach(function (el) {
+      show(el, (el.dataset.spatial === "on") === spatial);
+    });
     var n = planar ? parseInt(val("n_links") || "2", 10) : PRESET_JOINTS;
     form.querySelectorAll("[data-joint]").forEach(function (el) { show(el, parseInt(el.dataset.joint, 10) < n); });
     var traj = val("trajectory.type");
