@@ -343,7 +343,7 @@ PLOTS: dict[str, PlotSpec] = {
         "series",
         _draw_path,
     ),
-    "arm3d": PlotSpec(
+    "spatial": PlotSpec(
         "Arm in 3-D",
         "The spatial arm seen from above (x-y) and from the side (x-z) at six instants, with the tool paths",
         "spatial",
@@ -390,7 +390,7 @@ PLOTS: dict[str, PlotSpec] = {
 
 # ---------------------------------------------------------------------------- API
 DPI = 110
-_WIDE = {"angles", "velocities", "torques", "coefficients", "robustness", "arm3d"}
+_WIDE = {"angles", "velocities", "torques", "coefficients", "robustness", "spatial"}
 
 
 def _size(name: str) -> tuple[float, float]:

@@ -73,7 +73,7 @@ def _job_context(job: Job) -> dict[str, Any]:
     view = job_view(job)
     names = plots.available(result)
     anim = None
-    if result and result.get("series") and (result.get("gains") or {}).get("robot"):
+    if result and result.get("series") and "links" in ((result.get("gains") or {}).get("robot") or {}):  # planar
         s = result["series"]
         anim = {
             "time": s["time"],

@@ -70,14 +70,14 @@ def test_arm_3d_projections_of_a_solved_library_job() -> None:
     doc["verification"] = {"robustness": False}
     result = solve_job(doc)
     assert result["status"] == "succeeded", result["message"]
-    assert "arm3d" in plots.available(result)
-    png = plots.render(result, "arm3d", "png")
+    assert "spatial" in plots.available(result)
+    png = plots.render(result, "spatial", "png")
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == plots.pixel_size("arm3d")
-    svg = plots.render(result, "arm3d", "svg").decode()
+    assert (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == plots.pixel_size("spatial")
+    svg = plots.render(result, "spatial", "svg").decode()
     assert "top view (x-y)" in svg and "side view (x-z)" in svg
     # the drawn tool path is the simulated one, and the arm's last point is the tool at t = 0
     arm = arm_from_spec(result["gains"]["robot"])
     q0 = np.asarray(result["series"]["q"][0])
     assert np.allclose(arm.link_points(q0)[-1], result["series"]["tool_xyz"][0], atol=1e-9)
-    assert "arm3d" not in plots.available({"series": {"time": [0, 1], "tool_xy": [[0, 0], [1, 1]]}})
+    assert "spatial" not in plots.available({"series": {"time": [0, 1], "tool_xy": [[0, 0], [1, 1]]}})
