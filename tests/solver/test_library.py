@@ -205,3 +205,22 @@ def test_puma560_regrouped_inertials_are_physical_and_leave_the_dynamics_unchang
         Ma, ta = _pin_terms(a, q, qd, qdd)
         Mb, tb = _pin_terms(b, q, qd, qdd)
         assert _rel(Ma, Mb) < 1e-12 and _rel(ta, tb) < 1e-12
+
+
+def test_missing_extra_is_one_field_named_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the wheel (its distribution not found) a library job names robot.name and the extra."""
+    from importlib import metadata
+
+    def absent(name: str) -> None:
+        raise metadata.PackageNotFoundError(name)
+
+    library.library_urdf.cache_clear()
+    monkeypatch.setattr(library.metadata, "distribution", absent)
+    doc = {"robot": {"type": "library", "name": "ur5"}, "trajectory": {"type": "harmonic", "joints": [{}] * 6}}
+    try:
+        with pytest.raises(SpecError) as exc:
+            resolve_robot(JobDocument.model_validate(doc).robot, None)
+    finally:
+        library.library_urdf.cache_clear()
+    assert exc.value.field == "robot.name"
+    assert "pip install 'dlcc[robots]'" in exc.value.reason and "\n" not in exc.value.reason
