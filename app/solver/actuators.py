@@ -12,6 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# The one envelope rule (issue 11): a commanded torque may leave the envelope by at most this
+# fraction of the largest joint stall torque, i.e. numerical noise. Solver verification, the
+# tests' independent re-simulation and the gateway's device model all use it.
+ENVELOPE_ALLOWANCE = 1e-6
+
 
 @dataclass(frozen=True)
 class Actuator:
@@ -46,3 +51,8 @@ def violation(actuators: list[Actuator], qdot: np.ndarray, tau: np.ndarray) -> n
     """Amount (N m, >= 0) by which ``tau`` leaves the envelope, same shape as ``tau``."""
     lo, hi = envelope(actuators, qdot)
     return np.maximum(0.0, np.maximum(tau - hi, lo - tau))
+
+
+def envelope_limit(actuators: list[Actuator], allowance: float = ENVELOPE_ALLOWANCE) -> float:
+    """Allowed envelope violation (N m): ``allowance`` x the largest joint stall torque."""
+    return allowance * max(a.joint_stall_torque for a in actuators)

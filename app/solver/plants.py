@@ -1,0 +1,234 @@
+"""Verification plants that share no code with the NLP's model (:mod:`robots`, :mod:`urdf`).
+
+The controller is verified on a plant built independently of the equations the NLP used:
+
+* 2-link planar arms: the paper's closed form (Eq. 23-25), written out here in numpy;
+* other planar arms: pinocchio, built programmatically (revolute joints about z, each joint at
+  the end of the previous link along its x axis, gravity along -y);
+* URDF arms: pinocchio from the URDF text (``pin.buildModelFromXML``).
+
+Conventions (the same physical model as the job document, DESIGN section 4):
+
+* ``q`` (rad), ``qdot`` (rad/s), ``tau`` (N m) at the joints, base to tool;
+  ``D(q) qddot + h(q, qdot) + b qdot = tau`` with ``h`` the Coriolis, centrifugal and gravity
+  torques and ``b`` the (unmodelled) viscous friction (N m s/rad, >= 0);
+* the payload (kg) is a point mass with no rotational inertia: at the far end of the last link
+  for planar arms, at the tool link's origin plus ``payload_offset`` (m, tool frame) for URDF arms;
+* ``armature`` in the robot document (kg m^2, the reflected rotor inertia gear_ratio^2 x
+  rotor_inertia) is added to the diagonal of ``D``;
+* perturbations for robustness checks: every link mass and rotational inertia x
+  ``link_mass_factor``; every link's centre of mass moved ``com_shift`` metres along the link
+  (planar: along the link line; URDF: towards the next joint's origin; the last link: towards the
+  tool origin when it is offset, else not moved).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+
+class Plant(Protocol):
+    dof: int
+
+    def forward_dynamics(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
+        """Joint accelerations (rad/s^2), shape (dof,)."""
+        ...
+
+    def mass_matrix(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
+        """D(q) (kg m^2), shape (dof, dof), symmetric positive definite."""
+        ...
+
+
+@dataclass
+class ClosedForm2R:
+    """The 2-link arm of the paper, Eq. 24 with the coefficients a1..a5 of Eq. 25."""
+
+    l1: float
+    lc1: float
+    m1: float
+    i1: float
+    l2: float
+    lc2: float
+    m2: float
+    i2: float
+    g: float
+    friction: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    dof: int = 2
+
+    def _a(self, mp: float) -> tuple[float, float, float, float, float]:
+        a1 = self.i1 + self.m1 * self.lc1**2 + (self.m2 + mp) * self.l1**2
+        a2 = self.i2 + self.m2 * self.lc2**2 + mp * self.l2**2
+        a3 = self.l1 * (self.m2 * self.lc2 + mp * self.l2)
+        a4 = self.m1 * self.lc1 + self.l1 * (self.m2 + mp)
+        a5 = self.m2 * self.lc2 + mp * self.l2
+        return a1, a2, a3, a4, a5
+
+    def mass_matrix(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
+        a1, a2, a3, _, _ = self._a(payload_kg)
+        c2 = np.cos(q[1])
+        return np.array([[a1 + a2 + 2 * a3 * c2, a2 + a3 * c2], [a2 + a3 * c2, a2]])
+
+    def forward_dynamics(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
+        a1, a2, a3, a4, a5 = self._a(payload_kg)
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+        x3, x4 = qdot[0], qdot[1]
+        d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+        r1 = tau[0] + a3 * s2 * (2 * x3 * x4 + x4 * x4) - self.g * (a4 * c1 + a5 * c12) - self.friction[0] * x3
+        r2 = tau[1] - a3 * s2 * x3 * x3 - self.g * a5 * c12 - self.friction[1] * x4
+        det = d11 * d22 - d12 * d12
+        return np.array([(d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det])
+
+
+class PinocchioPlant:
+    """A pinocchio model with a point payload on ``payload_joint`` at ``payload_point`` (m, in
+    that joint's frame); ``q_index`` maps our joints to pinocchio's (continuous joints take
+    ``(cos, sin)`` in pinocchio's configuration)."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        joint_ids: list[int],
+        payload_joint: int,
+        payload_point: np.ndarray,
+        friction: np.ndarray,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.dof = len(joint_ids)
+        self._joints = [model.joints[j] for j in joint_ids]
+        self._v_index = np.array([jm.idx_v for jm in self._joints])
+        self._payload_joint = payload_joint
+        self._payload_point = np.asarray(payload_point, dtype=float)
+        self._base_inertia = model.inertias[payload_joint].copy()
+        self._payload = None
+        self.friction = friction
+        self._set_payload(0.0)
+
+    def _set_payload(self, mp: float) -> None:
+        if mp != self._payload:
+            point = pin.Inertia(float(mp), self._payload_point, np.zeros((3, 3)))
+            self.model.inertias[self._payload_joint] = self._base_inertia + point
+            self._payload = mp
+
+    def _config(self, q: np.ndarray, qdot: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        cfg = np.zeros(self.model.nq)
+        vel = np.zeros(self.model.nv)
+        for k, jm in enumerate(self._joints):
+            if jm.nq == 2:  # continuous joint: (cos q, sin q)
+                cfg[jm.idx_q], cfg[jm.idx_q + 1] = np.cos(q[k]), np.sin(q[k])
+            else:
+                cfg[jm.idx_q] = q[k]
+            if qdot is not None:
+                vel[jm.idx_v] = qdot[k]
+        return cfg, vel
+
+    def mass_matrix(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
+        self._set_payload(payload_kg)
+        cfg, _ = self._config(q)
+        M = pin.crba(self.model, self.data, cfg)
+        M = np.triu(M) + np.triu(M, 1).T
+        return M[np.ix_(self._v_index, self._v_index)]
+
+    def forward_dynamics(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
+        self._set_payload(payload_kg)
+        cfg, vel = self._config(q, qdot)
+        t = np.zeros(self.model.nv)
+        t[self._v_index] = np.asarray(tau, dtype=float) - self.friction * np.asarray(qdot, dtype=float)
+        return pin.aba(self.model, self.data, cfg, vel, t)[self._v_index].copy()
+
+
+def independent_plant(
+    robot_doc: dict[str, Any],
+    *,
+    link_mass_factor: float = 1.0,
+    com_shift: float = 0.0,
+    viscous_friction: float | list[float] = 0.0,
+) -> Plant:
+    """The verification plant of a robot document (``Problem.robot_document()`` /
+    gain table ``robot``): planar (``type`` ``"planar"``) or URDF (``type`` ``"urdf"``)."""
+    if robot_doc.get("type") == "urdf":
+        n = len(robot_doc["joints"])
+        return _urdf_plant(robot_doc, link_mass_factor, com_shift, _friction(viscous_friction, n))
+    links = robot_doc["links"]
+    b = _friction(viscous_friction, len(links))
+    gravity = float(robot_doc.get("gravity", 9.81))
+    scaled = [
+        (float(lk["length"]), float(lk["com"]) + com_shift, float(lk["mass"]) * link_mass_factor,
+         float(lk["inertia"]) * link_mass_factor)
+        for lk in links
+    ]  # fmt: skip
+    if len(scaled) == 2:
+        (l1, c1, m1, i1), (l2, c2, m2, i2) = scaled
+        return ClosedForm2R(l1, c1, m1, i1, l2, c2, m2, i2, gravity, b)
+    return _planar_pinocchio(scaled, gravity, b)
+
+
+def _friction(value: float | list[float], n: int) -> np.ndarray:
+    b = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    if np.any(b < 0):
+        raise ValueError("viscous friction must be >= 0")
+    return b
+
+
+def _planar_pinocchio(links: list[tuple[float, float, float, float]], gravity: float, b: np.ndarray) -> PinocchioPlant:
+    model = pin.Model()
+    parent, offset, ids = 0, 0.0, []
+    for k, (length, com, mass, inertia) in enumerate(links):
+        placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
+        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{k + 1}")
+        # only Izz acts in the plane; small positive Ixx, Iyy keep the body inertia valid
+        rot = np.diag([1e-6, 1e-6, inertia])
+        model.appendBodyToJoint(jid, pin.Inertia(mass, np.array([com, 0.0, 0.0]), rot), pin.SE3.Identity())
+        parent, offset = jid, length
+        ids.append(jid)
+    model.gravity.linear = np.array([0.0, -gravity, 0.0])
+    return PinocchioPlant(model, ids, ids[-1], np.array([links[-1][0], 0.0, 0.0]), b)
+
+
+def _urdf_plant(doc: dict[str, Any], factor: float, com_shift: float, b: np.ndarray) -> PinocchioPlant:
+    model = pin.buildModelFromXML(doc["urdf"])
+    names = list(doc["joints"])
+    ids = []
+    for name in names:
+        if not model.existJointName(name):
+            raise ValueError(f"joint '{name}' is not a movable joint of the URDF")
+        ids.append(model.getJointId(name))
+    if model.nv != len(ids):
+        raise ValueError(f"the URDF has {model.nv} degrees of freedom, the robot lists {len(ids)} joints")
+    for jid in range(1, model.njoints):
+        Y = model.inertias[jid]
+        lever = Y.lever.copy()
+        direction = _link_direction(model, jid, doc)
+        if com_shift and direction is not None:
+            lever = lever + com_shift * direction
+        model.inertias[jid] = pin.Inertia(Y.mass * factor, lever, Y.inertia * factor)
+    tool = doc["tool"]
+    if not model.existFrame(tool):
+        raise ValueError(f"no link named '{tool}' in the URDF")
+    frame = model.frames[model.getFrameId(tool)]
+    offset = np.asarray(doc.get("payload_offset") or (0.0, 0.0, 0.0), dtype=float)
+    point = frame.placement.act(offset)
+    armature = doc.get("armature")
+    if armature:
+        for jid, a in zip(ids, armature, strict=True):
+            model.armature[model.joints[jid].idx_v] = float(a)
+    model.gravity.linear = np.asarray(doc.get("gravity", (0.0, 0.0, -9.81)), dtype=float)
+    return PinocchioPlant(model, ids, frame.parentJoint, point, b)
+
+
+def _link_direction(model: pin.Model, jid: int, doc: dict[str, Any]) -> np.ndarray | None:
+    """Unit vector (joint frame) from joint ``jid`` to the next joint's origin, or to the tool."""
+    children = [k for k in range(1, model.njoints) if model.parents[k] == jid]
+    if children:
+        p = model.jointPlacements[children[0]].translation
+    else:
+        frame = model.frames[model.getFrameId(doc["tool"])] if model.existFrame(doc["tool"]) else None
+        p = frame.placement.translation if frame is not None and frame.parentJoint == jid else np.zeros(3)
+    norm = float(np.linalg.norm(p))
+    return p / norm if norm > 1e-12 else None
+

@@ -1,0 +1,114 @@
+"""The verification plants (app.solver.plants) against the NLP's model and against physics.
+
+The plants share no code with app.solver.robots / app.solver.urdf (closed form, pinocchio); the
+two must describe the same arm, so they agree to rounding on random states. Perturbations are
+checked against their definition (masses scaled, friction as -b qdot, payload at the tool).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.schemas import JobDocument
+from app.solver.models import arm_from_spec
+from app.solver.plants import ClosedForm2R, PinocchioPlant, independent_plant
+from app.solver.problem import build_problem
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+REL = 1e-10
+
+THREE_LINK = {
+    "type": "planar",
+    "links": [
+        {"length": 0.9, "com": 0.35, "mass": 3.2, "inertia": 0.21},
+        {"length": 0.7, "com": 0.41, "mass": 1.7, "inertia": 0.083},
+        {"length": 0.45, "com": 0.2, "mass": 0.9, "inertia": 0.017},
+    ],
+    "gravity": 9.81,
+}
+
+
+def robot_doc(example: str) -> dict:
+    problem = build_problem(JobDocument.model_validate(json.loads((EXAMPLES / example).read_text())))
+    return problem.robot_document()
+
+
+@pytest.fixture(scope="module", params=["seed-harmonic.json", "three-link", "puma560.json"])
+def case(request):
+    doc = THREE_LINK if request.param == "three-link" else robot_doc(request.param)
+    return request.param, doc, independent_plant(doc), arm_from_spec(doc)
+
+
+def states(n: int, count: int = 40, seed: int = 3):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield rng.uniform(-3, 3, n), rng.uniform(-4, 4, n), rng.uniform(-60, 60, n), rng.uniform(0, 12)
+
+
+def rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+def test_plant_kind(case):
+    name, _, plant, _ = case
+    assert isinstance(plant, ClosedForm2R if name == "seed-harmonic.json" else PinocchioPlant)
+
+
+def test_plant_agrees_with_nlp_model(case):
+    _, _, plant, arm = case
+    for q, qd, tau, mp in states(plant.dof):
+        ours = np.asarray(arm.forward_dynamics(q, qd, tau, mp), dtype=float).ravel()
+        assert rel_err(plant.forward_dynamics(q, qd, tau, mp), ours) < REL
+        assert rel_err(plant.mass_matrix(q, mp), np.asarray(arm.mass_matrix(q, mp), dtype=float)) < REL
+
+
+def test_payload_changes_dynamics(case):
+    """Guard against a plant that ignores the payload (or puts it in the wrong place)."""
+    _, _, plant, arm = case
+    q, qd, tau = np.linspace(0.3, -0.9, plant.dof), np.linspace(-1, 1.5, plant.dof), np.linspace(5, -5, plant.dof)
+    a0, a8 = plant.forward_dynamics(q, qd, tau, 0.0), plant.forward_dynamics(q, qd, tau, 8.0)
+    assert np.max(np.abs(a8 - a0)) > 0.1
+    ours = np.asarray(arm.forward_dynamics(q, qd, tau, 8.0), dtype=float).ravel()
+    assert rel_err(a8, ours) < REL
+
+
+def test_viscous_friction_is_minus_b_qdot(case):
+    _, doc, plant, _ = case
+    b = 0.3
+    rough = independent_plant(doc, viscous_friction=b)
+    for q, qd, tau, mp in states(plant.dof, 10, 5):
+        assert rel_err(rough.forward_dynamics(q, qd, tau, mp), plant.forward_dynamics(q, qd, tau - b * qd, mp)) < REL
+
+
+def test_link_mass_factor_scales_links_not_payload_or_armature(case):
+    """D(q, m_p; f) = f D_links(q) + D_payload(q, m_p) + armature: check by linearity in f."""
+    _, doc, plant, _ = case
+    heavy = independent_plant(doc, link_mass_factor=1.05)
+    arm = np.diag(doc.get("armature") or [0.0] * plant.dof)
+    for q, _, _, mp in states(plant.dof, 10, 9):
+        links = plant.mass_matrix(q, 0.0) - arm
+        payload = plant.mass_matrix(q, mp) - plant.mass_matrix(q, 0.0)
+        np.testing.assert_allclose(heavy.mass_matrix(q, mp), 1.05 * links + payload + arm, rtol=1e-12, atol=1e-12)
+
+
+def test_2r_com_shift_moves_the_centre_of_mass():
+    doc = robot_doc("seed-harmonic.json")
+    shifted = independent_plant(doc, com_shift=0.01)
+    lk = doc["links"]
+    assert shifted.lc1 == pytest.approx(lk[0]["com"] + 0.01) and shifted.lc2 == pytest.approx(lk[1]["com"] + 0.01)
+    moved = arm_from_spec({**doc, "links": [{**x, "com": x["com"] + 0.01} for x in lk]})
+    for q, qd, tau, mp in states(2, 10, 2):
+        ours = np.asarray(moved.forward_dynamics(q, qd, tau, mp), dtype=float).ravel()
+        assert rel_err(shifted.forward_dynamics(q, qd, tau, mp), ours) < REL
+
+
+def test_ur5_urdf_plant_agrees_too():
+    doc = robot_doc("ur5.json")
+    plant, arm = independent_plant(doc), arm_from_spec(doc)
+    for q, qd, tau, mp in states(6, 15, 4):
+        ours = np.asarray(arm.forward_dynamics(q, qd, tau, mp), dtype=float).ravel()
+        assert rel_err(plant.forward_dynamics(q, qd, tau, mp), ours) < REL
