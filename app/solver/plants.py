@@ -231,4 +231,3 @@ def _link_direction(model: pin.Model, jid: int, doc: dict[str, Any]) -> np.ndarr
         p = frame.placement.translation if frame is not None and frame.parentJoint == jid else np.zeros(3)
     norm = float(np.linalg.norm(p))
     return p / norm if norm > 1e-12 else None
-
