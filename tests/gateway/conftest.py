@@ -21,8 +21,13 @@ ROBOT = {
 }
 ACTUATORS = [{"stall_torque": 50.0, "no_load_speed": 5.6}] * 2
 
-KP = 3000.0  # (N m) (kg m^2) / rad: feedback is D^-1 (KP e + KD edot)
-KD = 300.0
+# (N m) (kg m^2) / rad and (N m s) (kg m^2) / rad: the feedback is D^-1 (KP e + KD edot), so the
+# loop's velocity gain is KD D^-2 (largest eigenvalue up to 18.9 KD 1/s on this path). Sampled at
+# 1 kHz (h = 1 ms) with the torque held, the velocity loop needs 18.9 KD h < 2: KD = 60 gives 1.1
+# (the device and a continuous-time solve_ivp agree to 1e-3); KD = 150 (2.8) diverges, as the
+# earlier KP = 3000, KD = 300 did.
+KP = 1000.0
+KD = 60.0
 
 
 def make_gain_table(
