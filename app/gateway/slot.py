@@ -12,7 +12,8 @@ Layout (little-endian; ``n = dof``, ``m = n_basis``, ``T = n_samples``; normativ
     11  u8   tracking              0 path (error at every sample), 1 final (last sample only)
     12  u16  n_basis
     14  u8   columns               bit 0: rows carry q_d (else q_d = x_ref's position part)
-    15  u8   delay                 computation delay, controller ticks (0 or 1)
+    15  u8   delay                 computation delay, controller ticks (0 or 1; the document's
+                                   ``sampled.delay``)
     16  u32  n_samples
     20  f32  sign                  s in u = u_ff + s/2 R^-1 g(x)^T sum_j c_j dphi_j/dz
     24  f64  sample_period         s (the controller tick)
@@ -210,7 +211,7 @@ def _read_document(doc: dict[str, Any]) -> _Table:
             has_q_d=len(cols) == 4,
             tracking=TRACKING[str(doc.get("tracking") or "path")],
             tolerance=float(doc.get("tolerance") or 0.0),
-            delay=int(doc.get("delay") or 0),
+            delay=int((doc.get("sampled") or {}).get("delay") or 0),
             payload_kg=float(doc.get("payload_kg", 0.0)),
             robot=dict(doc["robot"]),
             actuators=list(doc.get("actuators") or []),
@@ -389,9 +390,8 @@ def slot_to_document(slot: Slot) -> dict[str, Any]:
         "R": slot.R.astype(float).tolist(),
         "basis": slot.basis.astype(int).tolist(),
         "rate_hz": 1.0 / slot.sample_period,
+        "sampled": {"rate_hz": 1.0 / slot.sample_period, "hold": "zoh", "delay": slot.delay},
         "interpolation": "linear",
-        "hold": "zoh",
-        "delay": slot.delay,
         "time": time.tolist(),
         "coefficients": slot.coefficients.astype(float).tolist(),
         "u_ff": slot.u_ff.astype(float).tolist(),
