@@ -1,11 +1,13 @@
-"""Fixtures of the gateway tests: a PD-like gain table for the seed 2R arm, virtual gateways on
-real pseudo-terminals, and a fault-injecting man-in-the-middle relay (:mod:`tests.gateway.relay`)."""
+"""Fixtures of the gateway tests: a PD-like gain table for the seed 2R arm, the desired motion a
+table states (the oracle's reference for a deployed table), virtual gateways on real
+pseudo-terminals, and a fault-injecting man-in-the-middle relay (:mod:`tests.gateway.relay`)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from app.gateway.virtual import VirtualGateway
 from app.solver.basis import quadratic_basis
 from app.solver.gains import GainTable
 from app.solver.models import arm_from_spec
+from app.solver.trajectories import Reference
 
 ROBOT = {
     "type": "planar",
@@ -91,6 +94,25 @@ def make_gain_table(
         tracking=tracking,
     )
     return table.to_document()
+
+
+def table_reference(doc: dict[str, Any]) -> Reference:
+    """The desired motion as a table states it: ``q_d`` (x_ref's position part without it) and
+    x_ref's velocity, linearly interpolated between the rows; start ``x_ref(t0)``; the goal of a
+    ``final`` (point-to-point) table is its last ``q_d`` row at rest."""
+    n = int(doc["dof"])
+    t = np.asarray(doc["time"], dtype=float)
+    x_ref = np.asarray(doc["x_ref"], dtype=float)
+    q_d = x_ref[:, :n] if doc.get("q_d") is None else np.asarray(doc["q_d"], dtype=float)
+    final = doc.get("tracking") == "final"
+    q_path = x_ref[:, :n] if final else q_d  # final: only x0 comes from here (the goal is q_d[-1])
+    assert np.array_equal(q_path[0], x_ref[0, :n]), "the table's path must start at x_ref(t0)"
+    lut = ca.interpolant("table_reference", "linear", [t - t[0]], np.hstack([q_path, x_ref[:, n:]]).ravel(order="C"))
+    ts = ca.MX.sym("t")
+    row = lut(ts)
+    f = ca.Function("reference", [ts], [row[:n], row[n:], ca.MX.zeros(n)], ["t"], ["q", "qd", "qdd"])
+    goal = np.concatenate([q_d[-1], np.zeros(n)]) if final else None
+    return Reference("point-to-point" if final else "path", float(t[-1] - t[0]), n, f, goal)
 
 
 @pytest.fixture(scope="session")

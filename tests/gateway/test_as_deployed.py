@@ -22,8 +22,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
-import numpy as np
 import pytest
 
 from app.gateway import control_table as ct
@@ -32,8 +30,8 @@ from app.gateway.envelope import envelope_allowance
 from app.gateway.virtual import VirtualGateway
 from app.solver.actuators import envelope_limit
 from app.solver.models import actuators_from_spec
-from app.solver.trajectories import Reference
 from app.solver.verification import verify_table
+from tests.gateway.conftest import table_reference
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CASES = {"seed-harmonic": 20, "puma560": 10}  # example -> collocation elements (coarse: fast)
@@ -52,25 +50,6 @@ def solved(request: pytest.FixtureRequest) -> tuple[str, dict[str, Any]]:
     print(f"{name} solved in {time.monotonic() - t0:.1f} s: {result.get('message')}")
     assert result.get("gains") is not None, result.get("message")
     return name, result
-
-
-def table_reference(doc: dict[str, Any]) -> Reference:
-    """The desired motion as a table states it: ``q_d`` (x_ref's position part without it) and
-    x_ref's velocity, linearly interpolated between the rows; start ``x_ref(t0)``; the goal of a
-    ``final`` (point-to-point) table is its last ``q_d`` row at rest."""
-    n = int(doc["dof"])
-    t = np.asarray(doc["time"], dtype=float)
-    x_ref = np.asarray(doc["x_ref"], dtype=float)
-    q_d = x_ref[:, :n] if doc.get("q_d") is None else np.asarray(doc["q_d"], dtype=float)
-    final = doc.get("tracking") == "final"
-    q_path = x_ref[:, :n] if final else q_d  # final: only x0 comes from here (the goal is q_d[-1])
-    assert np.array_equal(q_path[0], x_ref[0, :n]), "the table's path must start at x_ref(t0)"
-    lut = ca.interpolant("table_reference", "linear", [t - t[0]], np.hstack([q_path, x_ref[:, n:]]).ravel(order="C"))
-    ts = ca.MX.sym("t")
-    row = lut(ts)
-    f = ca.Function("reference", [ts], [row[:n], row[n:], ca.MX.zeros(n)], ["t"], ["q", "qd", "qdd"])
-    goal = np.concatenate([q_d[-1], np.zeros(n)]) if final else None
-    return Reference("point-to-point" if final else "path", float(t[-1] - t[0]), n, f, goal)
 
 
 def _deploy_and_run(gains: dict[str, Any]) -> tuple[dict[str, Any], Any, bytes]:
