@@ -271,7 +271,22 @@ class FeedbackWeights(_Strict):
     )
 
 
-class HjbTrackingController(_Strict):
+class _SampledController(_Strict):
+    """How the arm runs the exported table: sampled at ``rate_hz``, the torque computed once per
+    tick and held (``zoh``), ``delay`` ticks after the state was read. Verification runs it so."""
+
+    rate_hz: Positive = Field(1000.0, le=100000, description="Controller rate = gain-table sample rate (Hz).")
+    hold: Literal["zoh", "continuous"] = Field(
+        "zoh",
+        description="zoh: the torque computed at each tick is held until the next (as deployed);"
+        " continuous: the law evaluated at every instant (a diagnostic).",
+    )
+    delay: Literal[0, 1] = Field(
+        0, description="Computation delay in ticks: 1 applies the torque computed at t_k on [t_k+1, t_k+2)."
+    )
+
+
+class HjbTrackingController(_SampledController):
     type: Literal["hjb-tracking"] = "hjb-tracking"
     feedback: FeedbackWeights = Field(default_factory=FeedbackWeights)
     torque_margin: NonNegative = Field(
@@ -284,17 +299,14 @@ class HjbTrackingController(_Strict):
         0.001, lt=0.5, description="Design payload = (1 - backoff) x capacity of the margin-shrunk problem."
     )
     max_attempts: StrictInt = Field(4, ge=1, le=10, description="Design attempts, backing off the payload each time.")
-    rate_hz: Positive = Field(1000.0, le=100000, description="Gain-table sample rate (Hz).")
 
 
-class HjbGalerkinController(_Strict):
+class HjbGalerkinController(_SampledController):
     type: Literal["hjb-galerkin"]
-    rate_hz: Positive = Field(1000.0, le=100000)
 
 
-class OpenLoopController(_Strict):
+class OpenLoopController(_SampledController):
     type: Literal["open-loop"]
-    rate_hz: Positive = Field(1000.0, le=100000)
 
 
 ControllerSpec = Annotated[
@@ -325,7 +337,10 @@ class DiscretizationSpec(_Strict):
 class VerificationSpec(_Strict):
     rtol: Positive = Field(1e-8, le=1e-8, description="solve_ivp relative tolerance (RK45).")
     torque_tolerance: NonNegative = Field(
-        1e-4, description="Allowed envelope violation as a fraction of the stall torque."
+        1e-6,
+        le=0.1,
+        description="Allowed envelope violation as a fraction of the largest joint stall torque"
+        " (default: numerical noise, the one envelope rule shared with the gateway).",
     )
     robustness: Annotated[bool, Field(strict=True)] = Field(True, description="Also simulate perturbed plants.")
 

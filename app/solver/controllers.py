@@ -16,9 +16,28 @@ import numpy as np
 from app.schemas import HjbTrackingController
 from app.solver.basis import quadratic_basis
 from app.solver.gains import GainTable
+from app.solver.plants import Plant, independent_plant
 from app.solver.problem import Problem
-from app.solver.riccati import coefficients_from_P, feedback_weights, solve_riccati, terminal_weight
+from app.solver.riccati import (
+    cap_poles,
+    coefficients_from_P,
+    feedback_weights,
+    frozen_riccati,
+    solve_riccati,
+    terminal_weight,
+)
+from app.solver.sampled import linearised_plant, table_gains, table_spectral_radii, transitions
 from app.solver.transcription import GALERKIN_SIGN, NlpResult, Transcription
+
+# Every joint's loop (position and velocity) is capped at this fraction of the controller rate
+# (rad/s per Hz): 2 pi rate / 20, 314 rad/s at 1 kHz, where the hold costs ~9 degrees of phase.
+BANDWIDTH_FRACTION = 2 * np.pi / 20
+# The sampled error dynamics must contract: redesign while some sample's spectral radius exceeds
+# this (raising the torque weight of the joints in the worst mode), at most MAX_REDESIGNS times.
+SPECTRAL_LIMIT = 1.0 - 1e-9
+MAX_REDESIGNS = 8
+CAP_SAMPLES = 8  # frozen-time samples along the motion at which the coupled poles are capped
+REDESIGN_FACTOR = 4.0  # torque weight x4: the joint's gains / 2
 
 
 def table_time(duration: float, rate_hz: float) -> np.ndarray:
@@ -39,8 +58,15 @@ def feedforward(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarra
     return np.asarray(ID(x[:, :n].T, x[:, n:].T, a.T, design.payload)).T
 
 
+def _sampling(problem: Problem) -> tuple[str, int]:
+    """(hold, delay) of the controller as the arm runs it (defaults: ZOH, no delay)."""
+    c = problem.spec.controller
+    return str(getattr(c, "hold", "zoh")), int(getattr(c, "delay", 0))
+
+
 def _common(problem: Problem, payload: float, rate_hz: float, controller: str) -> dict:
     t = table_time(problem.reference.duration, rate_hz)
+    hold, delay = _sampling(problem)
     q_d = problem.reference.sample(t)[0]
     if problem.reference.kind == "point-to-point":
         q_d = np.tile(problem.reference.x_goal[: problem.dof], (len(t), 1))
@@ -54,30 +80,78 @@ def _common(problem: Problem, payload: float, rate_hz: float, controller: str) -
         "actuators": problem.actuator_documents(),
         "controller": controller,
         "rate_hz": float(rate_hz),
+        "hold": hold,
+        "delay": delay,
     }
 
 
+def smallest_inertia(plant: Plant, payload: float, x_ref: np.ndarray, stride: int = 10) -> np.ndarray:
+    """Per joint, the smallest effective inertia ``1 / (D^-1)_jj`` (kg m^2) along the motion: the
+    inertia a joint's loop sees with the other joints free (smaller than ``D_jj`` when coupled)."""
+    n = plant.dof
+    rows = x_ref[::stride]
+    return np.min([1.0 / np.diag(np.linalg.inv(plant.mass_matrix(x[:n], payload))) for x in rows], axis=0)
+
+
 def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingController) -> GainTable:
+    """The default controller: Riccati feedback on the designed motion, redesigned (torque weights
+    raised joint by joint) until the sampled error dynamics contract at every sample."""
     n = problem.dof
     grid = problem.grid
+    hold, delay = _sampling(problem)
     t = table_time(problem.reference.duration, spec.rate_hz)
     x_ref = grid.interpolate(design.X, t)
     u_ff = feedforward(problem, design, t)
-    inertia = np.diag(np.asarray(problem.arm.mass_matrix(x_ref[0, :n], design.payload)))
-    # a loop bandwidth of at most rate/20 (314 rad/s at 1 kHz)
-    Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, 2 * np.pi * spec.rate_hz / 20)
+    plant = independent_plant(problem.robot_document())
+    inertia = smallest_inertia(plant, design.payload, x_ref)
+    Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
     # grid and midpoints for the RK4 Riccati sweep
     t2 = np.linspace(t[0], t[-1], 2 * len(t) - 1)
     x2 = grid.interpolate(design.X, t2)
     u2 = feedforward(problem, design, t2)
-    S_f = spec.feedback.terminal * terminal_weight(problem.arm, design.payload, x2[-1], u2[-1], Q, R)
-    P = solve_riccati(problem.arm, design.payload, x2, u2, t, Q, R, S_f)
+    A, B = linearised_plant(plant, design.payload, x_ref, u_ff)
+    omega = BANDWIDTH_FRACTION * spec.rate_hz
+    R = cap_poles(A[:: max(1, len(t) // CAP_SAMPLES)], B[:: max(1, len(t) // CAP_SAMPLES)], Q, R, omega)
+    design_kind = "riccati-sweep"
+    for _ in range(MAX_REDESIGNS + 1):
+        if design_kind == "riccati-sweep":
+            S_f = spec.feedback.terminal * terminal_weight(problem.arm, design.payload, x2[-1], u2[-1], Q, R)
+            P = solve_riccati(problem.arm, design.payload, x2, u2, t, Q, R, S_f)
+        else:
+            P = frozen_riccati(A, B, Q, R)
+        table = _error_table(problem, design, spec, t, R, P, x_ref, u_ff)
+        table.feedback_design = design_kind
+        F = transitions(A, B, table_gains(table, x_ref), spec.rate_hz, hold, delay)
+        radii = np.max(np.abs(np.linalg.eigvals(F)), axis=1)
+        table.max_spectral_radius = float(np.max(radii))
+        if table.max_spectral_radius <= SPECTRAL_LIMIT:
+            break
+        if design_kind == "riccati-sweep":
+            # the finite-horizon sweep's frozen loops need not contract sample by sample: use the
+            # stationary (algebraic) Riccati solution along the motion, stable at every sample
+            design_kind = "frozen-care"
+            continue
+        joints = worst_mode_joints(F[int(np.argmax(radii))], n)  # the hold destabilises: slow that mode
+        R[joints, joints] *= REDESIGN_FACTOR
+    return table
+
+
+def _error_table(
+    problem: Problem,
+    design: NlpResult,
+    spec: HjbTrackingController,
+    t: np.ndarray,
+    R: np.ndarray,
+    P: np.ndarray,
+    x_ref: np.ndarray,
+    u_ff: np.ndarray,
+) -> GainTable:
     basis, C = coefficients_from_P(P)
-    assert len(basis) == len(quadratic_basis(2 * n))
+    assert len(basis) == len(quadratic_basis(2 * problem.dof))
     return GainTable(
         coordinates="error",
         sign=-1.0,
-        R=R,
+        R=R.copy(),
         basis=basis,
         time=t,
         coefficients=C,
@@ -87,11 +161,20 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     )
 
 
+def worst_mode_joints(F: np.ndarray, n: int, share: float = 0.5) -> np.ndarray:
+    """Joints carrying the mode of largest modulus of the transition ``F``: those whose
+    position + velocity share of its eigenvector is at least ``share`` x the largest."""
+    w, V = np.linalg.eig(F)
+    v = np.abs(V[: 2 * n, int(np.argmax(np.abs(w)))])
+    weight = v[:n] + v[n : 2 * n]
+    return np.flatnonzero(weight >= share * weight.max())
+
+
 def open_loop_table(problem: Problem, design: NlpResult, rate_hz: float) -> GainTable:
     n = problem.dof
     t = table_time(problem.reference.duration, rate_hz)
     basis = quadratic_basis(2 * n)
-    return GainTable(
+    table = GainTable(
         coordinates="state",
         sign=1.0,
         R=np.diag(problem.R),
@@ -102,6 +185,11 @@ def open_loop_table(problem: Problem, design: NlpResult, rate_hz: float) -> Gain
         x_ref=problem.grid.interpolate(design.X, t),
         **_common(problem, design.payload, rate_hz, "open-loop"),
     )
+    hold, delay = _sampling(problem)
+    plant = independent_plant(problem.robot_document())
+    radii = table_spectral_radii(table, plant, design.payload, hold=hold, delay=delay)
+    table.max_spectral_radius = float(np.max(radii))
+    return table
 
 
 def galerkin_table(problem: Problem, tr: Transcription, result: NlpResult, rate_hz: float) -> GainTable:

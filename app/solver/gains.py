@@ -51,6 +51,10 @@ class GainTable:
     q_d: np.ndarray | None = None  # (T, dof) desired path, for monitoring only (not in the law)
     tolerance: float | None = None  # rad, the tracking tolerance the table was verified against
     tracking: str = "path"  # "path": |q - q_d| at all times; "final": at the last sample only
+    hold: str = "zoh"  # how the arm runs it: "zoh" (torque held between ticks) or "continuous"
+    delay: int = 0  # computation delay in ticks (0 or 1), see app.solver.sampled
+    max_spectral_radius: float | None = None  # of the sampled error dynamics, over the samples
+    feedback_design: str = ""  # how P(t) was obtained ("riccati-sweep", "frozen-care"), for the record
 
     def __post_init__(self) -> None:
         self._Rinv = np.linalg.inv(self.R)
@@ -74,6 +78,14 @@ class GainTable:
                     P[:, a, b] += 0.5 * self.coefficients[:, j]
                     P[:, b, a] += 0.5 * self.coefficients[:, j]
             self._P = P
+
+    @property
+    def R_inverse(self) -> np.ndarray:
+        return self._Rinv
+
+    def value_matrix(self, k: int) -> np.ndarray | None:
+        """``P`` (2n, 2n) of ``V = z' P z`` at sample ``k`` for quadratic bases, else ``None``."""
+        return self._P[k] if self._quadratic else None
 
     # ------------------------------------------------------------------ evaluation
     def _interp(self, t: float) -> tuple[int, float]:
@@ -134,6 +146,15 @@ class GainTable:
             "basis_names": [monomial_name(e) for e in self.basis],
             "reaches_torque": reaches_torque(self.basis, self.dof),
             "rate_hz": self.rate_hz,
+            "sampled": {
+                "rate_hz": self.rate_hz,
+                "hold": self.hold,
+                "delay": self.delay,
+                "max_spectral_radius": self.max_spectral_radius,
+                "feedback_design": self.feedback_design,
+                "rule": "at t_k = k / rate_hz read x(t_k), compute u once, hold it until the next tick;"
+                " delay 1: applied one tick later",
+            },
             "interpolation": "linear",
             "time": self.time.tolist(),
             "coefficients": self.coefficients.tolist(),
@@ -175,6 +196,10 @@ class GainTable:
             q_d=None if doc.get("q_d") is None else np.asarray(doc["q_d"], dtype=float),
             tolerance=None if doc.get("tolerance") is None else float(doc["tolerance"]),
             tracking=str(doc.get("tracking", "path")),
+            hold=str((doc.get("sampled") or {}).get("hold", "zoh")),
+            delay=int((doc.get("sampled") or {}).get("delay", 0)),
+            max_spectral_radius=(doc.get("sampled") or {}).get("max_spectral_radius"),
+            feedback_design=str((doc.get("sampled") or {}).get("feedback_design", "")),
         )
 
     def to_csv(self) -> str:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.linalg import solve_continuous_are
+from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
 
 from app.schemas import FeedbackWeights
 from app.solver.basis import quadratic_basis
@@ -36,19 +36,106 @@ def feedback_weights(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(Q, R) of the error-coordinate design, diagonal matrices in SI units.
 
-    With ``inertia`` (the diagonal of D, kg m^2) and ``max_bandwidth`` (rad/s), each joint's
-    torque weight is raised so that its position loop, ``omega ~ sqrt(K_p / D_jj)`` with
-    ``K_p ~ sqrt(Q_p / R_j)``, stays below the bandwidth a sampled controller can realise (a
-    light wrist on a strong motor would otherwise get a loop far faster than the controller rate,
-    and a stiff Riccati equation).
+    With ``inertia`` (the smallest diagonal of D along the motion, kg m^2) and ``max_bandwidth``
+    (rad/s), each joint's torque weight is raised so that BOTH poles of its loop stay below the
+    bandwidth a sampled controller can realise. Per joint, the design is that of the double
+    integrator ``D_jj e'' = du`` with cost ``q_p e^2 + q_v e'^2 + r du^2``, whose LQR gains are
+    ``K_p = sqrt(q_p / r)``, ``K_v = sqrt(q_v / r + 2 D_jj K_p)`` and poles the roots of
+    ``D_jj s^2 + K_v s + K_p``; both have magnitude <= omega when ``K_v / D_jj <= omega`` (the
+    fast, velocity-loop pole) and ``sqrt(K_p / D_jj) <= omega`` (the position loop). With
+    ``sigma = r^-1/2`` these read ``sigma <= omega^2 D / sqrt(q_p)`` and
+    ``q_v sigma^2 + 2 D sqrt(q_p) sigma <= omega^2 D^2``. A light wrist on a strong motor would
+    otherwise get a loop far faster than the controller rate: unstable once sampled.
     """
     n = len(stall)
     qp = w.position / tolerance**2
-    q = np.concatenate([np.full(n, qp), np.full(n, w.velocity / tolerance**2)])
+    qv = w.velocity / tolerance**2
+    q = np.concatenate([np.full(n, qp), np.full(n, qv)])
     r = w.torque / stall**2
     if inertia is not None and max_bandwidth:
-        r = np.maximum(r, qp / (max_bandwidth**2 * np.maximum(inertia, 1e-12)) ** 2)
+        r = np.maximum(r, min_torque_weight(qp, qv, np.asarray(inertia, dtype=float), max_bandwidth))
     return np.diag(q), np.diag(r)
+
+
+def min_torque_weight(qp: float, qv: float, inertia: np.ndarray, omega: float) -> np.ndarray:
+    """Smallest torque weight per joint (1/(N m)^2) keeping both loop poles below ``omega``
+    (rad/s); see :func:`feedback_weights`."""
+    D = np.maximum(inertia, 1e-12)
+    sigma_position = omega**2 * D / np.sqrt(qp)
+    sigma_velocity = D * (np.sqrt(qp + qv * omega**2) - np.sqrt(qp)) / qv
+    return 1.0 / np.minimum(sigma_position, sigma_velocity) ** 2
+
+
+def fastest_pole(A: np.ndarray, B: np.ndarray, Q: np.ndarray, r: np.ndarray) -> float:
+    """Largest pole magnitude (rad/s) of the frozen LQR loop ``A - B R^-1 B' S`` (S: the CARE)."""
+    R = np.diag(r)
+    try:
+        S = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError):
+        return float("inf")
+    return float(np.max(np.abs(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ S)))))
+
+
+def cap_poles(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, omega: float, iterations: int = 40
+) -> np.ndarray:
+    """Torque weights (diagonal R) raised until every frozen LQR loop at the samples ``A`` (S, 2n,
+    2n), ``B`` (S, 2n, n) has all its poles below ``omega`` (rad/s).
+
+    The per-joint rule of :func:`feedback_weights` ignores the coupling through ``D^-1`` (a light
+    wrist behind heavy joints can put a coupled pole far above every joint's own), so each
+    iteration takes the worst sample, measures how much doubling each joint's weight lowers its
+    fastest pole, and raises the weights of the joints that matter most (x4)."""
+    r = np.diag(R).astype(float).copy()
+    for _ in range(iterations):
+        fast = [fastest_pole(a, b, Q, r) for a, b in zip(A, B, strict=True)]
+        k = int(np.argmax(fast))
+        if fast[k] <= omega:
+            break
+        gain = np.empty(len(r))
+        for j in range(len(r)):
+            trial = r.copy()
+            trial[j] *= 2.0
+            gain[j] = fast[k] - fastest_pole(A[k], B[k], Q, trial)
+        if gain.max() <= 0:
+            break
+        r[gain >= 0.5 * gain.max()] *= 4.0
+    return np.diag(r)
+
+
+def frozen_riccati(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """P (T, 2n, 2n): the algebraic Riccati solution of the error dynamics frozen at every sample.
+
+    It is the value function of the stationary HJB of each frozen linearisation, so every frozen
+    loop ``A_k - B_k R^-1 B_k' P_k`` is stable (the finite-horizon sweep's need not be, sample by
+    sample); the law keeps the table's structure ``du = -R^-1 D^-1 (P e)_velocity``. Sample by
+    sample along the motion: Newton-Kleinman steps (one Lyapunov solve each) from the previous
+    sample's solution, a full Schur solve where they do not converge."""
+    T = len(A)
+    Rinv = np.linalg.inv(R)
+    out = np.empty((T,) + Q.shape)
+    P = solve_continuous_are(A[0], B[0], Q, R)
+    for k in range(T):
+        P = _kleinman(A[k], B[k], Q, R, Rinv, P) if k else P
+        out[k] = 0.5 * (P + P.T)
+    return out
+
+
+def _kleinman(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Rinv: np.ndarray, P0: np.ndarray, steps: int = 6
+) -> np.ndarray:
+    P = P0
+    scale = max(float(np.max(np.abs(P0))), 1e-300)
+    for _ in range(steps):
+        K = Rinv @ B.T @ P
+        Acl = A - B @ K
+        if np.max(np.linalg.eigvals(Acl).real) >= 0:
+            break
+        P_new = solve_continuous_lyapunov(Acl.T, -(Q + K.T @ R @ K))
+        if np.max(np.abs(P_new - P)) <= 1e-10 * scale:
+            return P_new
+        P = P_new
+    return solve_continuous_are(A, B, Q, R)
 
 
 def linearisation(arm: PlanarArm) -> ca.Function:

@@ -1,148 +1,44 @@
-"""Independent verification: simulate the exported gain table on a plant with scipy.
+"""Independent verification: the exported gain table run AS DEPLOYED on an independent plant.
 
 Nothing from the NLP is used here except the gain-table document: the controller is rebuilt
 with :meth:`GainTable.from_document`, its ``g(x)`` uses the robot and payload the table was
-designed for (what a controller on the arm would know), and the plant is the robot with the
-payload and link masses of the case being checked. ``solve_ivp`` (RK45) integrates the closed
-loop with ``rtol <= 1e-8``.
+designed for (what a controller on the arm would know), and the plant is an independent model
+(:mod:`plants`: closed form or pinocchio, no code shared with the NLP's model) with the payload,
+link masses, centres of mass and friction of the case being checked. By default the law runs as
+the arm runs it (:mod:`sampled`): sampled at the table's rate, the torque computed once per tick
+and held (zero-order hold), with the table's computation delay; ``hold = "continuous"`` keeps
+the old continuous-time law (solve_ivp RK45, ``rtol <= 1e-8``) as a diagnostic.
 
 Figures (rad, N m):
 
-* ``max_tracking_error``: max over time and joints of ``|q - q_d(t)|`` for paths; for
-  point-to-point the final-point error ``max_k |q_k(t_f) - q_goal,k|``;
-* ``max_torque_violation``: max over time and joints of the distance of the commanded torque
-  outside the speed-dependent envelope at the actual speed (0 when inside);
-* ``passed``: error <= tolerance and violation <= ``torque_tolerance`` x the largest stall torque;
+* ``max_tracking_error``: max over every integration step and joint of ``|q - q_d(t)|`` for
+  paths; for point-to-point the final-point error ``max_k |q_k(t_f) - q_goal,k|``;
+* ``max_torque_violation``: max over every integration step and joint of the distance of the
+  commanded (held) torque outside the speed-dependent envelope at the actual speed (0 inside);
+* ``max_spectral_radius``: the largest, over the table samples, spectral radius of the one-tick
+  transition of the error dynamics linearised along the table's reference (see
+  :func:`sampled.spectral_radii`);
+* ``passed``: error <= tolerance, violation <= ``torque_tolerance`` x the largest stall torque
+  (default :data:`ENVELOPE_ALLOWANCE`) and spectral radius < 1;
 * ``tracking_error_per_joint``, ``torque_violation_per_joint``: the same maxima joint by joint
-  (the pipeline grows each joint's design margins by its own overshoot).
+  (the pipeline grows each joint's design margins by its own overshoot);
+* ``hold``, ``rate_hz``, ``delay``: how the table was run.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from app.solver.actuators import Actuator, envelope
-from app.solver.basis import symbolic_monomial
+from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
-from app.solver.models import actuators_from_spec, arm_from_spec
-from app.solver.robots import PlanarArm
+from app.solver.models import actuators_from_spec
+from app.solver.plants import independent_plant
+from app.solver.sampled import Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
 from app.solver.trajectories import Reference
 
-
-@dataclass
-class Simulation:
-    t: np.ndarray
-    x: np.ndarray  # (T, 2n)
-    u: np.ndarray  # (T, n)
-    u_min: np.ndarray
-    u_max: np.ndarray
-    success: bool
-    message: str
-
-
-def closed_loop(table: GainTable, plant: PlanarArm, plant_payload: float) -> ca.Function:
-    """``(t, x) -> (xdot, u)`` of the plant under the gain table's law, as one CasADi function.
-
-    The table's rows are linearly interpolated in time (CasADi ``interpolant``, identical to
-    :meth:`GainTable.sample` inside ``[time[0], time[-1]]``; the pipeline only evaluates it
-    there); ``g(x)`` uses the table's own robot and payload.
-    """
-    n = table.dof
-    model = arm_from_spec(table.robot)
-    t = ca.MX.sym("t")
-    x = ca.MX.sym("x", 2 * n)
-    nb = len(table.basis)
-    rows = np.hstack([table.coefficients, table.u_ff, table.x_ref])  # (T, nb + n + 2n)
-    if len(table.time) > 1:
-        lut = ca.interpolant("table", "linear", [table.time], rows.ravel(order="C"))
-        row = lut(t)
-    else:
-        row = ca.DM(rows[0])
-    c, uff, xref = row[:nb], row[nb : nb + n], row[nb + n :]
-    z = x - xref if table.coordinates == "error" else x
-    zs = ca.SX.sym("z", 2 * n)
-    phi = ca.vertcat(*[symbolic_monomial(zs, e) for e in table.basis])
-    W = ca.Function("W", [zs], [ca.jacobian(phi, zs[n:]).T])
-    qs = ca.SX.sym("q", n)
-    vs = ca.SX.sym("v", n)
-    Dinv = ca.Function("Dinv", [qs, vs], [ca.solve(model.mass_matrix(qs, table.payload_kg), vs)])
-    bracket = ca.mtimes(W(z), c)
-    u = uff + table.sign * 0.5 * ca.mtimes(ca.DM(np.linalg.inv(table.R)), Dinv(x[:n], bracket))
-    qdd = plant.forward_dynamics(x[:n], x[n:], u, plant_payload)
-    f = ca.Function("closed_loop", [t, x], [ca.vertcat(x[n:], qdd), u])
-    return f.expand() if len(table.time) <= 1 else f
-
-
-def simulate(
-    table: GainTable,
-    plant: PlanarArm,
-    plant_payload: float,
-    actuators: list[Actuator],
-    x0: np.ndarray,
-    duration: float,
-    t_out: np.ndarray,
-    rtol: float = 1e-8,
-) -> Simulation:
-    n = plant.dof
-    f = closed_loop(table, plant, plant_payload)
-    count = [0]
-
-    def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        count[0] += 1
-        if count[0] > MAX_EVALUATIONS:
-            raise _Diverged(f"more than {MAX_EVALUATIONS} evaluations (stiff or diverging) at t = {t:.4g} s")
-        return np.asarray(f(t, x)[0]).ravel()
-
-    # Stop as soon as the run is hopeless: far outside any tolerance, or exploding.
-    far = max(10.0 * (table.tolerance or 0.1), 1.0)
-    if table.tracking == "path" and table.q_d is not None:
-        guide = table.q_d  # the desired path
-    elif np.any(table.x_ref):
-        guide = table.x_ref[:, :n]  # the designed motion (point-to-point: the path is free)
-    else:
-        guide = None
-
-    def diverged(t: float, x: np.ndarray) -> float:
-        room = DIVERGED_STATE - float(np.max(np.abs(x)))
-        if guide is None:
-            return room
-        k = min(max(int(round((t - table.time[0]) * table.rate_hz)), 0), len(table.time) - 1)
-        return min(far - float(np.max(np.abs(x[:n] - guide[k]))), room)
-
-    diverged.terminal = True  # type: ignore[attr-defined]
-    try:
-        sol = solve_ivp(
-            rhs, (0.0, duration), x0, method="RK45", t_eval=t_out, rtol=rtol, atol=rtol * 1e-2, events=diverged
-        )
-        x = sol.y.T
-        message = str(sol.message)
-        ok = bool(sol.success) and sol.status == 0
-        if sol.status == 1:
-            message = f"the closed loop diverged at t = {sol.t_events[0][0]:.4g} s"
-    except _Diverged as exc:
-        x = np.zeros((0, 2 * n))
-        message, ok = str(exc), False
-    simulate.last_nfev = count[0]
-    t_used = t_out[: x.shape[0]]
-    if len(t_used):
-        u = np.asarray(f.map(len(t_used))(t_used.reshape(1, -1), x.T)[1]).T.reshape(-1, n)
-    else:
-        u = np.zeros((0, n))
-    lo, hi = envelope(actuators, x[:, n:]) if len(x) else (np.zeros((0, n)), np.zeros((0, n)))
-    return Simulation(t_used, x, u, lo, hi, ok and len(t_used) == len(t_out), message)
-
-
-class _Diverged(Exception):
-    pass
-
-
-MAX_EVALUATIONS = 400_000
-DIVERGED_STATE = 1e3  # rad or rad/s
+__all__ = ["Simulation", "figures", "robustness", "verify_table", "ROBUSTNESS_CASES"]
 
 
 def figures(sim: Simulation, reference: Reference, tolerance: float, torque_limit: float) -> dict[str, Any]:
@@ -169,7 +65,10 @@ def figures(sim: Simulation, reference: Reference, tolerance: float, torque_limi
         k = int(np.argmax(np.max(dev, axis=1)))
         err = float(np.max(dev))
         where = float(sim.t[k])
-    viol = np.maximum(0.0, np.maximum(sim.u - sim.u_max, sim.u_min - sim.u))
+    if sim.violation is not None:
+        viol = sim.violation
+    else:
+        viol = np.maximum(0.0, np.maximum(sim.u - sim.u_max, sim.u_min - sim.u))
     v = float(np.max(viol)) if viol.size else 0.0
     if not sim.success:  # stopped early (diverged): figures over what was simulated
         err = max(err, float(np.max(np.abs(q[-1] - q_d[-1]))))
@@ -200,24 +99,57 @@ def verify_table(
     *,
     plant_payload: float | None = None,
     mass_factor: float = 1.0,
+    com_shift: float = 0.0,
+    viscous_friction: float = 0.0,
     x0_offset: float = 0.0,
     rtol: float = 1e-8,
-    torque_tolerance: float = 1e-4,
+    torque_tolerance: float = ENVELOPE_ALLOWANCE,
     sample_rate: float = 1000.0,
+    hold: str | None = None,
+    delay: int | None = None,
+    rate_hz: float | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
-    """Simulate a gain-table document on (possibly perturbed) plant; return figures and trajectory."""
+    """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
+
+    ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
+    ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
+    continuous diagnostic (its output grid and solve_ivp tolerance)."""
     table = GainTable.from_document(gains_doc)
-    plant = arm_from_spec(table.robot).scaled(mass_factor)
+    hold = hold or table.hold
+    delay = table.delay if delay is None else int(delay)
+    rate = float(rate_hz or table.rate_hz)
+    plant = independent_plant(
+        table.robot, link_mass_factor=mass_factor, com_shift=com_shift, viscous_friction=viscous_friction
+    )
     actuators = actuators_from_spec(table.actuators)
     payload = table.payload_kg if plant_payload is None else plant_payload
     n = plant.dof
     x0 = reference.x0.copy()
     x0[:n] += x0_offset
-    steps = max(2, int(round(reference.duration * sample_rate)) + 1)
-    t_out = np.linspace(0.0, reference.duration, steps)
-    sim = simulate(table, plant, payload, actuators, x0, reference.duration, t_out, rtol=rtol)
+    if hold == "continuous":
+        steps = max(2, int(round(reference.duration * sample_rate)) + 1)
+        t_out = np.linspace(0.0, reference.duration, steps)
+        sim = simulate_continuous(table, plant, payload, actuators, x0, reference.duration, t_out, rtol=rtol)
+    else:
+        sim = simulate_zoh(table, plant, payload, actuators, x0, reference.duration, rate_hz=rate, delay=delay)
     limit = torque_tolerance * max(a.joint_stall_torque for a in actuators)
-    return figures(sim, reference, tolerance, limit), sim
+    fig = figures(sim, reference, tolerance, limit)
+    x_lin = None if np.any(table.x_ref) else _ticks_of(sim, table)
+    if x_lin is not None and len(x_lin) != len(table.time):
+        radius = float("inf")  # stopped early: no motion to linearise along
+    else:
+        radius = float(np.max(table_spectral_radii(table, plant, payload, rate_hz=rate, hold=hold, delay=delay,
+                                                   x_lin=x_lin)))  # fmt: skip
+    fig.update({"hold": hold, "rate_hz": rate, "delay": delay, "max_spectral_radius": radius})
+    fig["passed"] = bool(fig["passed"] and radius < 1.0)
+    return fig, sim
+
+
+def _ticks_of(sim: Simulation, table: GainTable) -> np.ndarray:
+    """The simulated state at the table's sample times (for tables without a reference)."""
+    if len(sim.t) == 0 or sim.t[-1] < table.time[-1] - 1e-9:
+        return np.zeros((0, 2 * table.dof))
+    return np.stack([np.interp(table.time, sim.t, sim.x[:, j]) for j in range(sim.x.shape[1])], axis=1)
 
 
 ROBUSTNESS_CASES = (
@@ -229,8 +161,13 @@ ROBUSTNESS_CASES = (
 
 
 def robustness(
-    gains_doc: dict[str, Any], reference: Reference, tolerance: float, rtol: float, torque_tolerance: float
+    gains_doc: dict[str, Any],
+    reference: Reference,
+    tolerance: float,
+    rtol: float = 1e-8,
+    torque_tolerance: float = ENVELOPE_ALLOWANCE,
 ) -> list[dict[str, Any]]:
+    """The perturbed plants, each run as deployed (the table's hold, rate and delay)."""
     out = []
     m = float(gains_doc["payload_kg"])
     for name, case in ROBUSTNESS_CASES:
@@ -243,7 +180,6 @@ def robustness(
             x0_offset=case.get("x0_offset", 0.0),
             rtol=rtol,
             torque_tolerance=torque_tolerance,
-            sample_rate=500.0,
         )
         out.append({"case": name, **fig})
     return out
