@@ -58,6 +58,22 @@ def feedforward(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarra
     return np.asarray(ID(x[:, :n].T, x[:, n:].T, a.T, design.payload)).T
 
 
+def held_feedforward(u2: np.ndarray) -> np.ndarray:
+    """The feedforward a zero-order hold should apply at each tick (N m, (T, n)).
+
+    ``u2``: the inverse dynamics of the designed motion on the table grid and its midpoints
+    (2T - 1 rows). Held over ``[t_k, t_k+1]``, the constant torque that moves the arm along the
+    motion on average is the mean of the inverse dynamics over that interval (Simpson's rule),
+    not its value at ``t_k`` (which lags by half a tick). The last row (no hold after it) is the
+    value at ``t_f``. Clipping it into the envelope was tried and lost capacity: the arm then lags
+    where the motion rides the envelope and the feedback pushes the torque out anyway."""
+    T = (len(u2) + 1) // 2
+    u = np.empty((T, u2.shape[1]))
+    u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0
+    u[-1] = u2[-1]
+    return u
+
+
 def _sampling(problem: Problem) -> tuple[str, int]:
     """(hold, delay) of the controller as the arm runs it (defaults: ZOH, no delay)."""
     c = problem.spec.controller
@@ -101,14 +117,14 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     hold, delay = _sampling(problem)
     t = table_time(problem.reference.duration, spec.rate_hz)
     x_ref = grid.interpolate(design.X, t)
-    u_ff = feedforward(problem, design, t)
-    plant = independent_plant(problem.robot_document())
-    inertia = smallest_inertia(plant, design.payload, x_ref)
-    Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
-    # grid and midpoints for the RK4 Riccati sweep
+    # grid and midpoints for the RK4 Riccati sweep and the held feedforward
     t2 = np.linspace(t[0], t[-1], 2 * len(t) - 1)
     x2 = grid.interpolate(design.X, t2)
     u2 = feedforward(problem, design, t2)
+    u_ff = held_feedforward(u2)
+    plant = independent_plant(problem.robot_document())
+    inertia = smallest_inertia(plant, design.payload, x_ref)
+    Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
     A, B = linearised_plant(plant, design.payload, x_ref, u_ff)
     omega = BANDWIDTH_FRACTION * spec.rate_hz
     R = cap_poles(A[:: max(1, len(t) // CAP_SAMPLES)], B[:: max(1, len(t) // CAP_SAMPLES)], Q, R, omega)
