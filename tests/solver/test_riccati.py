@@ -56,3 +56,54 @@ def test_coefficients_reproduce_the_quadratic_form() -> None:
     for k in range(3):
         v = sum(c * np.prod(z ** np.array(e)) for c, e in zip(C[k], basis, strict=True))
         assert np.isclose(v, z @ P[k] @ z, rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------- sampled-loop caps
+def _double_integrator(D: float) -> tuple[np.ndarray, np.ndarray]:
+    return np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0 / D]])
+
+
+def _lqr_poles(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    S = solve_continuous_are(A, B, Q, R)
+    return np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ S))
+
+
+def test_min_torque_weight_caps_both_poles_of_a_joint() -> None:
+    """The smallest weight puts the joint's fastest LQR pole (scipy CARE) exactly at the cap."""
+    from app.solver.riccati import min_torque_weight
+
+    omega = 2 * np.pi * 1000 / 20
+    for D, qp, qv in ((1e-4, 2500.0, 25.0), (0.02, 2500.0, 25.0), (3.0, 100.0, 1.0), (0.5, 1e4, 1e-3)):
+        r = float(min_torque_weight(qp, qv, np.array([D]), omega)[0])
+        A, B = _double_integrator(D)
+        Q = np.diag([qp, qv])
+        fast = np.max(np.abs(_lqr_poles(A, B, Q, np.array([[r]]))))
+        assert fast <= omega * (1 + 1e-9)
+        assert fast >= 0.5 * omega  # not over-conservative: at the cap up to the pole-pair geometry
+        assert np.max(np.abs(_lqr_poles(A, B, Q, np.array([[0.5 * r]])))) > fast  # a lighter weight is faster
+
+
+def test_cap_poles_caps_a_coupled_arm() -> None:
+    """2R arm with a light, strong second joint: the coupled loop stays below the cap."""
+    from app.solver.riccati import cap_poles, fastest_pole
+
+    x2, u2 = _hold([0.3, 0.5])
+    A, B = (np.asarray(M) for M in linearisation(ARM)(x2[0], u2[0], 0.5))
+    Q, R = np.diag([1e4, 1e4, 100.0, 100.0]), np.diag([1e-8, 1e-8])
+    assert fastest_pole(A, B, Q, np.diag(R)) > 1e3
+    Rc = cap_poles(A[None], B[None], Q, R, 300.0)
+    assert fastest_pole(A, B, Q, np.diag(Rc)) <= 300.0
+    assert np.all(np.diag(Rc) >= np.diag(R))
+
+
+def test_frozen_riccati_is_the_algebraic_solution_at_every_sample() -> None:
+    from app.solver.riccati import frozen_riccati
+
+    Q, R = np.diag([44.0, 44.0, 0.4, 0.4]), np.diag([1.6e-3, 1.6e-3])
+    qs = [[0.3 + 0.01 * k, 0.5 - 0.02 * k] for k in range(6)]
+    AB = [tuple(np.asarray(M) for M in linearisation(ARM)(*_hold(q)[0][:1], *_hold(q)[1][:1], 0.5)) for q in qs]
+    A = np.array([a for a, _ in AB])
+    B = np.array([b for _, b in AB])
+    P = frozen_riccati(A, B, Q, R)
+    for k in range(len(qs)):
+        np.testing.assert_allclose(P[k], solve_continuous_are(A[k], B[k], Q, R), rtol=1e-8)
