@@ -35,8 +35,9 @@ from app.gateway.envelope import envelope_violation
 from app.gateway.law import SlotController
 from app.gateway.slot import Slot
 from app.solver.plants import Plant
+from app.solver.sampled import SUBSTEPS  # RK4 steps per controller tick: the solver's rule
 
-SUBSTEPS = 4  # RK4 steps per controller tick; the solver's app.solver.sampled.SUBSTEPS
+__all__ = ["SUBSTEPS", "RunResult", "SampledRun", "Tick", "rk4_hold"]
 DIVERGED_STATE = 1e6  # rad or rad/s: the simulated arm is declared diverged beyond this
 
 
