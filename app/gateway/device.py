@@ -7,9 +7,10 @@ on the slot's planar links or its URDF blob, the same physics the solver's verif
 integrates); on RUN the stored controller runs on it the way firmware runs it
 (:mod:`app.gateway.run`): once per tick from the slot's own float32 rows, the torque held until the
 next tick, the plant integrated in between, the tracking error and the envelope measured at every
-integration step. A run's figures (registers 72 and 76) are the solver's verification figures
-for the same table; the envelope flag is raised only beyond the solver's allowance
-(:func:`app.gateway.envelope.envelope_allowance`).
+integration step. A run's figures (registers 72 and 76) equal the solver's verification of the
+table the device holds (its float32 rows); the envelope flag is raised only beyond the solver's
+allowance (:func:`app.gateway.envelope.envelope_allowance`). The law, envelope and run record
+are re-exported here (``__all__``) for the callers of the single module this once was.
 """
 
 from __future__ import annotations
