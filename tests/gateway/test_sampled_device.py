@@ -20,7 +20,9 @@ from app.gateway.device import GatewayDevice
 from app.gateway.envelope import envelope_allowance
 from app.gateway.run import SampledRun
 from app.solver.basis import quadratic_basis
-from app.solver.plants import independent_plant
+from app.solver.gains import GainTable
+from app.solver.models import arm_from_spec
+from app.solver.plants import PinocchioPlant, independent_plant
 from app.solver.verification import verify_table
 from tests.gateway.conftest import make_gain_table, table_reference
 
@@ -198,3 +200,52 @@ def test_planar_slot_has_no_blob() -> None:
     assert data[52:56] == bytes(4) and data[15] == 0
     assert len(data) == ct.slot_size(2, 10, 11, has_q_d=True)
     assert ct.decode_slot(data).model is None
+
+
+ROBOT_3R = {
+    "type": "planar",
+    "links": [
+        {"length": 0.6, "com": 0.3, "mass": 3.0, "inertia": 0.09},
+        {"length": 0.5, "com": 0.25, "mass": 2.0, "inertia": 0.04},
+        {"length": 0.4, "com": 0.2, "mass": 2.0, "inertia": 0.05},
+    ],
+    "gravity": 9.81,
+}
+
+
+def _three_link_table(kp: float = 30.0, kd: float = 1.0, duration: float = 0.3) -> dict[str, Any]:
+    """PD-like table (V = z' P z as in conftest's) for a 3-link planar arm: u_ff for no payload, a
+    1 kg payload rating (the plant's), a harmonic path."""
+    n, T = 3, int(round(duration * 1000)) + 1
+    arm = arm_from_spec(ROBOT_3R)
+    t = np.linspace(0.0, duration, T)
+    amp = np.array([0.3, -0.2, 0.4])
+    q = np.array([0.2, 0.8, -0.5]) + amp * np.sin(2 * t)[:, None]
+    qd, qdd = 2 * amp * np.cos(2 * t)[:, None], -4 * amp * np.sin(2 * t)[:, None]
+    uff = np.array([np.asarray(arm.inverse_dynamics(q[i], qd[i], qdd[i], 0.0)).ravel() for i in range(T)])
+    basis = quadratic_basis(2 * n)
+    coef = np.zeros(len(basis))
+    for j, e in enumerate(basis):
+        nz = [k for k, p in enumerate(e) if p]
+        if len(nz) == 1:
+            coef[j] = 2 * kp**2 / kd if nz[0] < n else kd
+        elif nz[1] - nz[0] == n:
+            coef[j] = 2 * kp
+    return GainTable(
+        dof=n, coordinates="error", sign=-1.0, R=np.eye(n), basis=basis, time=t,
+        coefficients=np.tile(coef, (T, 1)), u_ff=uff, x_ref=np.hstack([q, qd]), payload_kg=1.0,
+        robot=ROBOT_3R, actuators=[{"stall_torque": 80.0, "no_load_speed": 6.0}] * n,
+        controller="test-pd", rate_hz=1000.0, q_d=q, tracking="path",
+    ).to_document()  # fmt: skip
+
+
+def test_three_link_planar_arm_runs_on_the_pinocchio_plant() -> None:
+    doc = _three_link_table()
+    assert isinstance(independent_plant(ROBOT_3R), PinocchioPlant)  # not the 2R closed form
+    data = ct.encode_slot(doc)
+    assert data[52:56] == bytes(4)  # planar: the links rows carry the arm
+    dev = _run(doc)
+    fig = _oracle(doc)
+    assert 0.01 < fig["max_tracking_error"] < 0.2
+    assert dev.last_run.worst_tracking_error == pytest.approx(fig["max_tracking_error"], rel=1e-6)
+    assert dev.last_run.worst_torque_violation == fig["max_torque_violation"] == 0.0
