@@ -36,6 +36,7 @@ BANDWIDTH_FRACTION = 2 * np.pi / 20
 # this (raising the torque weight of the joints in the worst mode), at most MAX_REDESIGNS times.
 SPECTRAL_LIMIT = 1.0 - 1e-9
 MAX_REDESIGNS = 8
+ISOLATED_TICKS = 3  # the held feedforward is pulled into the envelope only in runs this short
 CAP_SAMPLES = 8  # frozen-time samples along the motion at which the coupled poles are capped
 REDESIGN_FACTOR = 4.0  # torque weight x4: the joint's gains / 2
 
@@ -58,7 +59,7 @@ def feedforward(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarra
     return np.asarray(ID(x[:, :n].T, x[:, n:].T, a.T, design.payload)).T
 
 
-def held_feedforward(u2: np.ndarray) -> np.ndarray:
+def held_feedforward(u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = None) -> np.ndarray:
     """The feedforward a zero-order hold should apply at each tick (N m, (T, n)).
 
     ``u2``: the inverse dynamics of the designed motion on the table grid and its midpoints
@@ -71,7 +72,29 @@ def held_feedforward(u2: np.ndarray) -> np.ndarray:
     u = np.empty((T, u2.shape[1]))
     u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0
     u[-1] = u2[-1]
+    if envelope_of is not None:
+        (lo_min, lo_max), (hi_min, hi_max) = envelope_of
+        cut = np.minimum(np.maximum(u - hi_min, 0.0), hi_max - hi_min)
+        lift = np.minimum(np.maximum(lo_max - u, 0.0), lo_max - lo_min)
+        u = u - np.where(_short_runs(cut > 0), cut, 0.0) + np.where(_short_runs(lift > 0), lift, 0.0)
     return u
+
+
+def _short_runs(mask: np.ndarray, longest: int = ISOLATED_TICKS) -> np.ndarray:
+    """``mask`` (T, n) restricted to runs of at most ``longest`` consecutive True ticks per joint."""
+    out = np.zeros_like(mask)
+    for j in range(mask.shape[1]):
+        k = 0
+        while k < len(mask):
+            if not mask[k, j]:
+                k += 1
+                continue
+            end = k
+            while end < len(mask) and mask[end, j]:
+                end += 1
+            out[k:end, j] = end - k <= longest
+            k = end
+    return out
 
 
 def _sampling(problem: Problem) -> tuple[str, int]:
@@ -121,7 +144,10 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     t2 = np.linspace(t[0], t[-1], 2 * len(t) - 1)
     x2 = grid.interpolate(design.X, t2)
     u2 = feedforward(problem, design, t2)
-    u_ff = held_feedforward(u2)
+    sp = np.stack([x2[0::2, n:], np.vstack([x2[1::2, n:], x2[-1:, n:]]), np.vstack([x2[2::2, n:], x2[-1:, n:]])])
+    lo, hi = -problem.stall - problem.slope * sp, problem.stall - problem.slope * sp
+    env = ((lo.min(axis=0), lo.max(axis=0)), (hi.min(axis=0), hi.max(axis=0)))
+    u_ff = held_feedforward(u2, env)
     plant = independent_plant(problem.robot_document())
     inertia = smallest_inertia(plant, design.payload, x_ref)
     Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
