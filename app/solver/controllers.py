@@ -66,8 +66,15 @@ def held_feedforward(u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = N
     (2T - 1 rows). Held over ``[t_k, t_k+1]``, the constant torque that moves the arm along the
     motion on average is the mean of the inverse dynamics over that interval (Simpson's rule),
     not its value at ``t_k`` (which lags by half a tick). The last row (no hold after it) is the
-    value at ``t_f``. Clipping it into the envelope was tried and lost capacity: the arm then lags
-    where the motion rides the envelope and the feedback pushes the torque out anyway."""
+    value at ``t_f``.
+
+    ``envelope_of`` = ((lo_min, lo_max), (hi_min, hi_max)) (T, n) N m: the envelope over the
+    reference speeds of each hold. Where the held torque leaves it only because the speed moves
+    during the hold (by at most the envelope's own drift over the hold), it is pulled back in,
+    but only in runs of at most ``ISOLATED_TICKS`` ticks: the impulse lost there is negligible.
+    Along a long stretch riding the envelope (a bang-bang phase) it is left as it is: pulling
+    every tick in makes the arm lag and the feedback pushes the torque out anyway, so the
+    violation is reported and the design's torque margins must make room."""
     T = (len(u2) + 1) // 2
     u = np.empty((T, u2.shape[1]))
     u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0
