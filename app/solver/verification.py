@@ -35,7 +35,7 @@ from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
 from app.solver.models import actuators_from_spec
 from app.solver.plants import independent_plant
-from app.solver.sampled import Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
+from app.solver.sampled import SUBSTEPS, Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
 from app.solver.trajectories import Reference
 
 __all__ = ["Simulation", "figures", "robustness", "verify_table", "ROBUSTNESS_CASES"]
@@ -141,6 +141,12 @@ def verify_table(
         radius = float(np.max(table_spectral_radii(table, plant, payload, rate_hz=rate, hold=hold, delay=delay,
                                                    x_lin=x_lin)))  # fmt: skip
     fig.update({"hold": hold, "rate_hz": rate, "delay": delay, "max_spectral_radius": radius})
+    fig["simulation"] = (
+        f"as deployed: law sampled at {rate:g} Hz, torque held between ticks (zero-order hold), delay {delay},"
+        f" classical RK4 with {SUBSTEPS} steps per tick on the independent plant ({type(plant).__name__})"
+        if hold == "zoh"
+        else f"continuous-time law (diagnostic), scipy solve_ivp RK45 rtol {rtol:g} on the independent plant"
+    )
     fig["passed"] = bool(fig["passed"] and radius < 1.0)
     return fig, sim
 
