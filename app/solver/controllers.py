@@ -36,6 +36,7 @@ BANDWIDTH_FRACTION = 2 * np.pi / 20
 # this (raising the torque weight of the joints in the worst mode), at most MAX_REDESIGNS times.
 SPECTRAL_LIMIT = 1.0 - 1e-9
 MAX_REDESIGNS = 8
+FEEDBACK_ROOM = 0.5  # where pulled in, the held feedforward leaves this share of the torque margin
 ISOLATED_TICKS = 3  # the held feedforward is pulled into the envelope only in runs this short
 CAP_SAMPLES = 8  # frozen-time samples along the motion at which the coupled poles are capped
 REDESIGN_FACTOR = 4.0  # torque weight x4: the joint's gains / 2
@@ -59,7 +60,9 @@ def feedforward(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarra
     return np.asarray(ID(x[:, :n].T, x[:, n:].T, a.T, design.payload)).T
 
 
-def held_feedforward(u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = None) -> np.ndarray:
+def held_feedforward(
+    u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = None, room: np.ndarray | float = 0.0
+) -> np.ndarray:
     """The feedforward a zero-order hold should apply at each tick (N m, (T, n)).
 
     ``u2``: the inverse dynamics of the designed motion on the table grid and its midpoints
@@ -70,20 +73,22 @@ def held_feedforward(u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = N
 
     ``envelope_of`` = ((lo_min, lo_max), (hi_min, hi_max)) (T, n) N m: the envelope over the
     reference speeds of each hold. Where the held torque leaves it only because the speed moves
-    during the hold (by at most the envelope's own drift over the hold), it is pulled back in,
-    but only in runs of at most ``ISOLATED_TICKS`` ticks: the impulse lost there is negligible.
-    Along a long stretch riding the envelope (a bang-bang phase) it is left as it is: pulling
-    every tick in makes the arm lag and the feedback pushes the torque out anyway, so the
-    violation is reported and the design's torque margins must make room."""
+    during the hold (by at most the envelope's own drift over the hold), and only in runs of at
+    most ``ISOLATED_TICKS`` ticks, it is pulled back in, ``room`` (N m) further so that the
+    feedback correcting the small impulse lost has room too. Along a long stretch riding the
+    envelope (a bang-bang phase) it is left as it is: pulling every tick in makes the arm lag and
+    the feedback pushes the torque out anyway, so the violation is reported and the design's
+    torque margins must make room."""
     T = (len(u2) + 1) // 2
     u = np.empty((T, u2.shape[1]))
     u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0
     u[-1] = u2[-1]
     if envelope_of is not None:
         (lo_min, lo_max), (hi_min, hi_max) = envelope_of
-        cut = np.minimum(np.maximum(u - hi_min, 0.0), hi_max - hi_min)
-        lift = np.minimum(np.maximum(lo_max - u, 0.0), lo_max - lo_min)
-        u = u - np.where(_short_runs(cut > 0), cut, 0.0) + np.where(_short_runs(lift > 0), lift, 0.0)
+        over = (u > hi_min) & (u <= hi_max)  # out of the envelope by its drift over the hold only
+        under = (u < lo_max) & (u >= lo_min)
+        u = np.where(_short_runs(over), np.minimum(u, hi_min - room), u)
+        u = np.where(_short_runs(under), np.maximum(u, lo_max + room), u)
     return u
 
 
@@ -154,7 +159,7 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     sp = np.stack([x2[0::2, n:], np.vstack([x2[1::2, n:], x2[-1:, n:]]), np.vstack([x2[2::2, n:], x2[-1:, n:]])])
     lo, hi = -problem.stall - problem.slope * sp, problem.stall - problem.slope * sp
     env = ((lo.min(axis=0), lo.max(axis=0)), (hi.min(axis=0), hi.max(axis=0)))
-    u_ff = held_feedforward(u2, env)
+    u_ff = held_feedforward(u2, env, FEEDBACK_ROOM * spec.torque_margin * problem.stall)
     plant = independent_plant(problem.robot_document())
     inertia = smallest_inertia(plant, design.payload, x_ref)
     Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
