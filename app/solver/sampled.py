@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.linalg import expm
 
 from app.solver.actuators import Actuator, envelope, violation
 from app.solver.gains import GainTable
@@ -257,6 +256,25 @@ def table_gains(table: GainTable, x: np.ndarray) -> np.ndarray:
     return K
 
 
+def expm_batched(M: np.ndarray, order: int = 16) -> np.ndarray:
+    """Matrix exponentials of a stack (T, d, d): scaling and squaring with a Taylor polynomial.
+
+    All samples in one vectorised pass (scipy's expm loops over the stack, ~ms per matrix under
+    load). After scaling every matrix to 1-norm <= 1/2, the truncation error of the order-16
+    Taylor sum is below 0.5^17 / 17! ~ 1e-20, far below rounding."""
+    norm = np.max(np.sum(np.abs(M), axis=-2), axis=-1)
+    squarings = int(max(0, np.ceil(np.log2(max(float(np.max(norm)), 1e-300) / 0.5))))
+    A = M / 2.0**squarings
+    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
+    term, total = eye.copy(), eye.copy()
+    for k in range(1, order + 1):
+        term = term @ A / k
+        total = total + term
+    for _ in range(squarings):
+        total = total @ total
+    return total
+
+
 def transitions(
     A: np.ndarray, B: np.ndarray, K: np.ndarray, rate_hz: float, hold: str = "zoh", delay: int = 0
 ) -> np.ndarray:
@@ -270,11 +288,11 @@ def transitions(
     h = 1.0 / rate_hz
     T, dim, n = B.shape
     if hold == "continuous":
-        return expm((A - B @ K) * h)
+        return expm_batched((A - B @ K) * h)
     M = np.zeros((T, dim + n, dim + n))
     M[:, :dim, :dim] = A * h
     M[:, :dim, dim:] = B * h
-    E = expm(M)
+    E = expm_batched(M)
     Phi, Gamma = E[:, :dim, :dim], E[:, :dim, dim:]
     if delay == 0:
         return Phi - Gamma @ K

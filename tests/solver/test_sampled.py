@@ -138,3 +138,15 @@ def test_too_stiff_gain_passes_continuous_and_fails_as_deployed() -> None:
     assert not zoh["passed"] and zoh["hold"] == "zoh"
     assert zoh["max_spectral_radius"] > 1.0
     assert zoh["max_tracking_error"] > 0.02 or not sim.success
+
+
+def test_batched_matrix_exponential_matches_scipy() -> None:
+    from scipy.linalg import expm
+
+    from app.solver.sampled import expm_batched
+
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 0.3, 3.0, 50.0):
+        M = rng.normal(size=(20, 9, 9)) * scale
+        ref = np.array([expm(m) for m in M])
+        assert np.max(np.abs(expm_batched(M) - ref)) <= 1e-11 * np.max(np.abs(ref))
