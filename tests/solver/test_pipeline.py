@@ -129,8 +129,9 @@ def test_progress_is_monotone(harmonic_result: dict) -> None:
 
 # ---------------------------------------------------------------------------- gain table
 def _resimulate(gains: dict, x0: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """An independent closed-loop simulation: the numpy law of GainTable and planar dynamics
-    assembled here from D, C, G (not the pipeline's CasADi closed loop)."""
+    """An independent closed-loop simulation as deployed: the numpy law of GainTable evaluated
+    once per controller tick and held (zero-order hold), planar dynamics assembled here from
+    D, C, G (not the pipeline's plant), DOP853 between ticks, the state sampled 4 times a tick."""
     from app.solver.models import arm_from_spec
 
     table = GainTable.from_document(json.loads(json.dumps(gains)))
@@ -144,16 +145,27 @@ def _resimulate(gains: dict, x0: np.ndarray, duration: float) -> tuple[np.ndarra
     def d_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.linalg.solve(D(q), v)
 
-    def rhs(t: float, x: np.ndarray) -> np.ndarray:
-        u = table.torque(t, x, d_inv)
+    def rhs(t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         q, qd = x[:n], x[n:]
         h = np.asarray(arm.coriolis(q, qd, m)).ravel() + np.asarray(arm.gravity_torque(q, m)).ravel()
         return np.concatenate([qd, np.linalg.solve(D(q), u - h)])
 
-    t = np.linspace(0, duration, int(round(duration * 1000)) + 1)
-    sol = solve_ivp(rhs, (0, duration), x0, method="DOP853", t_eval=t, rtol=1e-10, atol=1e-12)
-    u = np.array([table.torque(ti, xi, d_inv) for ti, xi in zip(sol.t, sol.y.T, strict=True)])
-    return sol.t, sol.y.T, u
+    h_tick = 1.0 / table.rate_hz
+    ticks = int(round(duration * table.rate_hz))
+    ts, xs, us = [0.0], [np.asarray(x0, dtype=float)], []
+    for k in range(ticks):
+        t_k = k * h_tick
+        u_k = table.torque(t_k, xs[-1], d_inv)
+        us.append(u_k)
+        t_eval = t_k + h_tick * np.arange(1, 5) / 4
+        sol = solve_ivp(
+            rhs, (t_k, t_eval[-1]), xs[-1], method="DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-12, args=(u_k,)
+        )
+        ts += list(sol.t)
+        xs += list(sol.y.T)
+        us += [u_k] * (len(sol.t) - 1)
+    us.append(us[-1])
+    return np.asarray(ts), np.asarray(xs), np.asarray(us)
 
 
 def test_resimulating_the_exported_gain_table_reproduces_the_verification(harmonic_result: dict) -> None:
