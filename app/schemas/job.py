@@ -366,6 +366,23 @@ class VerificationSpec(_Strict):
     robustness: Annotated[bool, Field(strict=True)] = Field(True, description="Also simulate perturbed plants.")
 
 
+class UncertaintySpec(_Strict):
+    """Model error the rated controller must survive (README, "Model error and the robust
+    capacity"). With any non-zero entry the job also designs and rates a robust controller."""
+
+    payload: NonNegative = Field(0.0, lt=0.5, description="Real payload anywhere in [1 - p, 1 + p] x rated.")
+    link_mass: NonNegative = Field(
+        0.0, lt=0.5, description="Every link mass and rotational inertia x [1 - f, 1 + f]."
+    )
+    com: NonNegative = Field(0.0, le=0.5, description="Every link's centre of mass moved up to this far along it (m).")
+    initial_angle: NonNegative = Field(0.0, le=0.5, description="Start up to this far off q_d(0), every joint (rad).")
+    viscous_friction: NonNegative = Field(
+        0.0, le=1000.0, description="Unmodelled joint friction b qdot with b in [0, this] (N m s/rad)."
+    )
+    samples: StrictInt = Field(0, ge=0, le=200, description="Random plants inside the box besides the corners.")
+    seed: StrictInt = Field(0, ge=0, le=2**31 - 1, description="Seed of the random plants.")
+
+
 class JobDocument(_Strict):
     name: str = Field("", max_length=200)
     robot: RobotSpec
@@ -388,6 +405,9 @@ class JobDocument(_Strict):
     discretization: DiscretizationSpec = Field(default_factory=DiscretizationSpec)
     verification: VerificationSpec = Field(default_factory=VerificationSpec)
     time_limit: Positive = Field(600.0, le=86400, description="IPOPT wall-time limit per solve (s).")
+    uncertainty: UncertaintySpec | None = Field(
+        None, description="Model error; when given, robust_dlcc_kg and robust_bound_kg are computed."
+    )
 
     @model_validator(mode="after")
     def _finite_everywhere(self) -> JobDocument:

@@ -61,6 +61,8 @@ class StageSettings:
 
     Build them by what the stage does: :meth:`maximize`, :meth:`min_effort`, :meth:`feasibility`.
     ``warm`` restarts from a previous solve (primal and dual); otherwise ``initial["w"]`` if given.
+    ``hold_drift`` (set by :meth:`holding`) bounds the envelope at the speed one controller tick
+    later for the torque needed at each check point (the design stages of a sampled controller).
     """
 
     payload_bounds: tuple[float, float]
@@ -70,6 +72,12 @@ class StageSettings:
     w_effort: float = 0.0
     warm: NlpResult | None = None
     initial: dict[str, np.ndarray] = field(default_factory=dict)
+    hold_drift: bool = False  # also bound the envelope of a torque held over one controller tick
+
+    def holding(self) -> StageSettings:
+        """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""
+        self.hold_drift = True
+        return self
 
     @classmethod
     def maximize(

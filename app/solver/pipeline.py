@@ -85,7 +85,7 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     controller = spec.controller
     fixed = isinstance(spec.payload, FixedPayload)
     max_mass = spec.payload.mass if fixed else spec.payload.max_mass
-    open_loop = Transcription(problem, "open-loop", spec.time_limit)
+    open_loop = Transcription(problem, "open-loop", spec.time_limit, hold_seconds=hold_seconds(controller))
     static = static_dlcc(problem)
 
     bound = _maximize(open_loop, run, StageSettings.maximize(max_mass if not fixed else 1e5), "bound", 0.0, 0.35)
@@ -108,6 +108,14 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop
     return out
+
+
+def hold_seconds(controller: HjbTrackingController | OpenLoopController | HjbGalerkinController) -> float:
+    """How long a sampled controller holds one torque before the next can act (s): one tick,
+    two with a computation delay; 0 for the continuous diagnostic."""
+    if controller.hold != "zoh":
+        return 0.0
+    return (1 + controller.delay) / controller.rate_hz
 
 
 def _maximize(

@@ -153,6 +153,7 @@ class TrackingDesign:
             m_margin = shrunk.payload
             m_design = shrunk.payload * (1.0 - self.payload_backoff)
         settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, self.warm)
+        settings = self._held(settings)
         design = self.run.nlp(self.open_loop, settings, f"design #{k + 1}", base + span / 3, base + 2 * span / 3)
         if not design.success:
             self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
@@ -190,7 +191,12 @@ class TrackingDesign:
 
     def _maximize_within_margins(self, stage: str, base: float, span: float) -> NlpResult:
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
-        return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
+        return self.run.nlp(self.open_loop, self._held(settings), stage, base, base + span / 3)
+
+    def _held(self, settings: StageSettings) -> StageSettings:
+        """Design stages of a zero-order-hold controller also keep the held torque inside the
+        envelope over one tick (the speed moves while the torque is held)."""
+        return settings.holding() if self.controller.hold == "zoh" else settings
 
     def _margins(self) -> dict[str, Any]:
         return margins_record(self.torque_margins, self.tolerance_margins)

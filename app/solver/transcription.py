@@ -42,6 +42,7 @@ import scipy.sparse as sps
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
+from app.solver.stage_bounds import stage_bounds
 from app.solver.structured import (
     PointGroup,
     StructuredNlp,
@@ -97,12 +98,15 @@ class Transcription:
     the envelope at the nodes and between them, the tolerance band between nodes.
     """
 
-    def __init__(self, problem: Problem, family: str, time_limit: float = 600.0) -> None:
+    def __init__(
+        self, problem: Problem, family: str, time_limit: float = 600.0, hold_seconds: float = 0.0
+    ) -> None:
         if family not in ("open-loop", "hjb-galerkin"):
             raise ValueError(family)
         self.p = problem
         self.family = family
         self.time_limit = time_limit  # s, IPOPT wall time per solve
+        self.hold_seconds = hold_seconds  # s, how long the controller holds a torque (see _hold_group)
         self._layout()
         sym = self._point_functions()
         between = self._between_node_maps()
@@ -110,6 +114,7 @@ class Transcription:
             *self._dynamics_groups(sym),
             *self._continuity_groups(),
             *self._envelope_groups(sym, between),
+            self._hold_group(sym),
             *self._tolerance_groups(between),
         ]
         run, wq, H0 = self._objective(sym)
@@ -269,6 +274,30 @@ class Transcription:
         env_mid = self._group("env_mid", F_mid, parts, count)
         return [affine(env) if self.family == "open-loop" else env, env_mid]
 
+    def _hold_group(self, sym: _Symbols) -> PointGroup:
+        """The envelope a held torque must respect (zero-order hold, open-loop family): at the
+        element starts, between nodes and at the roots, the torque the plant needs there, held for
+        ``hold_seconds`` while the speed moves on by ``qddot * hold_seconds``, must stay inside the
+        envelope at that later speed: ``(ID(q, qdot, qddot) + k (qdot + h qddot)) / tau_s``. Only
+        stages with ``StageSettings.hold_drift`` bound it (see :func:`stage_bounds`); the
+        Galerkin family gets the same points with the hold set to 0 (never bounded)."""
+        n, N, K1, ncol, h = self.n, self.N, self.K1, self.ncol, self.grid.h
+        col = self.grid.colloc
+        taus = np.unique(np.concatenate([[0.0], col.between_nodes(CHECKS_PER_INTERVAL), col.tau[1:]]))
+        L, dL = col.basis_at(taus), col.basis_derivative_at(taus) / h
+        nh = len(taus)
+        W, dW = sps.lil_matrix((N * nh, ncol)), sps.lil_matrix((N * nh, ncol))
+        for i in range(N):
+            W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
+            dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
+        hold = self.hold_seconds if self.family == "open-loop" else 0.0
+        tau = self.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
+        expr = (tau + ca.DM(self.slope) * (sym.qd + hold * sym.qdd)) / ca.DM(self.stall)
+        F = ca.Function("env_hold", [ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m), sym.none], [expr])
+        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
+        parts = [(W.tocsr(), iq), (W.tocsr(), iqd), (dW.tocsr(), iqd), (ones_column(N * nh), imp)]
+        return self._group("env_hold", F, parts, N * nh)
+
     def _tolerance_groups(self, between: _BetweenNodes) -> list:
         """The tolerance band between nodes (the state polynomial can bulge out of it); at the
         nodes the band is a simple bound on ``q`` (see :meth:`bounds`)."""
@@ -362,52 +391,8 @@ class Transcription:
         return self._solver_obj
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lbw, ubw, lbg, ubg) of one stage: joint limits, the tolerance band at the nodes,
-        the initial and final states, the payload bounds and the margined envelope."""
-        p = self.p
-        n = self.n
-        lbw = np.full(self.nw, -np.inf)
-        ubw = np.full(self.nw, np.inf)
-        ref = p.reference
-        qd_ref, _, _ = ref.sample(self.times)
-        tolerance_margins = np.broadcast_to(np.asarray(settings.tolerance_margin, dtype=float), (n,))
-        eps = p.tolerance * (1.0 - tolerance_margins)  # per joint
-        # joint limits (Omega)
-        for k, lim in enumerate(p.arm.limits):
-            if lim.position is not None:
-                lbw[self.ix[:, k]] = lim.position[0]
-                ubw[self.ix[:, k]] = lim.position[1]
-            if lim.velocity is not None:
-                lbw[self.ix[:, n + k]] = -lim.velocity
-                ubw[self.ix[:, n + k]] = lim.velocity
-        if ref.kind == "path":
-            lbw[self.ix[:, :n]] = np.maximum(lbw[self.ix[:, :n]], qd_ref - eps)
-            ubw[self.ix[:, :n]] = np.minimum(ubw[self.ix[:, :n]], qd_ref + eps)
-        x0 = ref.x0
-        lbw[self.ix[0]] = x0
-        ubw[self.ix[0]] = x0
-        if p.final_state == "desired":
-            xf = ref.x_goal if ref.kind == "point-to-point" else ref.desired_state(np.array([ref.duration]))[0]
-            lbw[self.ix[-1]] = xf
-            ubw[self.ix[-1]] = xf
-        lbw[self.imp] = settings.payload_bounds[0]
-        ubw[self.imp] = settings.payload_bounds[1]
-        lbg = np.zeros(self.ng)
-        ubg = np.zeros(self.ng)
-        sl = self.slices["tol_mid"]
-        if ref.kind == "path":
-            q_mid = ref.sample(self.mid_times)[0]
-            lbg[sl] = (q_mid - eps).ravel()
-            ubg[sl] = (q_mid + eps).ravel()
-        else:
-            lbg[sl], ubg[sl] = -np.inf, np.inf
-        lim = np.broadcast_to(1.0 - np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
-        for name in ("env", "env_mid"):
-            sl = self.slices[name]
-            count = (sl.stop - sl.start) // n
-            lbg[sl] = -np.tile(lim, count)  # point-major: joint i of point k at k * n + i
-            ubg[sl] = np.tile(lim, count)
-        return lbw, ubw, lbg, ubg
+        """(lbw, ubw, lbg, ubg) of one stage (:func:`stage_bounds.stage_bounds`)."""
+        return stage_bounds(self, settings)
 
     def initial_guess(
         self, payload: float, torque: np.ndarray | None = None, states: np.ndarray | None = None

@@ -1,0 +1,74 @@
+"""Bounds of one NLP stage of a :class:`~app.solver.transcription.Transcription`.
+
+Everything a stage changes is a bound: joint limits (Omega), the tolerance band
+``|q - q_d| <= eps (1 - margin_j)`` at the nodes and between them (paths), ``x(0) = x_0``, the final
+state, the payload interval, and the scaled torque envelope ``|(u + k qdot) / tau_s| <= 1 - margin_j``
+at the nodes, between them and, with ``hold_drift``, for the torque held over one controller tick.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from app.solver.nlp import StageSettings
+
+if TYPE_CHECKING:
+    from app.solver.transcription import Transcription
+
+
+def stage_bounds(
+    tr: Transcription, settings: StageSettings
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lbw, ubw, lbg, ubg) of one stage: joint limits, the tolerance band at the nodes,
+    the initial and final states, the payload bounds and the margined envelope (also for a
+    held torque when ``settings.hold_drift``)."""
+    p = tr.p
+    n = tr.n
+    lbw = np.full(tr.nw, -np.inf)
+    ubw = np.full(tr.nw, np.inf)
+    ref = p.reference
+    qd_ref, _, _ = ref.sample(tr.times)
+    tolerance_margins = np.broadcast_to(np.asarray(settings.tolerance_margin, dtype=float), (n,))
+    eps = p.tolerance * (1.0 - tolerance_margins)  # per joint
+    # joint limits (Omega)
+    for k, lim in enumerate(p.arm.limits):
+        if lim.position is not None:
+            lbw[tr.ix[:, k]] = lim.position[0]
+            ubw[tr.ix[:, k]] = lim.position[1]
+        if lim.velocity is not None:
+            lbw[tr.ix[:, n + k]] = -lim.velocity
+            ubw[tr.ix[:, n + k]] = lim.velocity
+    if ref.kind == "path":
+        lbw[tr.ix[:, :n]] = np.maximum(lbw[tr.ix[:, :n]], qd_ref - eps)
+        ubw[tr.ix[:, :n]] = np.minimum(ubw[tr.ix[:, :n]], qd_ref + eps)
+    x0 = ref.x0
+    lbw[tr.ix[0]] = x0
+    ubw[tr.ix[0]] = x0
+    if p.final_state == "desired":
+        xf = ref.x_goal if ref.kind == "point-to-point" else ref.desired_state(np.array([ref.duration]))[0]
+        lbw[tr.ix[-1]] = xf
+        ubw[tr.ix[-1]] = xf
+    lbw[tr.imp] = settings.payload_bounds[0]
+    ubw[tr.imp] = settings.payload_bounds[1]
+    lbg = np.zeros(tr.ng)
+    ubg = np.zeros(tr.ng)
+    sl = tr.slices["tol_mid"]
+    if ref.kind == "path":
+        q_mid = ref.sample(tr.mid_times)[0]
+        lbg[sl] = (q_mid - eps).ravel()
+        ubg[sl] = (q_mid + eps).ravel()
+    else:
+        lbg[sl], ubg[sl] = -np.inf, np.inf
+    lim = np.broadcast_to(1.0 - np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
+    for name in ("env", "env_mid", "env_hold"):
+        sl = tr.slices[name]
+        count = (sl.stop - sl.start) // n
+        if name == "env_hold" and not settings.hold_drift:
+            lbg[sl], ubg[sl] = -np.inf, np.inf
+            continue
+        lbg[sl] = -np.tile(lim, count)  # point-major: joint i of point k at k * n + i
+        ubg[sl] = np.tile(lim, count)
+    return lbw, ubw, lbg, ubg
+
