@@ -144,6 +144,18 @@ class ResultDocument(_Open):
     nlp_dlcc_kg: float | None = None
     design_payload_kg: float | None = None
     ratio_to_open_loop: float | None = None
+    nominal_dlcc_kg: float | None = Field(
+        None, description="With uncertainty: the nominal design's verified capacity (kg), beside the robust one."
+    )
+    robust_dlcc_kg: float | None = Field(
+        None, description="With uncertainty: rated payload verified on every corner and sample of the set (kg)."
+    )
+    robust_bound_kg: float | None = Field(
+        None, description="With uncertainty: min over the corner plants of their open-loop bound / (1 + p) (kg)."
+    )
+    robust: dict[str, Any] | None = Field(
+        None, description="With uncertainty: the set, corner bounds, per-scenario figures, the design margins."
+    )
     solve_seconds: float | None = None
     verify_seconds: float = 0.0
     verification: NominalVerification | None = None

@@ -73,6 +73,7 @@ class StageSettings:
     warm: NlpResult | None = None
     initial: dict[str, np.ndarray] = field(default_factory=dict)
     hold_drift: bool = False  # also bound the envelope of a torque held over one controller tick
+    robust_set: bool = False  # also bound the envelope of the corner plants (robust design)
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

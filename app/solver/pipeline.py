@@ -41,6 +41,8 @@ from app.solver.gains import GainTable
 from app.solver.nlp import NlpResult, StageSettings
 from app.solver.problem import Problem, build_problem, job_errors, validate_job
 from app.solver.progress import ProgressCallback
+from app.solver.robust import Uncertainty, uncertainty_of
+from app.solver.robust_design import RobustDesign, robust_bound_kg
 from app.solver.run import Run
 from app.solver.static_bound import static_dlcc
 from app.solver.tracking import TrackingDesign
@@ -103,6 +105,9 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
         out = _galerkin(problem, run, bound, fixed)
     else:  # pragma: no cover
         raise ValueError(controller)
+    uncertainty = uncertainty_of(spec.uncertainty)
+    if not uncertainty.empty and out.status == ResultStatus.succeeded:
+        out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
     out.binding = report.binding_intervals(problem, bound)
     if out.dlcc_kg is not None and m_open_loop > 0:
@@ -235,12 +240,60 @@ def _galerkin(problem: Problem, run: Run, bound: NlpResult, fixed: bool) -> Resu
     return out
 
 
-def _controller_result(
-    problem: Problem, run: Run, table: GainTable, checks: dict[str, Any], payload: float, bound: NlpResult
+def _robust(
+    problem: Problem,
+    run: Run,
+    open_loop: Transcription,
+    bound: NlpResult,
+    fixed: bool,
+    nominal: ResultDocument,
+    u: Uncertainty,
 ) -> ResultDocument:
-    """The final controller: robustness on perturbed plants, then its result document."""
+    """A job with ``uncertainty``: the robust bound, and (``hjb-tracking``) the robust design.
+
+    The job then ships the robust controller: ``gains``, ``series``, ``verification`` (its
+    nominal run) and ``attempts`` are the robust design's, ``dlcc_kg = robust_dlcc_kg`` its rated
+    payload, and ``nominal_dlcc_kg`` is the nominal design's capacity beside it. If no robust
+    attempt verifies on the whole set, the nominal controller stays the job's, ``robust_dlcc_kg``
+    is null and ``robust`` says what failed."""
+    controller = run.spec.controller
+    max_mass = run.spec.payload.mass if fixed else run.spec.payload.max_mass
+    bound_kg, corner_bounds = robust_bound_kg(problem, run, u, bound, max_mass, hold_seconds(controller))
+    robust = {"uncertainty": run.spec.uncertainty.model_dump(), "corner_bounds": corner_bounds, "scenarios": []}
+    nominal.robust_bound_kg, nominal.nominal_dlcc_kg, nominal.robust = bound_kg, nominal.dlcc_kg, robust
+    if not isinstance(controller, HjbTrackingController):
+        nominal.notes.append("uncertainty: only the hjb-tracking family is designed for the set; robust bound only")
+        return nominal
+    loop = RobustDesign(problem, run, bound, fixed, u, hold_seconds(controller))
+    final = loop.run_attempts()
+    records = report.attempts(report.slim_robust_records(loop.records))
+    if final is None or not final.passed:
+        robust.update(report.robust_summary(final.checks if final else None, loop.sensitivity, records))
+        nominal.notes.append("no robust design attempt verified on every scenario; the nominal controller is kept")
+        return nominal
+    out = _controller_result(problem, run, final.table, final.checks["nominal_checks"], final.design.payload, bound,
+                             with_robustness=False)  # fmt: skip
+    out.attempts = records
+    out.solve_seconds = final.solve_seconds
+    robust.update(report.robust_summary(final.checks, loop.sensitivity, None))
+    out.robust, out.robust_bound_kg = robust, bound_kg
+    out.nominal_dlcc_kg, out.robust_dlcc_kg = nominal.dlcc_kg, out.dlcc_kg
+    return out
+
+
+def _controller_result(
+    problem: Problem,
+    run: Run,
+    table: GainTable,
+    checks: dict[str, Any],
+    payload: float,
+    bound: NlpResult,
+    with_robustness: bool = True,
+) -> ResultDocument:
+    """The final controller: robustness on perturbed plants (report only), then its result
+    document."""
     gains = table.to_document()
-    checks["robustness"] = run.robustness(problem, gains)
+    checks["robustness"] = run.robustness(problem, gains) if with_robustness else []
     return report.controller_document(problem, run, table, checks, payload, bound, gains)
 
 

@@ -254,3 +254,53 @@ def series(problem: Problem, sim: Simulation, table: GainTable) -> dict[str, Any
         "tool_xyz_d": tool_d.tolist() if spatial else None,
         "units": {"time": "s", "q": "rad", "qdot": "rad/s", "torque": "N m", "tool_xy": "m", "tool_xyz": "m"},
     }
+
+
+SCENARIO_KEYS = (
+    "case",
+    "payload_kg",
+    "passed",
+    "max_tracking_error",
+    "max_torque_violation",
+    "max_spectral_radius",
+    "leaves_tolerance_at",
+    "message",
+    "error_series",
+)
+
+
+def robust_summary(
+    checks: dict[str, Any] | None, sensitivity: np.ndarray, records: list[Attempt] | None
+) -> dict[str, Any]:
+    """The ``robust`` block's design part: every scenario's figures (compact), whether all
+    passed, the worst figures over them, and the torque sensitivity the margins were sized from."""
+    cases = (checks or {}).get("scenarios", [])
+    out: dict[str, Any] = {
+        "scenarios": [{k: c.get(k) for k in SCENARIO_KEYS} for c in cases],
+        "passed": bool(checks and checks.get("passed")),
+        "worst_tracking_error": (checks or {}).get("worst_max_tracking_error"),
+        "worst_torque_violation": (checks or {}).get("worst_max_torque_violation"),
+        "worst_spectral_radius": (checks or {}).get("worst_max_spectral_radius"),
+        "torque_sensitivity": [float(v) for v in sensitivity],
+        "design": "nominal design loop with torque margins grown by the worst-case torque change over the corners "
+        "(N m, torque_sensitivity) and the tolerance margin by initial_angle; every scenario verified as deployed",
+    }
+    if records is not None:
+        out["attempts"] = [a.model_dump(mode="json") for a in records]
+    return out
+
+
+def slim_robust_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Robust attempts as attempt records: the worst-case figures, without the nested nominal
+    figures and scenario list (those are in ``robust.scenarios``), plus how many scenarios passed."""
+    out = []
+    for r in records:
+        checks = r.get("verification")
+        if checks is not None:
+            cases = checks.get("scenarios", [])
+            checks = {k: v for k, v in checks.items() if k not in ("scenarios", "nominal_checks")}
+            checks["scenarios_passed"] = sum(bool(c.get("passed")) for c in cases)
+            checks["scenarios_total"] = len(cases)
+            r = {**r, "verification": checks}
+        out.append(r)
+    return out

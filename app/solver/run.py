@@ -104,8 +104,16 @@ class Run:
         checks["tolerance"] = problem.tolerance
         checks["torque_limit"] = v.torque_tolerance * float(np.max(problem.stall))
         checks["rtol"] = v.rtol
-        checks["method"] = "scipy solve_ivp RK45, controller from the exported gain table"
+        checks["method"] = "controller from the exported gain table; " + str(checks.get("simulation", ""))
         return checks
+
+    def timed_verification(self, work: Callable[[], Any]) -> Any:
+        """Run ``work`` (more verification simulations) and count its time as verification."""
+        t = time.perf_counter()
+        try:
+            return work()
+        finally:
+            self.verify_seconds += time.perf_counter() - t
 
     def robustness(self, problem: Problem, gains: dict[str, Any]) -> list[dict[str, Any]]:
         """Figures of the perturbed plants (empty when the job turned robustness off)."""

@@ -62,13 +62,12 @@ def stage_bounds(
     else:
         lbg[sl], ubg[sl] = -np.inf, np.inf
     lim = np.broadcast_to(1.0 - np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
-    for name in ("env", "env_mid", "env_hold"):
-        sl = tr.slices[name]
-        count = (sl.stop - sl.start) // n
-        if name == "env_hold" and not settings.hold_drift:
-            lbg[sl], ubg[sl] = -np.inf, np.inf
+    active = {"env": True, "env_mid": True, "env_hold": settings.hold_drift, "env_set": settings.robust_set}
+    for name, on in active.items():
+        if name not in tr.slices:
             continue
-        lbg[sl] = -np.tile(lim, count)  # point-major: joint i of point k at k * n + i
-        ubg[sl] = np.tile(lim, count)
+        sl = tr.slices[name]
+        count = (sl.stop - sl.start) // n  # point-major: joint i of output block k at k * n + i
+        lbg[sl], ubg[sl] = (-np.tile(lim, count), np.tile(lim, count)) if on else (-np.inf, np.inf)
     return lbw, ubw, lbg, ubg
 

@@ -121,7 +121,7 @@ class TrackingDesign:
         for k in range(attempts):
             if k > 0:
                 # double first (cheap in payload); on the last attempt grow by what was measured
-                last = final.checks if final and k == attempts - 1 else None
+                last = final.checks if final and (k == attempts - 1 or self.grow_by_measurement) else None
                 self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
                     self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, last
                 )
@@ -132,10 +132,13 @@ class TrackingDesign:
                     break
         return final
 
+    progress_start, progress_share = TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE
+    grow_by_measurement = False  # True: every attempt grows the margins by what was measured
+
     def _progress(self, k: int) -> tuple[float, float]:
         """Start and share of attempt k (0-based) on the pipeline's progress."""
-        span = TRACKING_PROGRESS_SHARE / self.controller.max_attempts
-        return TRACKING_PROGRESS_START + span * k, span
+        span = self.progress_share / self.controller.max_attempts
+        return self.progress_start + span * k, span
 
     def _attempt(self, k: int) -> DesignAttempt | None:
         """Attempt k + 1: margin stage, design stage, Riccati table, verification."""
@@ -153,7 +156,7 @@ class TrackingDesign:
             m_margin = shrunk.payload
             m_design = shrunk.payload * (1.0 - self.payload_backoff)
         settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, self.warm)
-        settings = self._held(settings)
+        settings = self.staged(settings)
         design = self.run.nlp(self.open_loop, settings, f"design #{k + 1}", base + span / 3, base + 2 * span / 3)
         if not design.success:
             self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
@@ -161,7 +164,7 @@ class TrackingDesign:
         self.run.report(f"riccati #{k + 1}", base + 2 * span / 3, 0, "HJB (Riccati) coefficients")
         table = tracking_table(self.problem, design, self.controller)
         solve_seconds = self.run.elapsed()
-        checks = self.run.verify(self.problem, table, f"verify #{k + 1}", base + span)
+        checks = self.verify(table, f"verify #{k + 1}", base + span)
         self.records.append(
             {
                 **record,
@@ -174,6 +177,10 @@ class TrackingDesign:
             }
         )
         return DesignAttempt(design, table, checks, solve_seconds)
+
+    def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
+        """The attempt's verification figures: the nominal plant, as deployed."""
+        return self.run.verify(self.problem, table, stage, fraction)
 
     def _margin_stage(self, k: int, base: float, span: float) -> NlpResult:
         """The bound re-solved inside the margins. Margins that leave no feasible motion have
@@ -191,9 +198,9 @@ class TrackingDesign:
 
     def _maximize_within_margins(self, stage: str, base: float, span: float) -> NlpResult:
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
-        return self.run.nlp(self.open_loop, self._held(settings), stage, base, base + span / 3)
+        return self.run.nlp(self.open_loop, self.staged(settings), stage, base, base + span / 3)
 
-    def _held(self, settings: StageSettings) -> StageSettings:
+    def staged(self, settings: StageSettings) -> StageSettings:
         """Design stages of a zero-order-hold controller also keep the held torque inside the
         envelope over one tick (the speed moves while the torque is held)."""
         return settings.holding() if self.controller.hold == "zoh" else settings

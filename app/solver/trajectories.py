@@ -38,6 +38,7 @@ class Reference:
     dof: int
     function: ca.Function  # t -> (q_d, qd_d, qdd_d)
     x_goal: np.ndarray | None = None
+    initial_offset: np.ndarray | None = None  # rad per joint: the arm starts this far off q_d(0)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q_d, qd_d, qdd_d at times ``t``: each of shape (len(t), dof)."""
@@ -53,7 +54,10 @@ class Reference:
 
     @property
     def x0(self) -> np.ndarray:
+        """The initial state: at rest or moving as the path starts, ``initial_offset`` off it."""
         q, qd, _ = self.sample(np.array([0.0]))
+        if self.initial_offset is not None:
+            q = q + np.asarray(self.initial_offset, dtype=float)
         return np.concatenate([q[0], qd[0]])
 
     def desired_state(self, t: np.ndarray) -> np.ndarray:

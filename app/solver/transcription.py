@@ -40,6 +40,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
+from app.solver.held_envelope import held_envelope_groups
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -99,14 +100,20 @@ class Transcription:
     """
 
     def __init__(
-        self, problem: Problem, family: str, time_limit: float = 600.0, hold_seconds: float = 0.0
+        self,
+        problem: Problem,
+        family: str,
+        time_limit: float = 600.0,
+        hold_seconds: float = 0.0,
+        corners: tuple[tuple[float, float], ...] = (),
     ) -> None:
         if family not in ("open-loop", "hjb-galerkin"):
             raise ValueError(family)
         self.p = problem
         self.family = family
         self.time_limit = time_limit  # s, IPOPT wall time per solve
-        self.hold_seconds = hold_seconds  # s, how long the controller holds a torque (see _hold_group)
+        self.hold_seconds = hold_seconds  # s, how long the controller holds a torque (held_envelope)
+        self.corners = tuple(corners)  # (link-mass factor, payload factor) of the set's corner plants
         self._layout()
         sym = self._point_functions()
         between = self._between_node_maps()
@@ -114,7 +121,7 @@ class Transcription:
             *self._dynamics_groups(sym),
             *self._continuity_groups(),
             *self._envelope_groups(sym, between),
-            self._hold_group(sym),
+            *held_envelope_groups(self, sym, self.corners),
             *self._tolerance_groups(between),
         ]
         run, wq, H0 = self._objective(sym)
@@ -274,30 +281,6 @@ class Transcription:
         env_mid = self._group("env_mid", F_mid, parts, count)
         return [affine(env) if self.family == "open-loop" else env, env_mid]
 
-    def _hold_group(self, sym: _Symbols) -> PointGroup:
-        """The envelope a held torque must respect (zero-order hold, open-loop family): at the
-        element starts, between nodes and at the roots, the torque the plant needs there, held for
-        ``hold_seconds`` while the speed moves on by ``qddot * hold_seconds``, must stay inside the
-        envelope at that later speed: ``(ID(q, qdot, qddot) + k (qdot + h qddot)) / tau_s``. Only
-        stages with ``StageSettings.hold_drift`` bound it (see :func:`stage_bounds`); the
-        Galerkin family gets the same points with the hold set to 0 (never bounded)."""
-        n, N, K1, ncol, h = self.n, self.N, self.K1, self.ncol, self.grid.h
-        col = self.grid.colloc
-        taus = np.unique(np.concatenate([[0.0], col.between_nodes(CHECKS_PER_INTERVAL), col.tau[1:]]))
-        L, dL = col.basis_at(taus), col.basis_derivative_at(taus) / h
-        nh = len(taus)
-        W, dW = sps.lil_matrix((N * nh, ncol)), sps.lil_matrix((N * nh, ncol))
-        for i in range(N):
-            W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
-            dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
-        hold = self.hold_seconds if self.family == "open-loop" else 0.0
-        tau = self.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
-        expr = (tau + ca.DM(self.slope) * (sym.qd + hold * sym.qdd)) / ca.DM(self.stall)
-        F = ca.Function("env_hold", [ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m), sym.none], [expr])
-        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        parts = [(W.tocsr(), iq), (W.tocsr(), iqd), (dW.tocsr(), iqd), (ones_column(N * nh), imp)]
-        return self._group("env_hold", F, parts, N * nh)
-
     def _tolerance_groups(self, between: _BetweenNodes) -> list:
         """The tolerance band between nodes (the state polynomial can bulge out of it); at the
         nodes the band is a simple bound on ``q`` (see :meth:`bounds`)."""
@@ -441,6 +424,8 @@ class Transcription:
         if warm:
             w0 = settings.warm.w.copy()
             lam_x0, lam_g0 = settings.warm.lam_w, settings.warm.lam_g
+            if len(lam_g0) != self.ng:  # from a transcription with other groups (the robust one)
+                lam_g0 = np.zeros(self.ng)
         else:
             w0 = settings.initial.get("w")
             if w0 is None:

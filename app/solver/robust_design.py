@@ -1,0 +1,105 @@
+"""The robust capacity of a job with ``uncertainty``: the robust bound and the robust design.
+
+1. **Robust bound** (:func:`robust_bound_kg`): the open-loop bound re-solved on every corner plant
+   of the set (:func:`robust.plant_corners`: link masses, planar centres of mass, initial angle),
+   each warm-started from the nominal bound, then ``min / (1 + p)`` (:func:`robust.robust_bound`).
+2. **Robust design** (:class:`RobustDesign`): the nominal design loop of :mod:`tracking` on a
+   multi-scenario NLP: one motion whose inverse dynamics, for every vertex of the mass box
+   (link masses x ``1 -/+ f``, payload x ``1 -/+ p``; :func:`robust.mass_corners`), stay inside the
+   envelope, also over a held tick (``held_envelope``: ``env_set``). The feedback then has the
+   torque it needs to correct any plant of the box. The tolerance margin grows by
+   ``initial_angle / tolerance`` (the error starts there). An attempt passes only if its table
+   verifies, as deployed, on the nominal plant and on every scenario (corners and random samples,
+   centres of mass, friction and initial offsets included), the real payload at the scenario's
+   factor x the rating; otherwise the next attempt grows each joint's margins by the worst
+   overshoot over all of them (:func:`tracking.next_margins`, measured growth at every attempt).
+
+Why a multi-scenario NLP and not margins alone: a per-joint torque margin sized from the
+worst-case torque change (``torque_sensitivity``, reported) is charged everywhere along the path,
+while the corners' extra torque is large only where the torque is; measured on the seed harmonic
+path the margins gave 0.87 x the robust bound, the corner constraints ~0.9+. The mass box is
+exact at its vertices because the inverse dynamics are linear in masses, inertias and payload;
+centre-of-mass shifts (not linear) and friction are left to the margins and the verification.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from app.solver.gains import GainTable
+from app.solver.nlp import NlpResult, StageSettings
+from app.solver.problem import Problem
+from app.solver.robust import (
+    Uncertainty,
+    mass_corners,
+    perturbed_problem,
+    plant_corners,
+    plant_inverse_dynamics,
+    robust_bound,
+    scenarios,
+    torque_sensitivity,
+    verify_scenarios,
+    worst_case,
+)
+from app.solver.run import Run
+from app.solver.tracking import MAX_TOLERANCE_MARGIN, TrackingDesign
+from app.solver.transcription import Transcription
+
+ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
+
+
+def robust_bound_kg(
+    problem: Problem, run: Run, u: Uncertainty, bound: NlpResult, max_mass: float, hold_seconds: float
+) -> tuple[float | None, list[dict[str, Any]]]:
+    """``min`` over the corner plants of their open-loop bound, ``/ (1 + p)`` (kg), and one
+    record per corner (``case``, ``open_loop_dlcc_kg``, ``status``)."""
+    planar = problem.robot_document().get("type") != "urdf"
+    records, values = [], []
+    at = ROBUST_PROGRESS_START
+    for s in plant_corners(u, problem.dof, planar):
+        tr = Transcription(perturbed_problem(problem, s), "open-loop", run.spec.time_limit, hold_seconds=hold_seconds)
+        r = run.nlp(tr, StageSettings.maximize(max_mass, warm=bound), f"robust bound ({s.name})", at, at)
+        values.append(r.payload if r.success else None)
+        records.append({"case": s.name, "open_loop_dlcc_kg": r.payload if r.success else None, "status": r.status})
+    return robust_bound(values, u.payload), records
+
+
+class RobustDesign(TrackingDesign):
+    """The design loop for the set: margins from the torque sensitivity, every scenario verified."""
+
+    progress_start, progress_share = ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE
+    grow_by_measurement = True
+
+    def __init__(
+        self, problem: Problem, run: Run, bound: NlpResult, fixed: bool, u: Uncertainty, hold_seconds: float
+    ) -> None:
+        corners = mass_corners(u)
+        multi = Transcription(problem, "open-loop", run.spec.time_limit, hold_seconds=hold_seconds, corners=corners)
+        super().__init__(problem, run, multi, bound, fixed)
+        self.uncertainty = u
+        self.cases = scenarios(u, problem.dof)
+        n = problem.dof
+        x = bound.X[:-1]
+        a = problem.grid.interpolate_derivative(bound.X, problem.grid.node_times[:-1])[:, n:]
+        self.sensitivity = torque_sensitivity(plant_inverse_dynamics(problem.robot_document()), x, a,
+                                              bound.payload, u, n)  # fmt: skip
+        self.tolerance_margins = np.minimum(
+            MAX_TOLERANCE_MARGIN, self.tolerance_margins + u.initial_angle / problem.tolerance
+        )
+
+    def staged(self, settings: StageSettings) -> StageSettings:
+        """Every design stage keeps the corner plants inside the envelope too."""
+        settings = super().staged(settings)
+        settings.robust_set = True
+        return settings
+
+    def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
+        """Nominal plant and every scenario, as deployed; the worst of them decides."""
+        nominal = self.run.verify(self.problem, table, stage, fraction)
+        cases = self.run.timed_verification(
+            lambda: verify_scenarios(table.to_document(), self.problem, self.cases,
+                                     self.run.spec.verification.torque_tolerance)  # fmt: skip
+        )
+        return worst_case(nominal, cases)
