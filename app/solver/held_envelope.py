@@ -42,6 +42,7 @@ def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, 
     for i in range(N):
         W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
         dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
+    tr.hold_times = ((np.arange(N)[:, None] + taus[None, :]) * h).ravel()  # s, point times
     return W.tocsr(), dW.tocsr(), N * nh
 
 

@@ -53,6 +53,23 @@ class NlpResult:
     stage: str = ""
 
 
+@dataclass(frozen=True)
+class MarginProfile:
+    """Extra torque margin that varies along the motion (fractions of the stall torque per joint):
+    piecewise linear through ``values`` (points, n) at ``times`` (s), 0 when empty. The robust
+    design grows it where the verification measured a torque excess, instead of charging a
+    constant margin along the whole path."""
+
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """The extra margin at times ``t``, shape (len(t), n) (or (len(t), 1) of zeros)."""
+        if len(self.times) == 0:
+            return np.zeros((len(t), 1))
+        return np.stack([np.interp(t, self.times, self.values[:, j]) for j in range(self.values.shape[1])], axis=1)
+
+
 @dataclass
 class StageSettings:
     """Bounds and weights of one NLP stage. Margins are fractions of the stall torque and of the
@@ -74,6 +91,7 @@ class StageSettings:
     initial: dict[str, np.ndarray] = field(default_factory=dict)
     hold_drift: bool = False  # also bound the envelope of a torque held over one controller tick
     robust_set: bool = False  # also bound the envelope of the corner plants (robust design)
+    margin_profile: MarginProfile = field(default_factory=MarginProfile)  # time-local extra torque margin
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

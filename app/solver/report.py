@@ -262,6 +262,8 @@ SCENARIO_KEYS = (
     "passed",
     "max_tracking_error",
     "max_torque_violation",
+    "max_torque_violation_joint",
+    "max_torque_violation_time",
     "max_spectral_radius",
     "leaves_tolerance_at",
     "message",
@@ -298,7 +300,7 @@ def slim_robust_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
         checks = r.get("verification")
         if checks is not None:
             cases = checks.get("scenarios", [])
-            checks = {k: v for k, v in checks.items() if k not in ("scenarios", "nominal_checks")}
+            checks = {k: v for k, v in checks.items() if k not in ("scenarios", "nominal_checks", "violation_profile")}
             checks["scenarios_passed"] = sum(bool(c.get("passed")) for c in cases)
             checks["scenarios_total"] = len(cases)
             r = {**r, "verification": checks}

@@ -242,8 +242,24 @@ def verify_scenarios(
             x0_offset=s.initial_offset(problem.dof),
             torque_tolerance=torque_tolerance,
         )
-        out.append({"case": s.name, "payload_kg": rated * s.payload_factor, **checks,
-                    "error_series": error_series(sim, problem)})  # fmt: skip
+        series = {"error_series": error_series(sim, problem), "violation_series": violation_series(sim, problem)}
+        out.append({"case": s.name, "payload_kg": rated * s.payload_factor, **checks, **series})
+    return out
+
+
+PROFILE_BINS = 400  # time bins of the measured torque excess (see violation_series)
+
+
+def violation_series(sim: object, problem: Problem) -> np.ndarray:
+    """The torque excess outside the envelope (N m, >= 0) binned in time: (PROFILE_BINS, n), the
+    largest excess of each joint in each of ``PROFILE_BINS`` equal bins of the motion."""
+    n, duration = problem.dof, problem.reference.duration
+    out = np.zeros((PROFILE_BINS, n))
+    t, v = sim.t, sim.violation  # type: ignore[attr-defined]
+    if v is None or len(t) == 0:
+        return out
+    b = np.minimum((np.asarray(t) / duration * PROFILE_BINS).astype(int), PROFILE_BINS - 1)
+    np.maximum.at(out, b, np.asarray(v))
     return out
 
 

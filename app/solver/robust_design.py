@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from app.solver.gains import GainTable
-from app.solver.nlp import NlpResult, StageSettings
+from app.solver.nlp import MarginProfile, NlpResult, StageSettings
 from app.solver.problem import Problem
 from app.solver.robust import (
     Uncertainty,
@@ -41,10 +41,16 @@ from app.solver.robust import (
     scenarios,
     torque_sensitivity,
     verify_scenarios,
+    violation_series,
     worst_case,
 )
 from app.solver.run import Run
-from app.solver.tracking import MAX_TOLERANCE_MARGIN, TrackingDesign
+from app.solver.tracking import (
+    GROWTH_SAFETY,
+    MAX_TOLERANCE_MARGIN,
+    MAX_TORQUE_MARGIN,
+    TrackingDesign,
+)
 from app.solver.transcription import Transcription
 
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
@@ -88,18 +94,68 @@ class RobustDesign(TrackingDesign):
         self.tolerance_margins = np.minimum(
             MAX_TOLERANCE_MARGIN, self.tolerance_margins + u.initial_angle / problem.tolerance
         )
+        self.profile = MarginProfile()
 
     def staged(self, settings: StageSettings) -> StageSettings:
-        """Every design stage keeps the corner plants inside the envelope too."""
+        """Every design stage keeps the corner plants inside the envelope too, with the
+        time-local torque margins grown so far."""
         settings = super().staged(settings)
         settings.robust_set = True
+        settings.margin_profile = self.profile
         return settings
+
+    def grow_margins(self, checks: dict[str, Any] | None) -> None:
+        """Where a run left the envelope, grow the torque margin there: ``GROWTH_SAFETY`` x the
+        worst excess over the runs (fraction of the stall torque), spread over +-2 elements
+        around it (the feedback's transient); a joint that left the band grows its tolerance
+        margin by ``GROWTH_SAFETY`` x its overshoot. Nothing is doubled blindly."""
+        if checks is None:
+            return super().grow_margins(None)
+        profile = checks.get("violation_profile")
+        tracking = np.asarray(checks.get("tracking_error_per_joint") or np.zeros(self.problem.dof), dtype=float)
+        over = np.maximum(0.0, tracking - self.problem.tolerance)
+        self.tolerance_margins = np.minimum(
+            MAX_TOLERANCE_MARGIN, self.tolerance_margins + GROWTH_SAFETY * over / self.problem.tolerance
+        )
+        if profile is None or not np.any(profile > 0):
+            return None
+        self.profile = grown_profile(self.profile, profile, self.problem)
+        return None
 
     def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
         """Nominal plant and every scenario, as deployed; the worst of them decides."""
         nominal = self.run.verify(self.problem, table, stage, fraction)
+        nominal_profile = violation_series(self.run.last_simulation, self.problem)
         cases = self.run.timed_verification(
             lambda: verify_scenarios(table.to_document(), self.problem, self.cases,
                                      self.run.spec.verification.torque_tolerance)  # fmt: skip
         )
-        return worst_case(nominal, cases)
+        out = worst_case(nominal, cases)
+        out["violation_profile"] = np.max([nominal_profile, *(c.pop("violation_series") for c in cases)], axis=0)
+        return out
+
+
+def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem) -> MarginProfile:
+    """``profile`` plus ``GROWTH_SAFETY`` x the binned excess (N m, (bins, n)) / stall, dilated by
+    two elements on each side, on the bins' centres."""
+    bins = excess.shape[0]
+    duration = problem.reference.duration
+    centres = (np.arange(bins) + 0.5) * duration / bins
+    reach = max(1, int(np.ceil(2 * problem.grid.h / duration * bins)))
+    grown = np.zeros_like(excess)
+    for shift in range(-reach, reach + 1):
+        grown = np.maximum(grown, np.roll(excess, shift, axis=0) * _inside(bins, shift)[:, None])
+    extra = GROWTH_SAFETY * grown / problem.stall[None, :]
+    base = profile.at(centres) if len(profile.times) else np.zeros_like(extra)
+    return MarginProfile(centres, np.minimum(MAX_TORQUE_MARGIN, base + extra))
+
+
+def _inside(bins: int, shift: int) -> np.ndarray:
+    """1 where ``np.roll(..., shift)`` did not wrap around, else 0."""
+    keep = np.ones(bins)
+    if shift > 0:
+        keep[:shift] = 0.0
+    elif shift < 0:
+        keep[shift:] = 0.0
+    return keep
+

@@ -61,13 +61,21 @@ def stage_bounds(
         ubg[sl] = (q_mid + eps).ravel()
     else:
         lbg[sl], ubg[sl] = -np.inf, np.inf
-    lim = np.broadcast_to(1.0 - np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
+    margin = np.broadcast_to(np.asarray(settings.torque_margin, dtype=float), (n,))  # per joint
     active = {"env": True, "env_mid": True, "env_hold": settings.hold_drift, "env_set": settings.robust_set}
+    hold = tr.hold_times
+    times = {"env": tr.times[tr.env_nodes], "env_mid": tr.mid_times, "env_hold": hold, "env_set": hold}
     for name, on in active.items():
         if name not in tr.slices:
             continue
         sl = tr.slices[name]
-        count = (sl.stop - sl.start) // n  # point-major: joint i of output block k at k * n + i
-        lbg[sl], ubg[sl] = (-np.tile(lim, count), np.tile(lim, count)) if on else (-np.inf, np.inf)
+        if not on:
+            lbg[sl], ubg[sl] = -np.inf, np.inf
+            continue
+        t = times[name]
+        lim = 1.0 - margin[None, :] - settings.margin_profile.at(t)  # (points, n)
+        blocks = (sl.stop - sl.start) // (n * len(t))  # output blocks of n per point (point-major)
+        ubg[sl] = np.repeat(lim, blocks, axis=0).ravel()
+        lbg[sl] = -ubg[sl]
     return lbw, ubw, lbg, ubg
 

@@ -122,9 +122,7 @@ class TrackingDesign:
             if k > 0:
                 # double first (cheap in payload); on the last attempt grow by what was measured
                 last = final.checks if final and (k == attempts - 1 or self.grow_by_measurement) else None
-                self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
-                    self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, last
-                )
+                self.grow_margins(last)
             attempt = self._attempt(k)
             if attempt is not None:
                 final = attempt
@@ -134,6 +132,12 @@ class TrackingDesign:
 
     progress_start, progress_share = TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE
     grow_by_measurement = False  # True: every attempt grows the margins by what was measured
+
+    def grow_margins(self, checks: dict[str, Any] | None) -> None:
+        """Margins of the next attempt (:func:`next_margins`)."""
+        self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
+            self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, checks
+        )
 
     def _progress(self, k: int) -> tuple[float, float]:
         """Start and share of attempt k (0-based) on the pipeline's progress."""
