@@ -52,6 +52,36 @@ class Settings(BaseSettings):
     max_elements: int = Field(2000, ge=2, description="Most finite elements a submitted job may ask for.")
     max_duration: float = Field(600.0, gt=0, description="Longest trajectory duration accepted (s).")
 
+    # ---------------------------------------------------------------- hardening limits (issue 13)
+    max_table_rows: int = Field(
+        1_000_000, ge=2, description="Most gain-table rows (duration x rate_hz + 1) a job may ask for."
+    )
+    max_nlp_variables: int = Field(
+        250_000, ge=100, description="Most NLP decision variables (elements x (degree+1) x 3n, about)."
+    )
+    max_result_bytes: int = Field(
+        320 * 2**20, ge=10_000, description="Largest estimated result document (JSON bytes)."
+    )
+    max_ik_work: int = Field(
+        400_000, ge=1, description="Most IK work at validation: tool targets x joints x iterations."
+    )
+    max_rate_hz: float = Field(20_000.0, gt=0, description="Highest gain-table rate accepted (Hz).")
+    max_degree: int = Field(9, ge=1, description="Most collocation points per element.")
+    max_collocation_points: int = Field(
+        8000, ge=2, description="Most collocation points in all (elements x degree)."
+    )
+    max_stage_time_limit: float = Field(
+        1800.0, gt=0, description="Longest IPOPT wall-time limit per solve (time_limit, s)."
+    )
+    max_solves: int = Field(40, ge=1, description="Most NLP solves a job may plan (attempts x stages).")
+    max_parameters: int = Field(64, ge=0, description="Most named trajectory parameters.")
+    job_memory_limit: int = Field(
+        2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."
+    )
+    heartbeat_backoff_max: float = Field(
+        5.0, gt=0, description="Longest wait between retries of a failing heartbeat/queue read (s)."
+    )
+
     serial_allowlist: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Serial ports the gateway may open (JSON list or comma list)."
     )

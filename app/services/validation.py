@@ -1,6 +1,8 @@
 """Is a job document acceptable? One path: the schema (:class:`JobDocument`), then the solver's
-model checks by building the problem once (:func:`app.solver.problem.build_problem`: joint
-counts, expression syntax, reachability, joint limits), then the service's request limits.
+service's request limits (cheap estimates of the work and memory a job implies: gain-table rows,
+NLP variables, result size, IK work, planned solves), then the solver's model checks by building
+the problem once (:func:`app.solver.problem.build_problem`: joint counts, expression syntax,
+reachability, joint limits).
 
 Every problem comes back as ``(dotted field path, reason)``; nothing here raises.
 """
@@ -8,14 +10,29 @@ Every problem comes back as ``(dotted field path, reason)``; nothing here raises
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from pydantic import ValidationError
 
-from app.schemas import JobDocument, format_validation_errors
+from app.schemas import (
+    JobDocument,
+    MaximizePayload,
+    PlanarRobotSpec,
+    PointToPointTrajectory,
+    PresetRobotSpec,
+    UrdfRobotSpec,
+    WaypointsTrajectory,
+    format_validation_errors,
+)
 from app.settings import Settings
 from app.solver.errors import SpecError
+
+PRESET_JOINTS = 2
+PRESET_LINKS = 2
+BYTES_PER_NUMBER = 20
+SERIES_SAMPLES = 400
 
 log = logging.getLogger("dlcc.services")
 
@@ -44,6 +61,10 @@ def check(document: Any, settings: Settings) -> CheckedDocument:
             job = JobDocument.model_validate(document)
         except ValidationError as exc:
             return CheckedDocument(None, format_validation_errors(exc.errors()))
+    # The limits first: they are cheap, and they bound the work the model checks may do.
+    limits = check_limits(job, settings)
+    if limits:
+        return CheckedDocument(job, limits)
     # Imported on the first check, not at API start-up: the solver modules load CasADi.
     from app.solver.problem import build_problem
 
@@ -56,7 +77,7 @@ def check(document: Any, settings: Settings) -> CheckedDocument:
         return CheckedDocument(
             job, [("(document)", f"the document could not be checked ({type(exc).__name__}: {exc})")]
         )
-    return CheckedDocument(job, check_limits(job, settings))
+    return CheckedDocument(job, [])
 
 
 def check_document(document: Any, settings: Settings) -> list[tuple[str, str]]:
@@ -65,20 +86,177 @@ def check_document(document: Any, settings: Settings) -> list[tuple[str, str]]:
 
 
 def check_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
-    """The service's request limits (links, finite elements, duration in s)."""
+    """The service's request limits: robot size, mesh, duration, table rows, NLP variables,
+    result size, IK work, solve plan. Each refusal names the field to change."""
+    problems = _robot_limits(job, settings) + _mesh_limits(job, settings) + _table_limits(job, settings)
+    problems += _plan_limits(job, settings)
+    return problems
+
+
+def _over(field_name: str, what: str, most: object) -> tuple[str, str]:
+    return (field_name, f"{what}; this service accepts at most {most}")
+
+
+def _joint_count(job: JobDocument) -> int:
+    """Joints of the robot as the document states it (presets are 2-joint arms)."""
+    robot = job.robot
+    if isinstance(robot, PlanarRobotSpec):
+        return len(robot.links)
+    if isinstance(robot, UrdfRobotSpec):
+        return len(robot.joints)
+    return PRESET_JOINTS
+
+
+def _robot_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
+    robot = job.robot
+    most = settings.max_links
+    if isinstance(robot, PlanarRobotSpec) and len(robot.links) > most:
+        return [("robot.links", f"{len(robot.links)} links; this service accepts at most {most}")]
+    if isinstance(robot, PresetRobotSpec) and PRESET_LINKS > most:
+        return [("robot.name", f"preset arms have {PRESET_LINKS} links; this service accepts at most {most}")]
+    if isinstance(robot, UrdfRobotSpec):
+        from app.solver.urdf_parse import count_links
+
+        try:
+            links = count_links(robot.urdf)
+        except SpecError:
+            return []  # the model check names the defect
+        if links > most:
+            return [("robot.urdf", f"the URDF declares {links} links; this service accepts at most {most}")]
+    return []
+
+
+def _mesh_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
+    """Elements, degree, elements x degree and the NLP size they imply."""
+    d = job.discretization
     problems: list[tuple[str, str]] = []
-    links = getattr(job.robot, "links", None)
-    if links is not None and len(links) > settings.max_links:
-        problems.append(("robot.links", f"{len(links)} links; this service accepts at most {settings.max_links}"))
-    if job.discretization.elements > settings.max_elements:
+    if d.elements > settings.max_elements:
+        problems.append(
+            ("discretization.elements", f"{d.elements} elements; the service allows at most {settings.max_elements}")
+        )
+    if d.degree > settings.max_degree:
+        problems.append(_over("discretization.degree", f"degree {d.degree}", settings.max_degree))
+    points = d.elements * d.degree
+    if points > settings.max_collocation_points:
         problems.append(
             (
                 "discretization.elements",
-                f"{job.discretization.elements} elements; the service allows at most {settings.max_elements}",
+                f"{d.elements} elements x degree {d.degree} = {points} collocation points; "
+                f"this service accepts at most {settings.max_collocation_points}",
             )
         )
+    variables = nlp_variables(d.elements, d.degree, _joint_count(job))
+    if variables > settings.max_nlp_variables:
+        problems.append(
+            (
+                "discretization.elements",
+                f"about {variables} NLP variables ({d.elements} elements x degree {d.degree} x "
+                f"{_joint_count(job)} joints); this service accepts at most {settings.max_nlp_variables}",
+            )
+        )
+    return problems
+
+
+def nlp_variables(elements: int, degree: int, joints: int) -> int:
+    """Decision variables of one transcription, about: the state (2n) at every element start and
+    collocation point, the torque (n) at every collocation point, the payload."""
+    return elements * (degree + 1) * 2 * joints + elements * degree * joints + 1
+
+
+def table_rows(duration: float, rate_hz: float) -> int:
+    """Rows of the exported gain table: samples of [0, duration] s at ``rate_hz``, both ends."""
+    return int(round(duration * rate_hz)) + 1
+
+
+def result_bytes(rows: int, joints: int) -> int:
+    """JSON size of a result, about: per gain-table row the time, the linear-and-quadratic basis
+    coefficients of the 2n-state error (the largest family), u_ff (n), x_ref (2n) and q_d (n), at
+    ~20 bytes a number; plus the ~400-sample series of the verification run."""
+    states = 2 * joints
+    per_row = 1 + states * (states + 3) // 2 + 4 * joints
+    series = SERIES_SAMPLES * (1 + 14 * joints)
+    return (rows * per_row + series) * BYTES_PER_NUMBER
+
+
+def _table_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
+    """Duration, rate_hz, gain-table rows and result size."""
     duration = float(job.trajectory.duration)
+    rate = float(job.controller.rate_hz)
+    time_field = "trajectory.times" if job.trajectory.type == "waypoints" else "trajectory.duration"
+    problems: list[tuple[str, str]] = []
     if duration > settings.max_duration:
-        field_name = "trajectory.times" if job.trajectory.type == "waypoints" else "trajectory.duration"
-        problems.append((field_name, f"{duration:g} s; this service accepts at most {settings.max_duration:g} s"))
+        problems.append((time_field, f"{duration:g} s; this service accepts at most {settings.max_duration:g} s"))
+    if rate > settings.max_rate_hz:
+        problems.append(_over("controller.rate_hz", f"{rate:g} Hz", f"{settings.max_rate_hz:g} Hz"))
+    rows = table_rows(duration, rate)
+    if rows > settings.max_table_rows:
+        problems.append(
+            (
+                "controller.rate_hz",
+                f"{rate:g} Hz x {duration:g} s = {rows} gain-table rows; "
+                f"this service accepts at most {settings.max_table_rows} (lower rate_hz or the duration)",
+            )
+        )
+    size = result_bytes(rows, _joint_count(job))
+    if size > settings.max_result_bytes:
+        problems.append(
+            (
+                "controller.rate_hz",
+                f"the result would be about {size / 2**20:.0f} MiB ({rows} rows, {_joint_count(job)} joints); "
+                f"this service accepts at most {settings.max_result_bytes / 2**20:.0f} MiB",
+            )
+        )
+    return problems
+
+
+def planned_solves(job: JobDocument) -> int:
+    """NLP solves a job may run at most: the open-loop bound, then two stages (margin, design)
+    per design attempt; bisection multiplies each by its bracketing and halving steps."""
+    attempts = getattr(job.controller, "max_attempts", 1)
+    stages = 1 + 2 * attempts
+    payload = job.payload
+    if isinstance(payload, MaximizePayload) and payload.method == "bisection":
+        from app.solver.pipeline import BISECTION_RTOL
+
+        steps = 1 + math.ceil(math.log2(max(payload.max_mass, 1.0))) + 1 + math.ceil(-math.log2(BISECTION_RTOL))
+        return stages * steps
+    return stages
+
+
+def _ik_work(job: JobDocument) -> int:
+    from app.solver.spatial_ik import ik_work
+
+    traj = job.trajectory
+    if not isinstance(job.robot, UrdfRobotSpec):
+        return 0  # planar IK is closed-form
+    if isinstance(traj, WaypointsTrajectory) and traj.space == "tool":
+        return ik_work(len(job.robot.joints), len(traj.points))
+    if isinstance(traj, PointToPointTrajectory):
+        return ik_work(len(job.robot.joints), 2, point_to_point=True)
+    return 0
+
+
+def _plan_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
+    """Per-stage time limit, attempts x stages, trajectory parameters, IK work."""
+    problems: list[tuple[str, str]] = []
+    if job.time_limit > settings.max_stage_time_limit:
+        limit = f"{settings.max_stage_time_limit:g} s"
+        problems.append(_over("time_limit", f"{job.time_limit:g} s per solve", limit))
+    solves = planned_solves(job)
+    if solves > settings.max_solves:
+        where = "controller.max_attempts" if solves <= 3 * 10 else "payload.method"
+        problems.append(_over(where, f"up to {solves} NLP solves (attempts x stages)", settings.max_solves))
+    params = getattr(job.trajectory, "parameters", None) or {}
+    if len(params) > settings.max_parameters:
+        problems.append(_over("trajectory.parameters", f"{len(params)} parameters", settings.max_parameters))
+    work = _ik_work(job)
+    if work > settings.max_ik_work:
+        field_name = "trajectory.points" if job.trajectory.type == "waypoints" else "trajectory"
+        problems.append(
+            (
+                field_name,
+                f"inverse kinematics of up to {work} units (tool targets x joints x iterations); "
+                f"this service accepts at most {settings.max_ik_work}: use fewer tool waypoints or joint space",
+            )
+        )
     return problems

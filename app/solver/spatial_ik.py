@@ -27,6 +27,22 @@ from app.solver.errors import SpecError
 POSITION_TOL = 1e-7  # m
 ORIENTATION_TOL = 1e-6  # rad
 W_ROT = 0.5  # m per rad: weight of the orientation residual
+NFEV_PER_JOINT = 100  # residual evaluations per start and joint (scipy's own default for "trf")
+FIRST_RESTARTS = 8  # restarts of an unseeded target
+PATH_RESTARTS = 4  # restarts of a target seeded with the previous solution
+
+
+def ik_work(joints: int, targets: int, point_to_point: bool = False) -> int:
+    """Worst-case IK work of a motion, in joint x residual-evaluation units: the sum over its
+    tool targets of starts x evaluations per start x joints (what :func:`solve_path_ik` and the
+    point-to-point start/goal solves may spend before they give up)."""
+    if targets <= 0:
+        return 0
+    if point_to_point:
+        starts = 2 * (FIRST_RESTARTS + 1)
+    else:
+        starts = FIRST_RESTARTS + 1 + (targets - 1) * (PATH_RESTARTS + 1)
+    return starts * NFEV_PER_JOINT * joints * joints
 
 
 def _bounds(arm, n: int) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
@@ -44,7 +60,7 @@ def solve_ik(
     rpy=None,  # noqa: ANN001
     seed=None,  # noqa: ANN001
     field: str = "trajectory",
-    restarts: int = 8,
+    restarts: int = FIRST_RESTARTS,
 ) -> np.ndarray:
     """Joint angles (rad) putting the payload point at ``position`` (m, root frame) and, if
     ``rpy`` is given, the tool frame at that roll-pitch-yaw orientation (rad, extrinsic xyz).
@@ -93,7 +109,10 @@ def solve_ik(
     best_cost = np.inf
     for s in starts:
         x0 = np.clip(s, lo + 1e-9 * width, hi - 1e-9 * width)
-        sol = least_squares(residual, x0, jac=jac, bounds=(lo, hi), method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        sol = least_squares(
+            residual, x0, jac=jac, bounds=(lo, hi), method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14,
+            max_nfev=NFEV_PER_JOINT * n,
+        )
         r = residual(sol.x)
         ok = np.linalg.norm(r[:3]) <= POSITION_TOL and (R_t is None or np.linalg.norm(r[3:]) / W_ROT <= ORIENTATION_TOL)
         if ok:
@@ -124,7 +143,8 @@ def solve_path_ik(
     out = []
     prev = seed
     for i, p in enumerate(points):
-        q = solve_ik(arm, p, None if rpy is None else rpy[i], prev, f"{field}.{i}", restarts=8 if prev is None else 4)
+        restarts = FIRST_RESTARTS if prev is None else PATH_RESTARTS
+        q = solve_ik(arm, p, None if rpy is None else rpy[i], prev, f"{field}.{i}", restarts=restarts)
         out.append(q)
         prev = q
     return np.array(out)

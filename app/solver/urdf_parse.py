@@ -88,6 +88,11 @@ def parse_chain(text: str, joints: list[str] | tuple[str, ...], tool: str) -> Ur
     return UrdfChain(root_el.get("name", ""), root, ordered, (root, *[j.child for j in path]))
 
 
+def count_links(text: str) -> int:
+    """How many ``<link>`` elements the URDF text declares (checked like :func:`parse_chain`)."""
+    return len(_parse_xml(text).findall("link"))
+
+
 def _parse_xml(text: str) -> ET.Element:
     """The ``<robot>`` element (no DOCTYPE or ENTITY declarations: no entity expansion)."""
     if "<!DOCTYPE" in text or "<!ENTITY" in text:
