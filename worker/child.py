@@ -1,12 +1,15 @@
-"""The solver child process: ``python -m worker.child FD``.
+"""The solver child process: ``python -m worker.child FD [MEMORY_LIMIT]``.
 
 Reads the job document (JSON) from stdin, runs the solver pipeline and writes JSON lines to file
-descriptor ``FD`` (stdout is left to the numerical libraries):
+descriptor ``FD`` (stdout is left to the numerical libraries). ``MEMORY_LIMIT`` (bytes, 0 = none)
+becomes the process's address-space limit (``RLIMIT_AS``), set before the numerical libraries are
+imported: an allocation beyond it fails (``MemoryError``, reported as kind ``memory``) or kills
+the process, and either way the job fails with that reason.
 
 - ``{"type": "progress", "stage", "fraction", "iteration", "message"}`` (throttled)
 - ``{"type": "result", "result": {...}}``: the result document, serialised once here through
   :class:`app.schemas.ResultDocument` (so what the store keeps is a well-formed document)
-- ``{"type": "error", "kind": "spec" | "exception", "field", "message"}``
+- ``{"type": "error", "kind": "spec" | "memory" | <exception name>, "field", "message"}``
 
 The supervisor owns cancellation and the time limit: it kills this process.
 """
@@ -78,10 +81,24 @@ def _lower_priority() -> None:
         pass
 
 
+def limit_memory(limit_bytes: int) -> None:
+    """Cap this process's address space at ``limit_bytes`` (no-op for 0 or where unsupported)."""
+    if limit_bytes <= 0:
+        return
+    try:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
 def main(argv: list[str]) -> int:
     from worker.procutil import die_with_parent
 
     die_with_parent()
+    limit = int(argv[1]) if len(argv) > 1 else 0
+    limit_memory(limit)
     _lower_priority()
     channel = _Channel(int(argv[0]))
     document = json.loads(sys.stdin.read())
@@ -89,6 +106,9 @@ def main(argv: list[str]) -> int:
         solve = _load_solver()
         channel.send({"type": "ready"})
         result = solve(document, channel.progress)
+    except MemoryError:
+        channel.send({"type": "error", "kind": "memory", "message": f"memory limit exceeded ({limit} bytes)"})
+        return 3
     except Exception as exc:  # reported to the supervisor, which records the job as failed
         from app.solver.errors import SpecError
 
@@ -104,7 +124,12 @@ def main(argv: list[str]) -> int:
                 }
             )
         return 2
-    channel.send({"type": "result", "result": result})
+    try:
+        channel.send({"type": "result", "result": result})
+    except MemoryError:
+        del result
+        channel.send({"type": "error", "kind": "memory", "message": f"memory limit exceeded ({limit} bytes)"})
+        return 3
     return 0
 
 

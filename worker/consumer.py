@@ -2,6 +2,12 @@
 
 Signals: the first SIGINT drains (no new jobs, running ones finish); a second SIGINT, or
 SIGTERM, stops now (solver children are killed and their jobs go back to the queue).
+
+Faults: a message is taken from the queue only while the database answers, and a message whose
+claim fails for a database error is kept and retried (given back on shutdown), never dropped.
+Queue, heartbeat and sweeper failures are retried with back-off and logged once per outage.
+The sweeper re-enqueues orphans (queued jobs whose message is in no queue) oldest first, at the
+front of the queue, whatever the queue depth.
 """
 
 from __future__ import annotations
@@ -14,10 +20,13 @@ import threading
 import time
 from types import FrameType
 
-from app.db.repo import JobStore
+from app.db.repo import Claim, JobStore
 from app.settings import Settings
+from worker.backoff import Backoff
 from worker.queue import JobQueue
 from worker.supervisor import Attempt
+
+ORPHAN_AGE = 5.0  # s: a queued job whose message is in no queue this long is re-enqueued
 
 log = logging.getLogger("dlcc.worker")
 
@@ -39,6 +48,10 @@ class Worker:
         self._active: set[threading.Thread] = set()
         self._lock = threading.Lock()
         self.jobs_done = 0
+        most = settings.heartbeat_backoff_max
+        self._queue_backoff = Backoff("queue read", log, maximum=most)
+        self._db_backoff = Backoff("database", log, maximum=most)
+        self._sweep_backoff = Backoff("sweeper pass", log, maximum=most)
 
     # ------------------------------------------------------------------ signals
     def install_signal_handlers(self) -> None:
@@ -66,6 +79,9 @@ class Worker:
         try:
             while not self.draining.is_set():
                 if not self._slots.acquire(timeout=0.2):
+                    continue
+                if not self._database_answers():
+                    self._slots.release()
                     continue
                 job_id = self._dequeue()
                 if job_id is None:
@@ -99,11 +115,41 @@ class Worker:
 
     def _dequeue(self) -> str | None:
         try:
-            return self.queue.dequeue()
-        except Exception:
-            log.exception("queue read failed; retrying in 1 s")
-            self.draining.wait(1.0)
+            job_id = self.queue.dequeue()
+        except Exception as exc:
+            self.draining.wait(self._queue_backoff.failed(exc))
             return None
+        self._queue_backoff.succeeded()
+        return job_id
+
+    def _database_answers(self) -> bool:
+        """True when the database answered the last call (or answers a ping now); else waits
+        the back-off delay: no message is taken while no claim can be made."""
+        if not self._db_backoff.failing:
+            return True
+        try:
+            self.store.ping()
+        except Exception as exc:
+            self.draining.wait(self._db_backoff.failed(exc))
+            return False
+        self._db_backoff.succeeded()
+        return True
+
+    def _claim(self, job_id: str) -> Claim | None:
+        """Claim ``job_id``, retrying database errors with back-off while the message is held;
+        on shutdown the message goes back to the queue. None when it is not claimable."""
+        while True:
+            try:
+                claim = self.store.claim(job_id, self.worker_id)
+            except Exception as exc:
+                delay = self._db_backoff.failed(exc)
+                if self.stop_now.is_set() or self.draining.is_set():
+                    self._enqueue_quietly(job_id)
+                    return None
+                self.stop_now.wait(delay)
+                continue
+            self._db_backoff.succeeded()
+            return claim
 
     def _wait_active(self) -> None:
         while True:
@@ -116,7 +162,7 @@ class Worker:
 
     def _handle(self, job_id: str) -> None:
         try:
-            claim = self.store.claim(job_id, self.worker_id)
+            claim = self._claim(job_id)
             if claim is None:
                 log.info("job %s: not claimable (duplicate message, cancelled or finished)", job_id)
                 return
@@ -133,12 +179,12 @@ class Worker:
                 self._active.discard(threading.current_thread())
             self._slots.release()
 
-    def _enqueue_quietly(self, job_id: str) -> None:
+    def _enqueue_quietly(self, job_id: str, front: bool = False) -> None:
         try:
-            self.queue.enqueue(job_id)
+            self.queue.enqueue(job_id, front=front)
             self.store.mark_enqueued(job_id)
-        except Exception:
-            log.exception("job %s: could not re-enqueue (the sweeper will)", job_id)
+        except Exception as exc:
+            log.warning("job %s: could not re-enqueue (%s); the sweeper will", job_id, type(exc).__name__)
 
     # ------------------------------------------------------------------ sweeper
     def sweep_once(self) -> None:
@@ -149,19 +195,26 @@ class Worker:
             self._enqueue_quietly(job_id)
         for job_id in failed:
             log.error("job %s: worker lost too many times; failed", job_id)
-        if self.queue.depth() == 0:
-            for job_id in self.store.orphaned_queued(older_than=max(5.0, self.settings.heartbeat_timeout)):
-                log.warning("job %s: queued but not in the queue; re-enqueued", job_id)
-                self._enqueue_quietly(job_id)
+        candidates = self.store.orphaned_queued(older_than=ORPHAN_AGE, limit=1000)
+        if not candidates:
+            return
+        waiting = self.queue.pending()
+        orphans = [j for j in candidates if j not in waiting]
+        # the queue pops the front first: push the youngest first so the oldest ends up next
+        for job_id in reversed(orphans):
+            log.warning("job %s: queued but not in the queue; re-enqueued at the front", job_id)
+            self._enqueue_quietly(job_id, front=True)
 
     def _sweep_loop(self) -> None:
         interval = self.settings.resolved_sweep_interval
         while not self.draining.is_set():
+            wait = interval
             try:
                 self.sweep_once()
-            except Exception:
-                log.exception("sweeper pass failed")
-            self.draining.wait(interval)
+                self._sweep_backoff.succeeded()
+            except Exception as exc:
+                wait = max(interval, self._sweep_backoff.failed(exc))
+            self.draining.wait(wait)
 
 
 def run_worker(settings: Settings, concurrency: int = 1) -> None:

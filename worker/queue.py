@@ -1,18 +1,48 @@
-"""The job queue: huey used as a durable transport of job ids.
+"""The job queue: huey's storage used as a durable transport of job ids.
 
 SqliteHuey under the data directory by default, RedisHuey when ``DLCC_QUEUE_URL=redis://...``.
 The jobs table stays the system of record: a message only says "look at job X"; the worker
 claims the row with a compare-and-set, so duplicate or stale messages are harmless. huey does
 not acknowledge messages, so a message lost with a dying worker is recovered by the sweeper.
+
+A message is the JSON text ``{"job_id": "<id>"}``, written to and read from huey's storage
+directly: nothing in the queue is ever unpickled, so whoever can write to Redis or ``queue.db``
+can at most name a job id (which the claim checks), never run code in a worker.
 """
 
 from __future__ import annotations
+
+import json
+import logging
+import re
 
 from huey import Huey, RedisHuey, SqliteHuey
 
 from app.settings import Settings
 
-TASK_NAME = "dlcc.run_job"
+log = logging.getLogger("dlcc.worker")
+
+JOB_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
+FRONT_PRIORITY = 10.0  # SQLite storage: served before ordinary messages
+
+
+def encode(job_id: str) -> bytes:
+    """The wire form of a message naming ``job_id``."""
+    return json.dumps({"job_id": job_id}, separators=(",", ":")).encode()
+
+
+def decode(data: bytes | str | None) -> str | None:
+    """The job id a message names, or None for anything that is not our JSON message."""
+    if data is None:
+        return None
+    try:
+        body = json.loads(data)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    job_id = body.get("job_id") if isinstance(body, dict) else None
+    if isinstance(job_id, str) and JOB_ID.match(job_id):
+        return job_id
+    return None
 
 
 class JobQueue:
@@ -21,25 +51,40 @@ class JobQueue:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.huey = make_huey(settings)
-        self._task = self.huey.task(name=TASK_NAME)(_run_job_message)
+        self.storage = self.huey.storage
+        self._redis = isinstance(self.huey, RedisHuey)
 
-    def enqueue(self, job_id: str) -> None:
-        self.huey.enqueue(self._task.s(job_id))
+    def enqueue(self, job_id: str, front: bool = False) -> None:
+        """Append a message for ``job_id``; ``front`` puts it before every waiting message
+        (re-enqueued orphans keep their age order instead of waiting behind newer jobs)."""
+        data = encode(job_id)
+        if not front:
+            self.storage.enqueue(data)
+        elif self._redis:
+            self.storage.conn.rpush(self.storage.queue_key, data)  # huey pops from the right
+        else:
+            self.storage.enqueue(data, priority=FRONT_PRIORITY)
 
     def dequeue(self) -> str | None:
-        """Pop one job id (blocking up to ~1 s on Redis), or None."""
-        task = self.huey.dequeue()
-        if task is None:
+        """Pop one job id (blocking up to ~1 s on Redis), or None. A message that is not ours
+        (not JSON, a pickled huey task) is dropped with a warning."""
+        data = self.storage.dequeue()
+        if data is None:
             return None
-        if task.args:
-            return str(task.args[0])
-        return None
+        job_id = decode(data)
+        if job_id is None:
+            log.warning("queue: dropped a message that is not a job id (%d bytes)", len(data))
+        return job_id
+
+    def pending(self, limit: int = 10_000) -> set[str]:
+        """Job ids of the messages waiting in the queue (at most ``limit`` looked at)."""
+        return {j for j in (decode(d) for d in self.storage.enqueued_items(limit)) if j is not None}
 
     def depth(self) -> int:
-        return int(self.huey.pending_count())
+        return int(self.storage.queue_size())
 
     def flush(self) -> None:
-        self.huey.flush()
+        self.storage.flush_queue()
 
 
 def make_huey(settings: Settings) -> Huey:
@@ -50,8 +95,3 @@ def make_huey(settings: Settings) -> Huey:
         raise ValueError(f"DLCC_QUEUE_URL must be empty (SQLite) or redis://...; got {url!r}")
     settings.ensure_data_dir()
     return SqliteHuey(name=settings.queue_name, filename=str(settings.queue_file), results=False, timeout=30)
-
-
-def _run_job_message(job_id: str) -> str:
-    """Never executed by huey's consumer: :mod:`worker.consumer` pops the id itself."""
-    return job_id

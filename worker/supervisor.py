@@ -3,7 +3,9 @@
 The supervisor heartbeats the job row, copies throttled progress into it, polls
 ``cancel_requested`` (every ``heartbeat_interval``, so a cancel lands well within 2 s), enforces
 the hard time limit by killing the child, and writes the final status and result in one
-transaction, guarded by the claim's fencing token (worker id + attempt).
+transaction, guarded by the claim's fencing token (worker id + attempt), keeping the result
+until it is stored (:mod:`worker.final_write`). Each child runs under the address-space limit
+``DLCC_JOB_MEMORY_LIMIT``; a child that hits it ends the job as failed with that reason.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Any
 from app.db.models import JobStatus
 from app.db.repo import Claim, JobStore
 from app.settings import Settings
+from worker.backoff import Backoff
+from worker.final_write import write_final
 from worker.procutil import child_preexec
 
 log = logging.getLogger("dlcc.worker")
@@ -39,12 +43,13 @@ class Attempt:
         self.stop_now = stop_now
         self.messages: queue.Queue[dict[str, Any] | None] = queue.Queue()
         self.proc: subprocess.Popen[bytes] | None = None
+        self.beats = Backoff(f"job {claim.job_id}: heartbeat", log, maximum=settings.heartbeat_backoff_max)
 
     # ------------------------------------------------------------------ child process
     def _spawn(self) -> None:
         read_fd, write_fd = os.pipe()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "worker.child", str(write_fd)],
+            [sys.executable, "-m", "worker.child", str(write_fd), str(self.settings.job_memory_limit)],
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
             pass_fds=(write_fd,),
@@ -106,17 +111,15 @@ class Attempt:
                     break
                 now = time.monotonic()
                 if self.stop_now.is_set():
-                    self._kill()
-                    self.store.release(self.claim, "worker stopped; requeued")
-                    return "released"
+                    return self._stop()
                 if now >= deadline:
                     self._kill()
                     limit = self.settings.job_time_limit
                     self._finish(JobStatus.failed, None, f"time limit exceeded ({limit:g} s); solver stopped")
                     return JobStatus.failed.value
                 if now >= next_beat:
-                    next_beat = now + self.settings.heartbeat_interval
                     verdict = self._beat(progress)
+                    next_beat = now + (self._beat_delay if self.beats.failing else self.settings.heartbeat_interval)
                     if verdict is None:
                         self._kill()
                         log.warning("job %s: no longer owned by this worker; abandoned", job)
@@ -137,36 +140,52 @@ class Attempt:
         except subprocess.TimeoutExpired:
             return False
 
+    def _stop(self) -> str:
+        """Shutdown now: kill the child and hand the job back (or finish its pending cancel)."""
+        self._kill()
+        for _ in range(3):
+            try:
+                released = self.store.release(self.claim, "worker stopped; requeued")
+            except Exception:  # the sweeper requeues it after the heartbeat timeout
+                log.warning("job %s: could not release on shutdown; left to the sweeper", self.claim.job_id)
+                time.sleep(0.5)
+                continue
+            return "released" if released == JobStatus.queued.value else (released or "lost")
+        return "lost"
+
     def _beat(self, progress: dict[str, Any] | None) -> bool | None:
+        """Heartbeat (with progress). True: cancel requested; None: no longer ours; False: carry on
+        (also when the database is unreachable: the heartbeat timeout is generous)."""
         try:
             if progress is None:
-                return self.store.heartbeat(self.claim)
-            return self.store.heartbeat(
-                self.claim,
-                progress=progress.get("fraction"),
-                stage=progress.get("stage"),
-                iteration=progress.get("iteration"),
-                message=progress.get("message"),
-            )
-        except Exception:  # database hiccup: keep solving, the heartbeat timeout is generous
-            log.exception("job %s: heartbeat failed", self.claim.job_id)
+                verdict = self.store.heartbeat(self.claim)
+            else:
+                verdict = self.store.heartbeat(
+                    self.claim,
+                    progress=progress.get("fraction"),
+                    stage=progress.get("stage"),
+                    iteration=progress.get("iteration"),
+                    message=progress.get("message"),
+                )
+        except Exception as exc:
+            self._beat_delay = self.beats.failed(exc)
             return False
+        self.beats.succeeded()
+        return verdict
+
+    _beat_delay = 0.5
 
     def _finish(
         self, status: str, result: dict[str, Any] | None, error: str | None, message: str | None = None
-    ) -> None:
-        for delay in (0.0, 0.5, 2.0, 5.0):
-            time.sleep(delay)
-            try:
-                if not self.store.finish(self.claim, status, result, error):
-                    log.warning(
-                        "job %s: final write refused (no longer ours or already written)", self.claim.job_id
-                    )
-                elif message:
-                    self.store.set_message(self.claim.job_id, message)
-                return
-            except Exception:
-                log.exception("job %s: final write failed; retrying", self.claim.job_id)
+    ) -> bool:
+        return write_final(self.store, self.settings, self.claim, (status, result, error), message, self.stop_now)
+
+    def _memory_reason(self) -> str:
+        limit = self.settings.job_memory_limit
+        return (
+            f"memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = {limit / 2**30:.3g} GiB): ask for fewer elements, "
+            "a lower controller.rate_hz or a shorter duration"
+        )
 
     def _conclude(self, outcome: dict[str, Any] | None, returncode: int | None) -> str:
         if outcome is not None and outcome.get("type") == "result":
@@ -179,15 +198,21 @@ class Attempt:
                 error = str((result.get("infeasibility") or {}).get("reason") or result.get("message") or "")
             elif status == JobStatus.failed:
                 error = str(result.get("message") or "solver reported failure")
-            self._finish(status, result, error or None)
+            if not self._finish(status, result, error or None):
+                return "lost"  # someone else owns the job now: its result is theirs to write
             return status
         if outcome is not None and outcome.get("type") == "error":
-            if outcome.get("kind") == "spec":
+            if outcome.get("kind") == "memory":
+                error = self._memory_reason()
+            elif outcome.get("kind") == "spec":
                 error = f"{outcome.get('field')}: {outcome.get('message')}"
             else:
                 error = str(outcome.get("message"))
                 log.error("job %s: solver raised\n%s", self.claim.job_id, outcome.get("traceback", ""))
             self._finish(JobStatus.failed, None, error)
             return JobStatus.failed.value
-        self._finish(JobStatus.failed, None, f"solver process exited with code {returncode} and no result")
+        error = f"solver process exited with code {returncode} and no result"
+        if self.settings.job_memory_limit and returncode is not None and returncode < 0:
+            error += f"; it may have hit the {self._memory_reason()}"
+        self._finish(JobStatus.failed, None, error)
         return JobStatus.failed.value

@@ -1,5 +1,8 @@
 """Engines and sessions. SQLite gets WAL, a busy timeout and explicit ``BEGIN`` handling so
 that claims can run under ``BEGIN IMMEDIATE`` (take the write lock up front, no upgrade deadlock).
+
+The busy timeout (10 s) stays below the heartbeat timeout (20 s by default): a heartbeat stuck
+behind another writer fails and is retried before the sweeper could take the job for dead.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-SQLITE_BUSY_TIMEOUT_MS = 30_000
+SQLITE_BUSY_TIMEOUT_MS = 10_000
 IMMEDIATE = {"sqlite_begin": "IMMEDIATE"}
 
 

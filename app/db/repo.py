@@ -56,12 +56,29 @@ class Claim:
 
 
 class JobStore:
-    """All reads and writes of jobs, over one engine."""
+    """All reads and writes of jobs, over one engine.
+
+    Clock: the worker-side stamps (``heartbeat_at``, ``started_at``, ``enqueued_at``,
+    ``finished_at``) and the sweeper's cutoffs use the database server's clock on a networked
+    database (``now()``, one clock for every host), and this host's clock on SQLite (a local
+    file: one host)."""
 
     def __init__(self, engine: Engine) -> None:
         self.engine = engine
         self.session: sessionmaker[Session] = make_sessionmaker(engine)
         self.write: sessionmaker[Session] = make_sessionmaker(immediate(engine))
+        self._server_clock = engine.dialect.name != "sqlite"
+
+    def _now(self) -> Any:
+        """The current time as a value to write: ``now()`` evaluated by the database server, or
+        this host's UTC time on SQLite."""
+        return func.now() if self._server_clock else utcnow()
+
+    def _ago(self, seconds: float) -> Any:
+        """``now - seconds`` on the same clock as :meth:`_now`, for comparisons."""
+        if self._server_clock:
+            return func.now() - timedelta(seconds=seconds)
+        return utcnow() - timedelta(seconds=seconds)
 
     @classmethod
     def from_url(cls, url: str) -> JobStore:
@@ -125,7 +142,7 @@ class JobStore:
 
     def mark_enqueued(self, job_id: str) -> None:
         with self.write.begin() as s:
-            s.execute(update(Job).where(Job.id == job_id).values(enqueued_at=utcnow()))
+            s.execute(update(Job).where(Job.id == job_id).values(enqueued_at=self._now()))
 
     def get(self, job_id: str, full: bool = True) -> Job | None:
         """One job; ``full=False`` leaves the (large) document and result unloaded."""
@@ -156,32 +173,31 @@ class JobStore:
         return {r[0]: r[1] or {} for r in rows}
 
     def request_cancel(self, job_id: str) -> Job | None:
-        """Queued -> cancelled now; running -> cancel_requested (the supervisor stops it)."""
-        now = utcnow()
+        """Queued -> cancelled now; running -> cancel_requested (the supervisor stops it).
+
+        One ``UPDATE``: a sweeper moving the job between running and queued at the same moment
+        cannot make the cancel miss (the row is re-checked under its lock)."""
+        now = self._now()
+        queued = Job.status == JobStatus.queued
         with self.write.begin() as s:
             s.execute(
                 update(Job)
-                .where(Job.id == job_id, Job.status == JobStatus.queued)
+                .where(Job.id == job_id, Job.status.in_([JobStatus.queued, JobStatus.running]))
                 .values(
-                    status=JobStatus.cancelled,
+                    status=case((queued, JobStatus.cancelled.value), else_=Job.status),
                     cancel_requested=True,
-                    finished_at=now,
+                    finished_at=case((queued, now), else_=Job.finished_at),
                     updated_at=now,
-                    stage="cancelled",
-                    message="cancelled before it started",
+                    stage=case((queued, "cancelled"), else_=Job.stage),
+                    message=case((queued, "cancelled before it started"), else_=Job.message),
                 )
-            )
-            s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status == JobStatus.running)
-                .values(cancel_requested=True, updated_at=now)
             )
         return self.get(job_id, full=False)
 
     # ------------------------------------------------------------------ worker side
     def claim(self, job_id: str, worker_id: str) -> Claim | None:
         """queued -> running for this worker (BEGIN IMMEDIATE on SQLite). None if not claimable."""
-        now = utcnow()
+        now = self._now()
         with self.write.begin() as s:
             res = s.execute(
                 update(Job)
@@ -222,7 +238,7 @@ class JobStore:
     ) -> bool | None:
         """Refresh the heartbeat (and progress). Returns cancel_requested, or None if the job
         is no longer ours (requeued by a sweeper, or finished elsewhere)."""
-        values: dict[str, Any] = {"heartbeat_at": utcnow()}
+        values: dict[str, Any] = {"heartbeat_at": self._now()}
         if progress is not None:
             values["progress"] = max(0.0, min(1.0, float(progress)))
         if stage is not None:
@@ -245,7 +261,7 @@ class JobStore:
         error: str | None = None,
     ) -> bool:
         """Write the final status and the result in one transaction, only if still ours."""
-        now = utcnow()
+        now = self._now()
         values: dict[str, Any] = {
             "status": status,
             "finished_at": now,
@@ -264,18 +280,28 @@ class JobStore:
             res = s.execute(update(Job).where(self._owned(claim), Job.result.is_(None)).values(**values))
             return res.rowcount == 1
 
-    def release(self, claim: Claim, reason: str) -> bool:
-        """running -> queued (worker shutting down now); the job will be picked up again."""
-        now = utcnow()
+    def release(self, claim: Claim, reason: str) -> str | None:
+        """running -> queued (worker shutting down now); the job will be picked up again, unless
+        a cancel was asked for meanwhile: then running -> cancelled (a queued job with a cancel
+        request would never be claimed). Returns the new status, or None if no longer ours."""
+        now = self._now()
+        cancelled = Job.cancel_requested.is_(True)
         with self.write.begin() as s:
             res = s.execute(
                 update(Job)
                 .where(self._owned(claim))
                 .values(
-                    status=JobStatus.queued, worker_id=None, updated_at=now, stage="queued", message=reason
+                    status=case((cancelled, JobStatus.cancelled.value), else_=JobStatus.queued.value),
+                    worker_id=None,
+                    updated_at=now,
+                    finished_at=case((cancelled, now), else_=None),
+                    stage=case((cancelled, "cancelled"), else_="queued"),
+                    message=case((cancelled, "cancelled while its worker stopped"), else_=reason),
                 )
             )
-            return res.rowcount == 1
+            if res.rowcount != 1:
+                return None
+            return str(s.scalar(select(Job.status).where(Job.id == claim.job_id)))
 
     def set_message(self, job_id: str, message: str) -> None:
         with self.write.begin() as s:
@@ -287,11 +313,16 @@ class JobStore:
 
         Returns ``(requeued ids, failed ids)``.
         """
-        now = utcnow()
-        cutoff = now - timedelta(seconds=heartbeat_timeout)
+        now = self._now()
+        cutoff = self._ago(heartbeat_timeout)
         requeued: list[str] = []
         failed: list[str] = []
         with self.write.begin() as s:
+            s.execute(  # queued with a cancel request (never claimable): finish the cancel
+                update(Job)
+                .where(Job.status == JobStatus.queued, Job.cancel_requested.is_(True))
+                .values(status=JobStatus.cancelled, finished_at=now, updated_at=now, stage="cancelled")
+            )
             stale = s.execute(
                 select(Job.id, Job.attempts, Job.worker_id, Job.cancel_requested).where(
                     Job.status == JobStatus.running, Job.heartbeat_at < cutoff
@@ -315,7 +346,7 @@ class JobStore:
                 elif row.attempts < max_attempts:
                     r = s.execute(
                         update(Job)
-                        .where(guard)
+                        .where(guard, Job.cancel_requested.is_(False))
                         .values(
                             status=JobStatus.queued,
                             worker_id=None,
@@ -344,8 +375,8 @@ class JobStore:
         return requeued, failed
 
     def orphaned_queued(self, older_than: float, limit: int = 100) -> list[str]:
-        """Queued jobs enqueued (or created) longer ago than ``older_than`` seconds."""
-        cutoff = utcnow() - timedelta(seconds=older_than)
+        """Queued jobs enqueued (or created) longer ago than ``older_than`` seconds, oldest first."""
+        cutoff = self._ago(older_than)
         with self.session() as s:
             stamp = func.coalesce(Job.enqueued_at, Job.created_at)
             return list(
