@@ -79,7 +79,7 @@ class Settings(BaseSettings):
         2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."
     )
     heartbeat_backoff_max: float = Field(
-        5.0, gt=0, description="Longest wait between retries of a failing heartbeat/queue read (s)."
+        2.0, gt=0, description="Longest wait between retries of a failing heartbeat/queue read (s)."
     )
 
     serial_allowlist: Annotated[list[str], NoDecode] = Field(

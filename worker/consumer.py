@@ -187,9 +187,12 @@ class Worker:
             log.warning("job %s: could not re-enqueue (%s); the sweeper will", job_id, type(exc).__name__)
 
     # ------------------------------------------------------------------ sweeper
-    def sweep_once(self) -> None:
-        """Requeue stale running jobs; re-enqueue queued jobs whose message was lost."""
-        requeued, failed = self.store.sweep_stale(self.settings.heartbeat_timeout, self.settings.max_attempts)
+    def sweep_once(self, stale: bool = True) -> None:
+        """Requeue stale running jobs (unless ``stale`` is False); re-enqueue queued jobs whose
+        message was lost."""
+        requeued, failed = (
+            self.store.sweep_stale(self.settings.heartbeat_timeout, self.settings.max_attempts) if stale else ([], [])
+        )
         for job_id in requeued:
             log.warning("job %s: worker lost; requeued", job_id)
             self._enqueue_quietly(job_id)
@@ -206,11 +209,19 @@ class Worker:
             self._enqueue_quietly(job_id, front=True)
 
     def _sweep_loop(self) -> None:
+        """Sweep every interval. After an outage of the database the stale sweep waits a grace
+        period: the live workers' heartbeats could not be written either, and get the time of
+        a few heartbeats (and their back-off) to land before anyone is taken for dead."""
         interval = self.settings.resolved_sweep_interval
+        grace = 4 * self.settings.heartbeat_interval + 2 * self.settings.heartbeat_backoff_max
+        stale_after = 0.0
         while not self.draining.is_set():
             wait = interval
             try:
-                self.sweep_once()
+                recovering = self._sweep_backoff.failing
+                self.sweep_once(stale=not recovering and time.monotonic() >= stale_after)
+                if recovering:
+                    stale_after = time.monotonic() + grace
                 self._sweep_backoff.succeeded()
             except Exception as exc:
                 wait = max(interval, self._sweep_backoff.failed(exc))

@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from app.schemas import format_validation_errors
 from app.services.errors import DeployRefused, DocumentRejected, GatewayFailure, ServiceError
@@ -88,6 +91,22 @@ async def _on_service_error(_request: Request, exc: ServiceError) -> JSONRespons
     return service_error_response(exc)
 
 
+DATABASE_RETRY_AFTER_S = 5
+
+
+async def _on_database_unavailable(_request: Request, exc: Exception) -> JSONResponse:
+    """The database did not answer (down, restarting, pool exhausted): 503 with Retry-After, so
+    clients retry instead of taking a 500 for a broken request."""
+    logging.getLogger("dlcc.api").warning("database unavailable: %s", type(exc).__name__)
+    return JSONResponse(
+        {"detail": "the database is unavailable; retry shortly (see /health)"},
+        status_code=503,
+        headers={"Retry-After": str(DATABASE_RETRY_AFTER_S)},
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _on_request_validation)  # type: ignore[arg-type]
     app.add_exception_handler(ServiceError, _on_service_error)  # type: ignore[arg-type]
+    app.add_exception_handler(DBAPIError, _on_database_unavailable)
+    app.add_exception_handler(PoolTimeout, _on_database_unavailable)

@@ -1,0 +1,179 @@
+"""Soak with faults (issue 13, "done when"): 200 cheap jobs on Redis + PostgreSQL with 4 worker
+processes while one worker is SIGKILLed every 5-10 s, PostgreSQL is stopped for 15 s once and
+Redis is restarted once (losing every waiting message). Every job must end exactly once,
+succeeded, with one stored result; no result may be computed twice because a write was given up;
+the oldest job's wait is printed and bounded.
+
+The services are private (their own PostgreSQL cluster and Redis server on free ports), so that
+stopping them disturbs nothing else on the machine."""
+
+from __future__ import annotations
+
+import collections
+import random
+import re
+import signal
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from sqlalchemy import create_engine, text
+
+from tests.api.harness import AUTH, Service, quick_job
+from tests.conftest import require
+from tests.worker.private_services import PrivatePostgres, PrivateRedis, available
+
+JOBS = 200
+WORKERS = 4
+SUBMIT_EVERY = 0.45  # s between submissions
+PG_DOWN_AT, PG_DOWN_FOR = 25.0, 15.0  # s after the start
+REDIS_RESTART_AT = 60.0
+WAIT_BOUND = 150.0  # s: the longest a job may wait from submission to its last start
+DEADLINE = 330.0  # s for the whole run
+
+
+def tiny_job(i: int) -> dict[str, Any]:
+    doc = quick_job(f"soak-{i}")
+    doc["discretization"] = {"elements": 4, "degree": 3}
+    return doc
+
+
+@pytest.fixture
+def private_services() -> Iterator[tuple[PrivatePostgres, PrivateRedis]]:
+    require(available(), "initdb/pg_ctl (/usr/lib/postgresql/*/bin) and redis-server")
+    pg, rd = PrivatePostgres(), PrivateRedis()
+    try:
+        pg.start()
+        rd.start()
+        yield pg, rd
+    finally:
+        rd.stop()
+        pg.destroy()
+
+
+class Submitter(threading.Thread):
+    """Submits the jobs at a steady pace; honours 503 + Retry-After; one Idempotency-Key per job."""
+
+    def __init__(self, svc: Service) -> None:
+        super().__init__(daemon=True)
+        self.svc = svc
+        self.ids: list[str] = []
+        self.unavailable = 0  # 503 answers (all with Retry-After)
+        self.bad: list[str] = []  # any other non-202 answer
+
+    def run(self) -> None:
+        with httpx.Client(base_url=self.svc.base + "/api/v1", timeout=30) as c:
+            for i in range(JOBS):
+                key = f"soak-{uuid.uuid4()}"
+                while True:
+                    try:
+                        r = c.post("/jobs", json=tiny_job(i), headers={**AUTH, "Idempotency-Key": key})
+                    except httpx.HTTPError:
+                        time.sleep(1.0)
+                        continue
+                    if r.status_code == 202:
+                        self.ids.append(r.json()["id"])
+                        break
+                    if r.status_code == 503 and r.headers.get("Retry-After"):
+                        self.unavailable += 1
+                        time.sleep(min(float(r.headers["Retry-After"]), 2.0))
+                        continue
+                    self.bad.append(f"{r.status_code} {r.text[:200]}")
+                    time.sleep(1.0)
+                time.sleep(SUBMIT_EVERY)
+
+
+def _rows(url: str) -> list[Any]:
+    engine = create_engine(url)
+    try:
+        with engine.connect() as c:
+            return list(
+                c.execute(
+                    text(
+                        "SELECT id, status, attempts, result IS NOT NULL AS has_result, error, "
+                        "EXTRACT(EPOCH FROM started_at - created_at) AS wait FROM jobs"
+                    )
+                )
+            )
+    finally:
+        engine.dispose()
+
+
+def _all_logs(svc: Service) -> str:
+    return "\n".join(
+        (svc.data_dir / f"worker-{i}.log").read_text(errors="replace") for i in range(len(svc.workers))
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.services
+def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
+    service_factory, private_services: tuple[PrivatePostgres, PrivateRedis]
+) -> None:
+    pg, rd = private_services
+    svc: Service = service_factory(
+        database_url=pg.url, queue_url=rd.url, queue_name="soak", max_attempts=10, heartbeat_timeout=20
+    )
+    svc.migrate()
+    svc.start_api()
+    alive = [svc.start_worker() for _ in range(WORKERS)]
+    rng = random.Random(13)
+    submitter = Submitter(svc)
+    t0 = time.monotonic()
+    submitter.start()
+    kills, next_kill = 0, t0 + rng.uniform(5, 10)
+    pg_down = pg_done = redis_done = False
+    health_during_outage: list[int] = []
+    with svc.client() as c:
+        while True:
+            now = time.monotonic()
+            assert now - t0 < DEADLINE, f"not done after {DEADLINE} s\n{_all_logs(svc)[-4000:]}"
+            if not pg_down and now - t0 >= PG_DOWN_AT:
+                pg.stop()
+                pg_down = True
+                time.sleep(2.0)
+                health_during_outage.append(c.get("/health").status_code)
+            elif pg_down and not pg_done and now - t0 >= PG_DOWN_AT + PG_DOWN_FOR:
+                pg.start()
+                pg_done = True
+            if not redis_done and now - t0 >= REDIS_RESTART_AT:
+                rd.stop()
+                rd.start()
+                redis_done = True
+            if now >= next_kill:
+                victim = alive.pop(rng.randrange(len(alive)))
+                victim.send_signal(signal.SIGKILL)
+                victim.wait(timeout=10)
+                kills += 1
+                alive.append(svc.start_worker())
+                next_kill = now + rng.uniform(5, 10)
+            if pg_done and not submitter.is_alive() and len(submitter.ids) == JOBS:
+                rows = _rows(pg.url)
+                if rows and all(r.status in ("succeeded", "failed", "infeasible", "cancelled") for r in rows):
+                    break
+            time.sleep(0.5)
+    duration = time.monotonic() - t0
+    rows = _rows(pg.url)
+    logs = _all_logs(svc)
+    waits = sorted(float(r.wait) for r in rows)
+    print(
+        f"\nsoak: {len(rows)} jobs, {kills} SIGKILLs, PostgreSQL down {PG_DOWN_FOR:g} s, Redis restarted; "
+        f"oldest wait {waits[-1]:.1f} s (median {waits[len(waits) // 2]:.1f} s), duration {duration:.0f} s, "
+        f"503 answers during the outage {submitter.unavailable}, max attempts {max(r.attempts for r in rows)}"
+    )
+    assert submitter.bad == []
+    assert submitter.unavailable > 0, "a POST during the outage is answered 503 with Retry-After"
+    assert health_during_outage == [503]
+    assert len(rows) == JOBS and {r.id for r in rows} == set(submitter.ids), "one row per submitted job"
+    assert collections.Counter(r.status for r in rows) == {"succeeded": JOBS}, [r.error for r in rows if r.error]
+    assert all(r.has_result for r in rows)
+    done = collections.Counter(re.findall(r"job (\S+): attempt \d+ -> succeeded", logs))
+    assert max(done.values()) == 1, "no job finished twice"
+    for given_up in ("final write refused", "result not written", "requeued elsewhere while its result"):
+        assert given_up not in logs, "a computed result was given up"
+    assert kills >= int(duration / 10) - 1
+    assert waits[-1] < WAIT_BOUND, f"the oldest job waited {waits[-1]:.0f} s"
