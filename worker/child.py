@@ -81,10 +81,23 @@ def _lower_priority() -> None:
         pass
 
 
+MEMORY_MARKERS = ("MemoryError", "bad_alloc", "failed to map segment", "Cannot allocate memory")
+
+
+def is_memory_failure(text: str) -> bool:
+    """Does an error text say that an allocation was refused?"""
+    return any(m in text for m in MEMORY_MARKERS)
+
+
 def limit_memory(limit_bytes: int) -> None:
-    """Cap this process's address space at ``limit_bytes`` (no-op for 0 or where unsupported)."""
+    """Cap this process's address space at ``limit_bytes`` (no-op for 0 or where unsupported).
+
+    OpenBLAS reserves a buffer per thread and per core: under an address-space cap its thread
+    count must not follow the machine's core count, so it defaults to one thread here."""
     if limit_bytes <= 0:
         return
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     try:
         import resource
 
@@ -112,7 +125,9 @@ def main(argv: list[str]) -> int:
     except Exception as exc:  # reported to the supervisor, which records the job as failed
         from app.solver.errors import SpecError
 
-        if isinstance(exc, SpecError):
+        if limit and is_memory_failure(f"{type(exc).__name__}: {exc}"):
+            channel.send({"type": "error", "kind": "memory", "message": f"{type(exc).__name__}: {exc}"[:2000]})
+        elif isinstance(exc, SpecError):
             channel.send({"type": "error", "kind": "spec", "field": exc.field, "message": exc.reason})
         else:
             channel.send(

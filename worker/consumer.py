@@ -170,7 +170,7 @@ class Worker:
             outcome = Attempt(self.store, self.settings, claim, self.stop_now).run()
             log.info("job %s: attempt %d -> %s", job_id, claim.attempt, outcome)
             if outcome == "released":
-                self._enqueue_quietly(job_id)
+                self._enqueue_quietly(job_id, front=True)
         except Exception:
             log.exception("job %s: supervisor crashed", job_id)
         finally:
@@ -195,7 +195,7 @@ class Worker:
         )
         for job_id in requeued:
             log.warning("job %s: worker lost; requeued", job_id)
-            self._enqueue_quietly(job_id)
+            self._enqueue_quietly(job_id, front=True)  # older than what waits: next in line
         for job_id in failed:
             log.error("job %s: worker lost too many times; failed", job_id)
         candidates = self.store.orphaned_queued(older_than=ORPHAN_AGE, limit=1000)

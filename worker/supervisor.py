@@ -25,6 +25,7 @@ from app.db.models import JobStatus
 from app.db.repo import Claim, JobStore
 from app.settings import Settings
 from worker.backoff import Backoff
+from worker.child import is_memory_failure
 from worker.final_write import write_final
 from worker.procutil import child_preexec
 
@@ -198,6 +199,8 @@ class Attempt:
                 error = str((result.get("infeasibility") or {}).get("reason") or result.get("message") or "")
             elif status == JobStatus.failed:
                 error = str(result.get("message") or "solver reported failure")
+                if self.settings.job_memory_limit and is_memory_failure(error):
+                    error = f"{self._memory_reason()} ({error[:300]})"
             if not self._finish(status, result, error or None):
                 return "lost"  # someone else owns the job now: its result is theirs to write
             return status

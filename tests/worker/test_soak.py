@@ -10,6 +10,7 @@ stopping them disturbs nothing else on the machine."""
 from __future__ import annotations
 
 import collections
+import os
 import random
 import re
 import signal
@@ -32,8 +33,7 @@ WORKERS = 4
 SUBMIT_EVERY = 0.45  # s between submissions
 PG_DOWN_AT, PG_DOWN_FOR = 25.0, 15.0  # s after the start
 REDIS_RESTART_AT = 60.0
-WAIT_BOUND = 150.0  # s: the longest a job may wait from submission to its last start
-DEADLINE = 330.0  # s for the whole run
+DEADLINE = 900.0  # s for the whole run (about 4 min on an idle 2-core machine)
 
 
 def tiny_job(i: int) -> dict[str, Any]:
@@ -95,7 +95,8 @@ def _rows(url: str) -> list[Any]:
                 c.execute(
                     text(
                         "SELECT id, status, attempts, result IS NOT NULL AS has_result, error, "
-                        "EXTRACT(EPOCH FROM started_at - created_at) AS wait FROM jobs"
+                        "EXTRACT(EPOCH FROM started_at - created_at) AS wait, "
+                        "EXTRACT(EPOCH FROM finished_at - started_at) AS run FROM jobs"
                     )
                 )
             )
@@ -163,7 +164,8 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     print(
         f"\nsoak: {len(rows)} jobs, {kills} SIGKILLs, PostgreSQL down {PG_DOWN_FOR:g} s, Redis restarted; "
         f"oldest wait {waits[-1]:.1f} s (median {waits[len(waits) // 2]:.1f} s), duration {duration:.0f} s, "
-        f"503 answers during the outage {submitter.unavailable}, max attempts {max(r.attempts for r in rows)}"
+        f"503 answers during the outage {submitter.unavailable}, max attempts {max(r.attempts for r in rows)}, "
+        f"load average {os.getloadavg()[0]:.1f}"
     )
     assert submitter.bad == []
     assert submitter.unavailable > 0, "a POST during the outage is answered 503 with Retry-After"
@@ -176,4 +178,8 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     for given_up in ("final write refused", "result not written", "requeued elsewhere while its result"):
         assert given_up not in logs, "a computed result was given up"
     assert kills >= int(duration / 10) - 1
-    assert waits[-1] < WAIT_BOUND, f"the oldest job waited {waits[-1]:.0f} s"
+    # FIFO worst case: every other job's run ahead of it on the 4 workers, plus one heartbeat
+    # timeout (a killed attempt) and the outage; a job starved behind newer ones exceeds it
+    mean_run = sum(float(r.run) for r in rows) / len(rows)
+    bound = JOBS * mean_run / WORKERS + 20 + PG_DOWN_FOR + 30
+    assert waits[-1] < bound, f"the oldest job waited {waits[-1]:.0f} s (bound {bound:.0f} s)"
