@@ -202,11 +202,18 @@ class Worker:
         if not candidates:
             return
         waiting = self.queue.pending()
-        orphans = [j for j in candidates if j not in waiting]
-        # the queue pops the front first: push the youngest first so the oldest ends up next
-        for job_id in reversed(orphans):
+        orphans = [j for j in candidates if j not in waiting]  # oldest first
+        if not orphans:
+            return
+        for job_id in orphans:
             log.warning("job %s: queued but not in the queue; re-enqueued at the front", job_id)
-            self._enqueue_quietly(job_id, front=True)
+        try:
+            self.queue.enqueue_front(orphans)
+        except Exception as exc:
+            log.warning("could not re-enqueue %d orphan(s) (%s); next sweep", len(orphans), type(exc).__name__)
+            return
+        for job_id in orphans:
+            self.store.mark_enqueued(job_id)
 
     def _sweep_loop(self) -> None:
         """Sweep every interval. After an outage of the database the stale sweep waits a grace

@@ -55,15 +55,22 @@ class JobQueue:
         self._redis = isinstance(self.huey, RedisHuey)
 
     def enqueue(self, job_id: str, front: bool = False) -> None:
-        """Append a message for ``job_id``; ``front`` puts it before every waiting message
-        (re-enqueued orphans keep their age order instead of waiting behind newer jobs)."""
-        data = encode(job_id)
-        if not front:
-            self.storage.enqueue(data)
-        elif self._redis:
-            self.storage.conn.rpush(self.storage.queue_key, data)  # huey pops from the right
+        """Append a message for ``job_id``; ``front`` puts it before every ordinary message
+        (re-enqueued orphans and requeued jobs do not wait behind newer jobs)."""
+        if front:
+            self.enqueue_front([job_id])
         else:
-            self.storage.enqueue(data, priority=FRONT_PRIORITY)
+            self.storage.enqueue(encode(job_id))
+
+    def enqueue_front(self, job_ids: list[str]) -> None:
+        """Put messages for ``job_ids`` (oldest first) before every ordinary message, served in
+        that order."""
+        if self._redis:  # huey pops from the right: push the youngest first
+            for job_id in reversed(job_ids):
+                self.storage.conn.rpush(self.storage.queue_key, encode(job_id))
+            return
+        for job_id in job_ids:  # SQLite: by priority, then insertion order
+            self.storage.enqueue(encode(job_id), priority=FRONT_PRIORITY)
 
     def dequeue(self) -> str | None:
         """Pop one job id (blocking up to ~1 s on Redis), or None. A message that is not ours

@@ -19,6 +19,8 @@ from app.solver.models import actuators_from_spec, arm_from_spec, resolve_robot
 from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
 
+MIN_INERTIA_RATIO = 1e-12  # smallest eigenvalue of D(q) accepted, relative to its largest entry
+
 
 @dataclass
 class Problem:
@@ -76,6 +78,8 @@ def build_problem(spec: JobDocument) -> Problem:
     planar, act_specs, note = resolve_robot(spec.robot, spec.actuators)
     arm = arm_from_spec(planar)
     n = arm.dof
+    if isinstance(planar, UrdfRobotSpec):
+        _check_dynamics(arm, np.zeros(n))
     actuators = actuators_from_spec(act_specs)
     reference = build_reference(spec.trajectory, arm)
     final_state = spec.final_state or ("desired" if reference.kind == "point-to-point" else "free")
@@ -89,7 +93,38 @@ def build_problem(spec: JobDocument) -> Problem:
     grid = Grid(d.elements, reference.duration, Collocation(d.degree, d.scheme))
     problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid)
     _check_limits(problem)
+    if isinstance(planar, UrdfRobotSpec):
+        _check_dynamics(arm, np.asarray(reference.x0[:n], dtype=float), "at the start of the trajectory")
     return problem
+
+
+def _check_dynamics(arm: ArmFunctions, q: np.ndarray, where: str = "") -> None:
+    """Build a URDF arm's dynamics model and evaluate it at ``q`` (rad), payload 0: D(q) must be
+    finite, symmetric positive definite; C and G finite. A backend that cannot build or evaluate
+    the model (adam on unusual XML), moving links without mass or inertia, or numbers that
+    overflow are refused here, naming ``robot.urdf``, instead of failing the job later."""
+    field = "robot.urdf"
+    at = f" {where}" if where else " at q = 0"
+    try:
+        D = np.asarray(arm.mass_matrix(q, 0.0), dtype=float)
+        G = np.asarray(arm.gravity_torque(q, 0.0), dtype=float)
+        C = np.asarray(arm.coriolis(q, np.zeros_like(q), 0.0), dtype=float)
+    except SpecError:
+        raise
+    except Exception as exc:  # the backend's own failure, whatever its type
+        last = (str(exc).strip().splitlines() or [""])[-1][:300]
+        raise SpecError(field, f"the dynamics model could not be built ({type(exc).__name__}: {last})") from None
+    if not (np.all(np.isfinite(D)) and np.all(np.isfinite(G)) and np.all(np.isfinite(C))):
+        raise SpecError(field, f"the dynamics are not finite{at} (masses, inertias or lengths too large)")
+    eig, vec = np.linalg.eigh(0.5 * (D + D.T))
+    scale = max(1.0, float(np.abs(D).max()))
+    if eig[0] <= MIN_INERTIA_RATIO * scale:
+        joint = int(np.argmax(np.abs(vec[:, 0])))
+        raise SpecError(
+            field,
+            f"the joint-space inertia D(q) is singular{at} (smallest eigenvalue {eig[0]:.3g} kg m^2, along "
+            f"joint {joint + 1}): a moving link without mass or inertia? Give every moving link an inertia",
+        )
 
 
 def _check_limits(p: Problem) -> None:

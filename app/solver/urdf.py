@@ -20,6 +20,7 @@ Conventions:
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
@@ -100,6 +101,7 @@ class UrdfArm(ArmFunctions):
         except ImportError as exc:  # pragma: no cover - dependency missing
             raise SpecError("robot.type", f"URDF robots need adam-robotics[casadi] ({exc})") from None
         text = self.urdf if self.mass_factor == 1.0 else scale_inertials(self.urdf, self.mass_factor)
+        text = re.sub(r"<axis\s*/>", '<axis xyz="1 0 0"/>', text)  # the URDF default, spelled out for adam
         g = np.array([*map(float, self.gravity), 0.0, 0.0, 0.0])
         return KinDynComputations(text, list(self.joint_names), gravity=g)
 
@@ -281,7 +283,8 @@ def rigid_bodies(text: str, chain: UrdfChain, tool: str, mass_factor: float = 1.
         if jel.get("name") in movable:
             T_prev = T_acc
             ax = jel.find("axis")
-            axis = np.array([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()])
+            xyz = (ax.get("xyz") if ax is not None else None) or "1 0 0"  # <axis/>: the URDF default
+            axis = np.array([float(v) for v in xyz.split()])
             axis = axis / np.linalg.norm(axis)
             bodies.append({"T": T_prev, "axis": axis, "links": []})
             T_acc = np.eye(4)

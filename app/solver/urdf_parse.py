@@ -4,7 +4,8 @@ Parsed with :mod:`xml.etree` before any dynamics library sees it; anything unsup
 :class:`SpecError` naming ``robot.urdf``, ``robot.joints.<i>`` or ``robot.tool``: DOCTYPE or
 ENTITY declarations, malformed XML, floating or planar joints, closed chains, several roots,
 movable joints off the chain to the tool, links moved by a joint without an inertial, inertia
-tensors that are not positive semi-definite, non-finite numbers. Lengths in m, angles in rad,
+tensors that are not positive semi-definite, non-finite numbers (also in an inertial's
+``<origin>``). An ``<axis/>`` without ``xyz`` is the URDF default (1, 0, 0). Lengths in m, angles in rad,
 masses in kg, inertias in kg m^2.
 """
 
@@ -299,6 +300,7 @@ def _check_inertial(el: ET.Element, name: str, required: bool) -> None:
         if required:
             raise _error(f"{where} moves with a joint but has no <inertial> (mass and inertia)")
         return
+    _check_origin(inertial, f"{where} <inertial>")
     mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
     if mass_el is None or mass_el.get("value") is None:
         raise _error(f"{where}: <inertial> needs <mass value=...>")

@@ -214,3 +214,66 @@ def test_spatial_ik_position_orientation_and_branches() -> None:
     assert np.allclose(np.ravel(arm.tool_position(q_other)), H[:3, 3], atol=1e-7)
     with pytest.raises(SpecError, match="no joint angles"):
         solve_ik(arm, [3.0, 0.0, 0.0], None, field="trajectory.goal")
+
+
+# ----------------------------------------------------------------------------- model checks (issue 13, item 7)
+def _errors(text: str, dynamics: str = "rnea") -> list[tuple[str, str]]:
+    from app.solver.problem import job_errors
+
+    doc = _seed_urdf_doc()
+    doc["robot"]["urdf"] = text
+    doc["robot"]["dynamics"] = dynamics
+    return job_errors(doc)
+
+
+UPPER_COM = '<origin xyz="0.5 0 0" rpy="0 0 0"/>'
+
+
+@pytest.mark.parametrize("xyz", ["0.5 0 nan", "0.5 0", "0.5 0 1e999"])
+def test_an_inertial_origin_that_is_not_three_finite_numbers_is_refused(xyz: str) -> None:
+    text = GOOD.replace(UPPER_COM, f'<origin xyz="{xyz}" rpy="0 0 0"/>', 1)
+    assert _errors(text) == [("robot.urdf", "link 'upper' <inertial>: origin xyz must be three finite numbers")]
+
+
+@pytest.mark.parametrize("dynamics", ["rnea", "adam"])
+def test_an_axis_without_xyz_is_the_urdf_default_on_both_backends(dynamics: str) -> None:
+    bare = GOOD.replace('<axis xyz="0 0 1"/>', "<axis/>")
+    explicit = GOOD.replace('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>')
+    assert _errors(bare, dynamics) == []
+    a = urdf_arm(bare, ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0), backend=dynamics)
+    b = urdf_arm(explicit, ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0), backend="rnea")
+    q = np.array([0.3, -0.7])
+    assert _rel(a.mass_matrix(q, 1.0), np.asarray(b.mass_matrix(q, 1.0))) < 1e-12
+    assert _rel(a.gravity_torque(q, 1.0), np.asarray(b.gravity_torque(q, 1.0))) < 1e-12
+
+
+def test_a_moving_link_without_mass_or_inertia_is_refused_naming_its_joint() -> None:
+    import re
+
+    text = re.sub(
+        r'(<link name="fore">\s*<inertial>.*?)<mass value="2"/>\s*<inertia [^>]*/>',
+        r'\1<mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>',
+        GOOD,
+        flags=re.S,
+    )
+    ((field, reason),) = _errors(text)
+    assert field == "robot.urdf" and "D(q) is singular" in reason and "joint 2" in reason
+
+
+def test_dynamics_that_overflow_are_refused() -> None:
+    ((field, reason),) = _errors(GOOD.replace('<mass value="2"/>', '<mass value="1e308"/>'))
+    assert field == "robot.urdf" and "not finite" in reason
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '<?xml version="1.0"?><!--' + "x" * 100_000 + "-->" + GOOD.split("?>", 1)[1],  # long prolog
+        GOOD.replace('<link name="tool"/>', '<link name="tool">' + "<a>" * 3000 + "</a>" * 3000 + "</link>"),
+    ],
+    ids=["long-prolog", "deep-nesting"],
+)
+def test_adam_backend_failures_are_refused_at_validation(text: str) -> None:
+    assert _errors(text, "rnea") == []  # our parser reads it
+    ((field, reason),) = _errors(text, "adam")
+    assert field == "robot.urdf" and reason.startswith("the dynamics model could not be built")
