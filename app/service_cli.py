@@ -3,14 +3,19 @@
 ``dlcc serve`` is a small supervisor: it applies migrations, then runs the API (uvicorn) and N
 worker processes as children. The first SIGINT drains (the API stops accepting, workers finish
 their running jobs), a second SIGINT (or SIGTERM) stops now (workers hand their jobs back to the
-queue). A child that dies is restarted. ``python -m app.service_cli`` works without ``app.cli``.
+queue). A child that dies is restarted, except an API that cannot start at all: a busy port
+is refused before anything starts (one line, exit 2), and an API that dies within its first
+seconds stops the whole command instead of restarting forever while the workers join some other
+server's queue. ``python -m app.service_cli`` works without ``app.cli``.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -24,6 +29,20 @@ if TYPE_CHECKING:
     from app.settings import Settings
 
 log = logging.getLogger("dlcc.serve")
+
+API_START_GRACE_S = 5.0  # an API exiting this soon after its first start failed to start
+
+
+def port_in_use(host: str, port: int) -> bool:
+    """Would binding ``host:port`` fail because something listens there already?"""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            return exc.errno == errno.EADDRINUSE
+    return False
 
 
 def _settings() -> Settings:
@@ -51,6 +70,7 @@ class Supervisor:
         self.restarts: dict[str, int] = {}
         self.draining = False
         self.stopping = False
+        self.started_at: dict[str, float] = {}
 
     def _cmd(self, name: str) -> list[str]:
         if name == "api":
@@ -63,6 +83,7 @@ class Supervisor:
         self.children[name] = subprocess.Popen(
             self._cmd(name), preexec_fn=partial(_worker_preexec, os.getpid())
         )
+        self.started_at.setdefault(name, time.monotonic())
         log.info("started %s (pid %d)", name, self.children[name].pid)
 
     def _signal_all(self, sig: int) -> None:
@@ -86,6 +107,17 @@ class Supervisor:
         typer.echo("dlcc serve: stopping now", err=True)
         self._signal_all(signal.SIGTERM)
 
+    def _failed_to_start(self, name: str) -> bool:
+        return time.monotonic() - self.started_at.get(name, 0.0) < API_START_GRACE_S
+
+    def _wait_stopped(self, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        for p in self.children.values():
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+
     def run(self) -> int:
         signal.signal(signal.SIGINT, self._on_sigint)
         signal.signal(signal.SIGTERM, self._on_sigterm)
@@ -106,6 +138,11 @@ class Supervisor:
                 continue
             for n, p in list(self.children.items()):
                 if p.poll() is not None:
+                    if n == "api" and not self.restarts.get(n) and self._failed_to_start(n):
+                        typer.echo(f"dlcc serve: the API exited with {p.returncode} while starting; stopping", err=True)
+                        self._on_sigterm(signal.SIGTERM, None)
+                        self._wait_stopped()
+                        return 2
                     self.restarts[n] = self.restarts.get(n, 0) + 1
                     log.warning(
                         "%s exited with %s; restarting (restart %d)", n, p.returncode, self.restarts[n]
@@ -129,6 +166,9 @@ def serve(
     except RuntimeError as exc:
         typer.echo(f"dlcc serve: {exc}", err=True)
         raise typer.Exit(2) from exc
+    if port_in_use(host, port):
+        typer.echo(f"dlcc serve: {host}:{port} is already in use (another dlcc serve?); use --port", err=True)
+        raise typer.Exit(2)
     settings.ensure_data_dir()
     from app.db.migrate import upgrade
 

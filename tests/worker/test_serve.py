@@ -124,3 +124,37 @@ def test_serve_second_sigint_stops_now_and_hands_the_job_back(service_factory) -
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_serve_on_a_busy_port_fails_fast_with_one_line(tmp_path: Path) -> None:
+    """Issue 13, item 19: the second server used to restart its API forever while its workers
+    joined the first server's queue."""
+    import os
+    import socket
+
+    from tests.api.harness import TOKEN
+
+    busy = socket.socket()
+    busy.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    port = busy.getsockname()[1]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DLCC_")}
+    env.update({"DLCC_DATA_DIR": str(tmp_path), "DLCC_API_TOKEN": TOKEN, "DLCC_ENV": "test"})
+    try:
+        t0 = time.monotonic()
+        done = subprocess.run(
+            [sys.executable, "-m", "app.service_cli", "serve", "--port", str(port), "--workers", "1"],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        elapsed = time.monotonic() - t0
+    finally:
+        busy.close()
+    lines = [line for line in done.stderr.splitlines() if line.startswith("dlcc serve:")]
+    assert done.returncode == 2 and elapsed < 20
+    assert lines == [f"dlcc serve: 127.0.0.1:{port} is already in use (another dlcc serve?); use --port"]
+    assert "Traceback" not in done.stderr and not (tmp_path / "dlcc.db").exists()  # nothing started
