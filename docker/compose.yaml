@@ -8,7 +8,7 @@ x-dlcc-env: &dlcc-env
   DLCC_ENV: ${DLCC_ENV:-production}
   DLCC_API_TOKEN: ${DLCC_API_TOKEN:-}
   DLCC_DATABASE_URL: postgresql+psycopg://dlcc:${POSTGRES_PASSWORD:-dlcc}@postgres:5432/dlcc
-  DLCC_QUEUE_URL: redis://redis:6379/0
+  DLCC_QUEUE_URL: redis://:${REDIS_PASSWORD:-dlcc}@redis:6379/0
   DLCC_QUEUE_NAME: dlcc
   DLCC_HEARTBEAT_TIMEOUT: "20"
   DLCC_JOB_TIME_LIMIT: "3600"
@@ -54,11 +54,14 @@ services:
 
   redis:
     image: redis:7-alpine
-    command: ["redis-server", "--appendonly", "yes"]
+    # requirepass: only the dlcc services (which know REDIS_PASSWORD) may read or write the queue
+    command: ["sh", "-c", "exec redis-server --appendonly yes --requirepass \"$$REDIS_PASSWORD\""]
+    environment:
+      REDIS_PASSWORD: ${REDIS_PASSWORD:-dlcc}
     volumes:
       - redis-data:/data
     healthcheck:
-      test: ["CMD", "redis-cli", "ping"]
+      test: ["CMD-SHELL", "redis-cli --no-auth-warning -a \"$$REDIS_PASSWORD\" ping | grep -q PONG"]
       interval: 5s
       timeout: 3s
       retries: 10

@@ -19,7 +19,7 @@ from app.db.repo import JobStore
 from app.settings import Settings
 from tests.api.harness import Service, quick_job, small_job, solver_children
 from tests.conftest import require
-from tests.worker.private_services import PrivatePostgres, available, postgres_bin
+from tests.worker.private_services import PrivatePostgres, PrivateRedis, available, postgres_bin
 from worker.consumer import Worker
 from worker.final_write import write_final
 from worker.queue import JobQueue
@@ -205,3 +205,26 @@ def test_a_solver_child_over_its_memory_limit_fails_the_job_with_that_reason(ser
     assert seen_limit in (None, limit)  # the OS holds the child to it (when seen alive)
     assert done["status"] == "failed"
     assert done["error"].startswith("memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = 0.279 GiB)"), done["error"]
+
+
+def test_the_queue_works_behind_requirepass_and_compose_sets_one(tmp_path: Path) -> None:
+    import shutil
+
+    import redis
+    import yaml
+
+    require(shutil.which("redis-server") is not None, "redis-server")
+    server = PrivateRedis(password="s3cret-queue")
+    server.start()
+    try:
+        anonymous = JobQueue(Settings(data_dir=tmp_path, queue_url=server.url.replace(":s3cret-queue@", "")))
+        with pytest.raises(redis.exceptions.AuthenticationError):
+            anonymous.enqueue("job-1")  # a writer without the password cannot plant messages
+        q = JobQueue(Settings(data_dir=tmp_path, queue_url=server.url))
+        q.enqueue("job-1")
+        assert q.dequeue() == "job-1"
+    finally:
+        server.stop()
+    compose = yaml.safe_load((Path(__file__).resolve().parents[2] / "docker" / "compose.yaml").read_text())
+    assert "--requirepass" in " ".join(compose["services"]["redis"]["command"])
+    assert compose["x-dlcc-env"]["DLCC_QUEUE_URL"].startswith("redis://:${REDIS_PASSWORD")
