@@ -79,6 +79,8 @@ class Job(Base):
     status: Mapped[str] = mapped_column(String(16), default=JobStatus.queued)
     document: Mapped[dict[str, Any]] = mapped_column(JSON)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
+    # the result without its large parts (series, gains): what pages and listings read
+    result_summary: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
 
     dlcc_kg: Mapped[float | None] = mapped_column(Float, nullable=True)
     open_loop_dlcc_kg: Mapped[float | None] = mapped_column(Float, nullable=True)

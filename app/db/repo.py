@@ -34,7 +34,13 @@ def body_hash(document: Any) -> str:
     return hashlib.sha256(raw.encode()).hexdigest()
 
 
-_LIGHT = (defer(Job.document), defer(Job.result))
+_LIGHT = (defer(Job.document), defer(Job.result), defer(Job.result_summary))
+LARGE_PARTS = ("series", "gains")  # result keys kept out of result_summary
+
+
+def result_summary(result: dict[str, Any]) -> dict[str, Any]:
+    """The result document without its large parts (:data:`LARGE_PARTS`)."""
+    return {k: v for k, v in result.items() if k not in LARGE_PARTS}
 
 
 class IdempotencyConflict(Exception):
@@ -150,6 +156,21 @@ class JobStore:
             if full:
                 return s.get(Job, job_id)
             return s.scalars(select(Job).options(*_LIGHT).where(Job.id == job_id)).first()
+
+    def get_summary(self, job_id: str) -> Job | None:
+        """One job with its result summary loaded (``result_summary``), the document and the
+        full result left unloaded: what a job page needs."""
+        with self.session() as s:
+            opts = (defer(Job.document), defer(Job.result))
+            return s.scalars(select(Job).options(*opts).where(Job.id == job_id)).first()
+
+    def result_part(self, job_id: str, part: str) -> Any:
+        """One large part of a job's result (``series`` or ``gains``), read alone by the database
+        (``result -> part``), or None."""
+        if part not in LARGE_PARTS:
+            raise ValueError(f"not a large result part: {part!r}")
+        with self.session() as s:
+            return s.scalar(select(Job.result[part]).where(Job.id == job_id))
 
     def list(self, status: str | None = None, limit: int = 20, offset: int = 0) -> tuple[list[Job], int]:
         """Newest first, optionally one status; returns ``(page, total)``."""
@@ -275,6 +296,7 @@ class JobStore:
         if result is not None:
             result = jsonable(result)
             values["result"] = result
+            values["result_summary"] = result_summary(result)
             values.update(summarize(result))
         with self.write.begin() as s:
             res = s.execute(update(Job).where(self._owned(claim), Job.result.is_(None)).values(**values))

@@ -5,36 +5,14 @@ from __future__ import annotations
 
 import threading
 import time
-import uuid
-from collections.abc import Iterator
 from datetime import UTC, datetime, timedelta
 
-import psycopg
-import pytest
 from sqlalchemy import text
-from sqlalchemy.engine import make_url
 
 import app.db.repo as repo
-from app.db.migrate import upgrade
 from app.db.repo import JobStore
 from app.settings import Settings
 from tests.api.harness import small_job
-
-
-@pytest.fixture
-def pg_store(postgres_url: str) -> Iterator[JobStore]:
-    url = make_url(postgres_url)
-    name = f"dlcc_test_{uuid.uuid4().hex[:12]}"
-    admin = url.set(drivername="postgresql").render_as_string(hide_password=False)
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    db = url.set(database=name).render_as_string(hide_password=False)
-    upgrade(db)
-    store = JobStore.from_url(db)
-    yield store
-    store.dispose()
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def test_heartbeats_use_the_database_clock_not_the_hosts(pg_store: JobStore, monkeypatch) -> None:
