@@ -4,6 +4,8 @@ Redis is restarted once (losing every waiting message). Every job must end exact
 succeeded, with one stored result; no result may be computed twice because a write was given up;
 the oldest job's wait is printed and bounded.
 
+``DLCC_SOAK_JOBS`` lowers the job count for a try on a loaded machine; CI runs the 200.
+
 The services are private (their own PostgreSQL cluster and Redis server on free ports), so that
 stopping them disturbs nothing else on the machine."""
 
@@ -28,7 +30,7 @@ from tests.api.harness import AUTH, Service, quick_job
 from tests.conftest import require
 from tests.worker.private_services import PrivatePostgres, PrivateRedis, available
 
-JOBS = 200
+JOBS = int(os.environ.get("DLCC_SOAK_JOBS", "200"))  # fewer only to try it on a busy machine
 WORKERS = 4
 SUBMIT_EVERY = 0.45  # s between submissions
 PG_DOWN_AT, PG_DOWN_FOR = 25.0, 15.0  # s after the start
