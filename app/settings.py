@@ -78,6 +78,9 @@ class Settings(BaseSettings):
     job_memory_limit: int = Field(
         2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."
     )
+    metrics_dir: Path | None = Field(
+        None, description="prometheus_client multiprocess directory shared by the API and workers."
+    )
     heartbeat_backoff_max: float = Field(
         2.0, gt=0, description="Longest wait between retries of a failing heartbeat/queue read (s)."
     )
@@ -109,6 +112,10 @@ class Settings(BaseSettings):
     @property
     def queue_file(self) -> Path:
         return (self.data_dir / "queue.db").resolve()
+
+    @property
+    def resolved_metrics_dir(self) -> Path:
+        return (self.metrics_dir or self.data_dir / "metrics").resolve()
 
     @property
     def resolved_sweep_interval(self) -> float:

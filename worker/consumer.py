@@ -22,6 +22,7 @@ from types import FrameType
 
 from app.db.repo import Claim, JobStore
 from app.settings import Settings
+from worker import metrics
 from worker.backoff import Backoff
 from worker.queue import JobQueue
 from worker.supervisor import Attempt
@@ -117,6 +118,7 @@ class Worker:
         try:
             job_id = self.queue.dequeue()
         except Exception as exc:
+            metrics.dependency_failed("queue")
             self.draining.wait(self._queue_backoff.failed(exc))
             return None
         self._queue_backoff.succeeded()
@@ -142,6 +144,7 @@ class Worker:
             try:
                 claim = self.store.claim(job_id, self.worker_id)
             except Exception as exc:
+                metrics.dependency_failed("database")
                 delay = self._db_backoff.failed(exc)
                 if self.stop_now.is_set() or self.draining.is_set():
                     self._enqueue_quietly(job_id)
@@ -167,8 +170,10 @@ class Worker:
                 log.info("job %s: not claimable (duplicate message, cancelled or finished)", job_id)
                 return
             log.info("job %s: attempt %d started", job_id, claim.attempt)
+            t0 = time.monotonic()
             outcome = Attempt(self.store, self.settings, claim, self.stop_now).run()
             log.info("job %s: attempt %d -> %s", job_id, claim.attempt, outcome)
+            metrics.attempt_ended(outcome, time.monotonic() - t0)
             if outcome == "released":
                 self._enqueue_quietly(job_id, front=True)
         except Exception:
@@ -239,8 +244,12 @@ def run_worker(settings: Settings, concurrency: int = 1) -> None:
     """Entry point of ``dlcc worker``: configure logging, run until drained or stopped."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_data_dir()
+    metrics.configure(settings)
     w = Worker(settings, concurrency)
     w.install_signal_handlers()
     t0 = time.monotonic()
-    w.run()
+    try:
+        w.run()
+    finally:
+        metrics.process_exited()
     log.info("worker ran %.1f s", time.monotonic() - t0)

@@ -1,14 +1,23 @@
-"""``/api/v1/health`` and ``/api/v1/metrics`` (Prometheus text format)."""
+"""``/api/v1/health`` and ``/api/v1/metrics`` (Prometheus text format).
+
+``/metrics`` is rendered by ``prometheus_client``: the numbers kept in the database (jobs by
+state, the solve-seconds histogram) and the queue depth are read at scrape time, and every worker
+process's own counters (attempts by outcome, attempt time, database/queue failures) come from
+the multiprocess directory they share with the API (``DLCC_METRICS_DIR``), summed in one scrape.
+"""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from typing import Any
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse, PlainTextResponse
 
-from app.api.deps import QueueDep, StoreDep
+from app.api.deps import QueueDep, SettingsDep, StoreDep
+from app.db.repo import JobStore
+from worker.queue import JobQueue
 
 log = logging.getLogger("dlcc.api")
 router = APIRouter(tags=["service"])
@@ -35,34 +44,51 @@ def health(store: StoreDep, queue: QueueDep) -> JSONResponse:
     return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
 
 
+class _StoreCollector:
+    """The database's and the queue's numbers, read once per scrape."""
+
+    def __init__(self, store: JobStore, queue: JobQueue) -> None:
+        self.store, self.queue = store, queue
+
+    def describe(self) -> list[Any]:
+        return []  # no names up front: registering must not query the database
+
+    def collect(self) -> Iterator[Any]:
+        from prometheus_client.core import GaugeMetricFamily, HistogramMetricFamily
+
+        jobs = GaugeMetricFamily("dlcc_jobs", "Jobs by state.", labels=["status"])
+        for status, n in sorted(self.store.status_counts().items()):
+            jobs.add_metric([status], n)
+        yield jobs
+        buckets, count, total = self.store.solve_seconds_histogram()
+        yield HistogramMetricFamily(
+            "dlcc_solve_seconds",
+            "Time inside the solver pipeline per job.",
+            buckets=[(f"{le:g}", n) for le, n in buckets] + [("+Inf", count)],
+            sum_value=total,
+        )
+        try:
+            depth = self.queue.depth()
+        except Exception:
+            log.warning("queue depth unavailable")
+            depth = -1
+        yield GaugeMetricFamily("dlcc_queue_depth", "Messages waiting in the queue.", value=depth)
+
+
 @router.get(
     "/metrics",
     summary="Prometheus metrics",
     response_class=PlainTextResponse,
     responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
 )
-def metrics(store: StoreDep, queue: QueueDep) -> PlainTextResponse:
-    """Jobs by state, solve-seconds histogram, queue depth."""
-    lines = ["# HELP dlcc_jobs Jobs by state.", "# TYPE dlcc_jobs gauge"]
-    for status, n in sorted(store.status_counts().items()):
-        lines.append(f'dlcc_jobs{{status="{status}"}} {n}')
-    buckets, count, total = store.solve_seconds_histogram()
-    lines += [
-        "# HELP dlcc_solve_seconds Time inside the solver pipeline per job.",
-        "# TYPE dlcc_solve_seconds histogram",
-    ]
-    for le, n in buckets:
-        lines.append(f'dlcc_solve_seconds_bucket{{le="{le:g}"}} {n}')
-    lines += [
-        f'dlcc_solve_seconds_bucket{{le="+Inf"}} {count}',
-        f"dlcc_solve_seconds_sum {total:.6f}",
-        f"dlcc_solve_seconds_count {count}",
-    ]
-    try:
-        depth = queue.depth()
-    except Exception:
-        log.exception("queue depth unavailable")
-        depth = -1
-    lines += ["# HELP dlcc_queue_depth Messages waiting in the queue.", "# TYPE dlcc_queue_depth gauge"]
-    lines.append(f"dlcc_queue_depth {depth}")
-    return PlainTextResponse("\n".join(lines) + "\n", media_type=PROMETHEUS_TYPE)
+def metrics(store: StoreDep, queue: QueueDep, settings: SettingsDep) -> PlainTextResponse:
+    """Jobs by state, solve-seconds histogram, queue depth; the workers' counters."""
+    from prometheus_client import CollectorRegistry, generate_latest
+    from prometheus_client.multiprocess import MultiProcessCollector
+
+    registry = CollectorRegistry()
+    registry.register(_StoreCollector(store, queue))
+    shared = settings.resolved_metrics_dir
+    if shared.is_dir():
+        MultiProcessCollector(registry, path=str(shared))
+    return PlainTextResponse(generate_latest(registry).decode(), media_type=PROMETHEUS_TYPE)
