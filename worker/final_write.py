@@ -10,6 +10,7 @@ of a number of tries. On a shutdown request the retries stop after one heartbeat
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 import time
@@ -33,7 +34,7 @@ class _LeaseKeeper(threading.Thread):
         self.backoff = Backoff(f"job {claim.job_id}: heartbeat during the final write", log, maximum=backoff_max)
 
     def run(self) -> None:
-        wait = self.interval
+        wait = 0.0  # at once: the attempt may have been busy since its last heartbeat
         while not self.done.wait(wait):
             try:
                 if self.store.heartbeat(self.claim) is None:
@@ -64,7 +65,7 @@ def write_final(
     try:
         while True:
             try:
-                if store.finish(claim, status, result, error):
+                if _finish_without_gc_pauses(store, claim, status, result, error):
                     backoff.succeeded()
                     _set_message(store, claim, message)
                     return True
@@ -83,6 +84,21 @@ def write_final(
             time.sleep(delay)
     finally:
         keeper.done.set()
+
+
+def _finish_without_gc_pauses(
+    store: JobStore, claim: Claim, status: str, result: dict[str, Any] | None, error: str | None
+) -> bool:
+    """:meth:`JobStore.finish` with the cyclic garbage collector paused: converting a large
+    result allocates millions of objects, and the collections that triggers hold the GIL for
+    seconds, starving the lease keeper's heartbeats."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return store.finish(claim, status, result, error)
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _set_message(store: JobStore, claim: Claim, message: str | None) -> None:

@@ -281,7 +281,8 @@ class JobStore:
         result: dict[str, Any] | None = None,
         error: str | None = None,
     ) -> bool:
-        """Write the final status and the result in one transaction, only if still ours."""
+        """Write the final status and the result in one transaction, only if still ours (the row
+        is locked by a heartbeat before the result is serialised into the statement)."""
         now = self._now()
         values: dict[str, Any] = {
             "status": status,
@@ -299,6 +300,11 @@ class JobStore:
             values["result_summary"] = result_summary(result)
             values.update(summarize(result))
         with self.write.begin() as s:
+            # take the row first (a heartbeat): the sweeper cannot requeue it while the large
+            # result is serialised below, however long that holds this process's GIL
+            owned = s.execute(update(Job).where(self._owned(claim)).values(heartbeat_at=now))
+            if owned.rowcount != 1:
+                return False
             res = s.execute(update(Job).where(self._owned(claim), Job.result.is_(None)).values(**values))
             return res.rowcount == 1
 

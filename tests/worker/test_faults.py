@@ -228,3 +228,41 @@ def test_the_queue_works_behind_requirepass_and_compose_sets_one(tmp_path: Path)
     compose = yaml.safe_load((Path(__file__).resolve().parents[2] / "docker" / "compose.yaml").read_text())
     assert "--requirepass" in " ".join(compose["services"]["redis"]["command"])
     assert compose["x-dlcc-env"]["DLCC_QUEUE_URL"].startswith("redis://:${REDIS_PASSWORD")
+
+
+def test_a_slow_final_write_keeps_the_job_alive_for_the_sweeper(settings: Settings, store: JobStore) -> None:
+    """Converting and storing a large result takes longer than the heartbeat timeout here; the
+    old supervisor sent no heartbeat meanwhile, so a sweeper requeued the job and the computed
+    result was refused."""
+    timeout = 2.0  # s: longer than a garbage-collector pause of this process, shorter than the write
+    fast = settings.model_copy(update={"heartbeat_interval": 0.05})
+    from app.db.jsonsafe import jsonable
+
+    sample = [[float(i), 0.5] for i in range(100_000)]
+    t = time.monotonic()
+    jsonable(sample)
+    rows = min(2_000_000, int(100_000 * 3 * timeout / max(time.monotonic() - t, 1e-3)))  # ~3 timeouts
+    big = {"status": "succeeded", "dlcc_kg": 1.0, "series": {"q": [[float(i), 0.5] for i in range(rows)]}}
+    job, _ = store.create(small_job())
+    claim = store.claim(job.id, "w1")
+    t0 = time.monotonic()
+    requeued: list[str] = []
+    stop = threading.Event()
+
+    def sweep() -> None:
+        while not stop.is_set():
+            requeued.extend(store.sweep_stale(heartbeat_timeout=timeout, max_attempts=3)[0])
+            time.sleep(0.05)
+
+    sweeper = threading.Thread(target=sweep, daemon=True)
+    sweeper.start()
+    try:
+        written = write_final(store, fast, claim, ("succeeded", big, None))
+    finally:
+        stop.set()
+        sweeper.join(10)
+    elapsed = time.monotonic() - t0
+    assert elapsed > timeout, f"the write took {elapsed:.2f} s: not slower than the timeout"
+    assert requeued == [] and written
+    row = store.get(job.id)
+    assert row.status == "succeeded" and row.attempts == 1 and len(row.result["series"]["q"]) == rows

@@ -20,6 +20,7 @@ import threading
 import time
 import uuid
 from collections.abc import Iterator
+from datetime import datetime
 from typing import Any
 
 import httpx
@@ -97,13 +98,22 @@ def _rows(url: str) -> list[Any]:
                 c.execute(
                     text(
                         "SELECT id, status, attempts, result IS NOT NULL AS has_result, error, "
-                        "EXTRACT(EPOCH FROM started_at - created_at) AS wait, "
+                        "EXTRACT(EPOCH FROM created_at) AS created, "
                         "EXTRACT(EPOCH FROM finished_at - started_at) AS run FROM jobs"
                     )
                 )
             )
     finally:
         engine.dispose()
+
+
+def _first_starts(logs: str) -> dict[str, float]:
+    """Job id -> epoch (s) of its first "attempt 1 started" log line (worker logs: local time)."""
+    out: dict[str, float] = {}
+    for stamp, job_id in re.findall(r"^(\S+ \S+) INFO dlcc.worker: job (\S+): attempt 1 started", logs, re.M):
+        t = datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f").astimezone().timestamp()
+        out[job_id] = min(t, out.get(job_id, t))
+    return out
 
 
 def _all_logs(svc: Service) -> str:
@@ -162,7 +172,9 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     duration = time.monotonic() - t0
     rows = _rows(pg.url)
     logs = _all_logs(svc)
-    waits = sorted(float(r.wait) for r in rows)
+    first_start = _first_starts(logs)
+    # queue wait: from submission to the first start (later attempts follow kills, not the queue)
+    waits = sorted(first_start[r.id] - float(r.created) for r in rows)
     print(
         f"\nsoak: {len(rows)} jobs, {kills} SIGKILLs, PostgreSQL down {PG_DOWN_FOR:g} s, Redis restarted; "
         f"oldest wait {waits[-1]:.1f} s (median {waits[len(waits) // 2]:.1f} s), duration {duration:.0f} s, "
