@@ -63,7 +63,7 @@ class Settings(BaseSettings):
         320 * 2**20, ge=10_000, description="Largest estimated result document (JSON bytes)."
     )
     max_ik_work: int = Field(
-        400_000, ge=1, description="Most IK work at validation: tool targets x joints x iterations."
+        1_500_000, ge=1, description="Most IK work at validation: tool targets x joints x iterations."
     )
     max_rate_hz: float = Field(20_000.0, gt=0, description="Highest gain-table rate accepted (Hz).")
     max_degree: int = Field(9, ge=1, description="Most collocation points per element.")
