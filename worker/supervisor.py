@@ -45,6 +45,7 @@ class Attempt:
         self.messages: queue.Queue[dict[str, Any] | None] = queue.Queue()
         self.proc: subprocess.Popen[bytes] | None = None
         self.beats = Backoff(f"job {claim.job_id}: heartbeat", log, maximum=settings.heartbeat_backoff_max)
+        self._beat_delay = settings.heartbeat_interval  # s until the next try after a failed heartbeat
 
     # ------------------------------------------------------------------ child process
     def _spawn(self) -> None:
@@ -173,8 +174,6 @@ class Attempt:
             return False
         self.beats.succeeded()
         return verdict
-
-    _beat_delay = 0.5
 
     def _finish(
         self, status: str, result: dict[str, Any] | None, error: str | None, message: str | None = None

@@ -124,6 +124,7 @@ def _all_logs(svc: Service) -> str:
 
 @pytest.mark.slow
 @pytest.mark.services
+@pytest.mark.timeout(DEADLINE + 120)
 def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     service_factory, private_services: tuple[PrivatePostgres, PrivateRedis]
 ) -> None:
