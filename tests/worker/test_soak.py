@@ -193,8 +193,16 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     for given_up in ("final write refused", "result not written", "requeued elsewhere while its result"):
         assert given_up not in logs, "a computed result was given up"
     assert kills >= int(duration / 10) - 1
-    # FIFO worst case: every other job's run ahead of it on the 4 workers, plus one heartbeat
-    # timeout (a killed attempt) and the outage; a job starved behind newer ones exceeds it
+    # FIFO worst case: every job's run on the 4 workers, each kill silencing a slot for up to one
+    # heartbeat timeout, plus the outage; a job starved behind newer ones exceeds it
     mean_run = sum(float(r.run) for r in rows) / len(rows)
-    bound = JOBS * mean_run / WORKERS + 20 + PG_DOWN_FOR + 30
+    bound = (JOBS * mean_run + kills * 20) / WORKERS + PG_DOWN_FOR + 30
     assert waits[-1] < bound, f"the oldest job waited {waits[-1]:.0f} s (bound {bound:.0f} s)"
+    # no job is overtaken by more than a few newer ones (orphans go back at the front, oldest first)
+    created = {r.id: float(r.created) for r in rows}
+    overtaken = max(
+        sum(1 for k in rows if created[k.id] > created[j.id] and first_start[k.id] < first_start[j.id])
+        for j in rows
+    )
+    print(f"soak: at most {overtaken} newer jobs started before an older one")
+    assert overtaken <= 3 * WORKERS + 10
