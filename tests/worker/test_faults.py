@@ -196,8 +196,9 @@ def test_a_solver_child_over_its_memory_limit_fails_the_job_with_that_reason(ser
                     lines = Path(f"/proc/{pid}/limits").read_text().splitlines()
                 except OSError:
                     continue
-                row = next(line for line in lines if line.startswith("Max address space"))
-                seen_limit = int(row.split()[3])
+                soft = next(line for line in lines if line.startswith("Max address space")).split()[3]
+                if soft.isdigit():  # "unlimited" until the child has set its limit
+                    seen_limit = int(soft)
             if c.get(f"/jobs/{job['id']}").json()["status"] not in ("queued", "running"):
                 break
             time.sleep(0.02)
