@@ -267,3 +267,23 @@ def test_a_slow_final_write_keeps_the_job_alive_for_the_sweeper(settings: Settin
     assert requeued == [] and written
     row = store.get(job.id)
     assert row.status == "succeeded" and row.attempts == 1 and len(row.result["series"]["q"]) == rows
+
+
+@pytest.mark.slow
+def test_a_post_during_a_database_outage_gets_503_with_retry_after(
+    service_factory, private_pg: PrivatePostgres
+) -> None:
+    """It got a plain-text 500; /health says which dependency is down."""
+    from tests.api.harness import AUTH
+
+    svc: Service = service_factory(database_url=private_pg.url)
+    svc.migrate()
+    svc.start_api()
+    private_pg.stop()
+    with svc.client() as c:
+        r = c.post("/jobs", json=quick_job("during the outage"), headers=AUTH)
+        health = c.get("/health")
+    private_pg.start()
+    assert r.status_code == 503 and r.headers["Retry-After"] == "5"
+    assert r.json() == {"detail": "the database is unavailable; retry shortly (see /health)"}
+    assert health.status_code == 503 and health.json()["database"].startswith("error: ")
