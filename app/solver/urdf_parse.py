@@ -4,8 +4,7 @@ Parsed with :mod:`xml.etree` before any dynamics library sees it; anything unsup
 :class:`SpecError` naming ``robot.urdf``, ``robot.joints.<i>`` or ``robot.tool``: DOCTYPE or
 ENTITY declarations, malformed XML, floating or planar joints, closed chains, several roots,
 movable joints off the chain to the tool, links moved by a joint without an inertial, inertia
-tensors that are not positive semi-definite, non-finite numbers (also in an inertial's
-``<origin>``). An ``<axis/>`` without ``xyz`` is the URDF default (1, 0, 0). Lengths in m, angles in rad,
+tensors that are not positive semi-definite, non-finite numbers. Lengths in m, angles in rad,
 masses in kg, inertias in kg m^2.
 """
 
@@ -294,6 +293,8 @@ def _check_inertials(links: dict[str, ET.Element], moved: set[str]) -> None:
 
 
 def _check_inertial(el: ET.Element, name: str, required: bool) -> None:
+    """Mass, inertia tensor and the inertial's ``<origin>`` (three finite numbers each for xyz and
+    rpy). (An ``<axis/>`` without ``xyz`` is the URDF default (1, 0, 0), see :func:`_check_axis`.)"""
     inertial = el.find("inertial")
     where = f"link '{name}'"
     if inertial is None:
