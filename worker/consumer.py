@@ -2,6 +2,12 @@
 
 Signals: the first SIGINT drains (no new jobs, running ones finish); a second SIGINT, or
 SIGTERM, stops now (solver children are killed and their jobs go back to the queue).
+
+Faults: a message is taken from the queue only while the database answers, and a message whose
+claim fails for a database error is kept and retried (given back on shutdown), never dropped.
+Queue, heartbeat and sweeper failures are retried with back-off and logged once per outage.
+The sweeper re-enqueues orphans (queued jobs whose message is in no queue) oldest first, at the
+front of the queue, whatever the queue depth.
 """
 
 from __future__ import annotations
@@ -14,10 +20,14 @@ import threading
 import time
 from types import FrameType
 
-from app.db.repo import JobStore
+from app.db.repo import Claim, JobStore
 from app.settings import Settings
+from worker import metrics
+from worker.backoff import Backoff
 from worker.queue import JobQueue
 from worker.supervisor import Attempt
+
+ORPHAN_AGE = 5.0  # s: a queued job whose message is in no queue this long is re-enqueued
 
 log = logging.getLogger("dlcc.worker")
 
@@ -39,6 +49,10 @@ class Worker:
         self._active: set[threading.Thread] = set()
         self._lock = threading.Lock()
         self.jobs_done = 0
+        most = settings.heartbeat_backoff_max
+        self._queue_backoff = Backoff("queue read", log, maximum=most)
+        self._db_backoff = Backoff("database", log, maximum=most)
+        self._sweep_backoff = Backoff("sweeper pass", log, maximum=most)
 
     # ------------------------------------------------------------------ signals
     def install_signal_handlers(self) -> None:
@@ -66,6 +80,9 @@ class Worker:
         try:
             while not self.draining.is_set():
                 if not self._slots.acquire(timeout=0.2):
+                    continue
+                if not self._database_answers():
+                    self._slots.release()
                     continue
                 job_id = self._dequeue()
                 if job_id is None:
@@ -99,11 +116,43 @@ class Worker:
 
     def _dequeue(self) -> str | None:
         try:
-            return self.queue.dequeue()
-        except Exception:
-            log.exception("queue read failed; retrying in 1 s")
-            self.draining.wait(1.0)
+            job_id = self.queue.dequeue()
+        except Exception as exc:
+            metrics.dependency_failed("queue")
+            self.draining.wait(self._queue_backoff.failed(exc))
             return None
+        self._queue_backoff.succeeded()
+        return job_id
+
+    def _database_answers(self) -> bool:
+        """True when the database answered the last call (or answers a ping now); else waits
+        the back-off delay: no message is taken while no claim can be made."""
+        if not self._db_backoff.failing:
+            return True
+        try:
+            self.store.ping()
+        except Exception as exc:
+            self.draining.wait(self._db_backoff.failed(exc))
+            return False
+        self._db_backoff.succeeded()
+        return True
+
+    def _claim(self, job_id: str) -> Claim | None:
+        """Claim ``job_id``, retrying database errors with back-off while the message is held;
+        on shutdown the message goes back to the queue. None when it is not claimable."""
+        while True:
+            try:
+                claim = self.store.claim(job_id, self.worker_id)
+            except Exception as exc:
+                metrics.dependency_failed("database")
+                delay = self._db_backoff.failed(exc)
+                if self.stop_now.is_set() or self.draining.is_set():
+                    self._enqueue_quietly(job_id)
+                    return None
+                self.stop_now.wait(delay)
+                continue
+            self._db_backoff.succeeded()
+            return claim
 
     def _wait_active(self) -> None:
         while True:
@@ -116,15 +165,17 @@ class Worker:
 
     def _handle(self, job_id: str) -> None:
         try:
-            claim = self.store.claim(job_id, self.worker_id)
+            claim = self._claim(job_id)
             if claim is None:
                 log.info("job %s: not claimable (duplicate message, cancelled or finished)", job_id)
                 return
             log.info("job %s: attempt %d started", job_id, claim.attempt)
+            t0 = time.monotonic()
             outcome = Attempt(self.store, self.settings, claim, self.stop_now).run()
             log.info("job %s: attempt %d -> %s", job_id, claim.attempt, outcome)
+            metrics.attempt_ended(outcome, time.monotonic() - t0)
             if outcome == "released":
-                self._enqueue_quietly(job_id)
+                self._enqueue_quietly(job_id, front=True)
         except Exception:
             log.exception("job %s: supervisor crashed", job_id)
         finally:
@@ -133,43 +184,72 @@ class Worker:
                 self._active.discard(threading.current_thread())
             self._slots.release()
 
-    def _enqueue_quietly(self, job_id: str) -> None:
+    def _enqueue_quietly(self, job_id: str, front: bool = False) -> None:
         try:
-            self.queue.enqueue(job_id)
+            self.queue.enqueue(job_id, front=front)
             self.store.mark_enqueued(job_id)
-        except Exception:
-            log.exception("job %s: could not re-enqueue (the sweeper will)", job_id)
+        except Exception as exc:
+            log.warning("job %s: could not re-enqueue (%s); the sweeper will", job_id, type(exc).__name__)
 
     # ------------------------------------------------------------------ sweeper
-    def sweep_once(self) -> None:
-        """Requeue stale running jobs; re-enqueue queued jobs whose message was lost."""
-        requeued, failed = self.store.sweep_stale(self.settings.heartbeat_timeout, self.settings.max_attempts)
+    def sweep_once(self, stale: bool = True) -> None:
+        """Requeue stale running jobs (unless ``stale`` is False); re-enqueue queued jobs whose
+        message was lost."""
+        requeued, failed = (
+            self.store.sweep_stale(self.settings.heartbeat_timeout, self.settings.max_attempts) if stale else ([], [])
+        )
         for job_id in requeued:
             log.warning("job %s: worker lost; requeued", job_id)
-            self._enqueue_quietly(job_id)
+            self._enqueue_quietly(job_id, front=True)  # older than what waits: next in line
         for job_id in failed:
             log.error("job %s: worker lost too many times; failed", job_id)
-        if self.queue.depth() == 0:
-            for job_id in self.store.orphaned_queued(older_than=max(5.0, self.settings.heartbeat_timeout)):
-                log.warning("job %s: queued but not in the queue; re-enqueued", job_id)
-                self._enqueue_quietly(job_id)
+        candidates = self.store.orphaned_queued(older_than=ORPHAN_AGE, limit=1000)
+        if not candidates:
+            return
+        waiting = self.queue.pending()
+        orphans = [j for j in candidates if j not in waiting]  # oldest first
+        if not orphans:
+            return
+        for job_id in orphans:
+            log.warning("job %s: queued but not in the queue; re-enqueued at the front", job_id)
+        try:
+            self.queue.enqueue_front(orphans)
+        except Exception as exc:
+            log.warning("could not re-enqueue %d orphan(s) (%s); next sweep", len(orphans), type(exc).__name__)
+            return
+        for job_id in orphans:
+            self.store.mark_enqueued(job_id)
 
     def _sweep_loop(self) -> None:
+        """Sweep every interval. After an outage of the database the stale sweep waits a grace
+        period: the live workers' heartbeats could not be written either, and get the time of
+        a few heartbeats (and their back-off) to land before anyone is taken for dead."""
         interval = self.settings.resolved_sweep_interval
+        grace = 4 * self.settings.heartbeat_interval + 2 * self.settings.heartbeat_backoff_max
+        stale_after = 0.0
         while not self.draining.is_set():
+            wait = interval
             try:
-                self.sweep_once()
-            except Exception:
-                log.exception("sweeper pass failed")
-            self.draining.wait(interval)
+                recovering = self._sweep_backoff.failing
+                self.sweep_once(stale=not recovering and time.monotonic() >= stale_after)
+                if recovering:
+                    stale_after = time.monotonic() + grace
+                self._sweep_backoff.succeeded()
+            except Exception as exc:
+                wait = max(interval, self._sweep_backoff.failed(exc))
+            self.draining.wait(wait)
 
 
 def run_worker(settings: Settings, concurrency: int = 1) -> None:
     """Entry point of ``dlcc worker``: configure logging, run until drained or stopped."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_data_dir()
+    metrics.configure(settings)
     w = Worker(settings, concurrency)
     w.install_signal_handlers()
     t0 = time.monotonic()
-    w.run()
+    try:
+        w.run()
+    finally:
+        metrics.process_exited()
     log.info("worker ran %.1f s", time.monotonic() - t0)

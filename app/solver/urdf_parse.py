@@ -90,6 +90,11 @@ def parse_chain(text: str, joints: list[str] | tuple[str, ...], tool: str) -> Ur
     return UrdfChain(root_el.get("name", ""), root, ordered, (root, *[j.child for j in path]))
 
 
+def count_links(text: str) -> int:
+    """How many ``<link>`` elements the URDF text declares (checked like :func:`parse_chain`)."""
+    return len(_parse_xml(text).findall("link"))
+
+
 def _parse_xml(text: str) -> ET.Element:
     """The ``<robot>`` element (no DOCTYPE or ENTITY declarations: no entity expansion)."""
     if "<!DOCTYPE" in text or "<!ENTITY" in text:
@@ -290,12 +295,15 @@ def _check_inertials(links: dict[str, ET.Element], moved: set[str]) -> None:
 
 
 def _check_inertial(el: ET.Element, name: str, required: bool) -> None:
+    """Mass, inertia tensor and the inertial's ``<origin>`` (three finite numbers each for xyz and
+    rpy). (An ``<axis/>`` without ``xyz`` is the URDF default (1, 0, 0), see :func:`_check_axis`.)"""
     inertial = el.find("inertial")
     where = f"link '{name}'"
     if inertial is None:
         if required:
             raise _error(f"{where} moves with a joint but has no <inertial> (mass and inertia)")
         return
+    _check_origin(inertial, f"{where} <inertial>")
     mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
     if mass_el is None or mass_el.get("value") is None:
         raise _error(f"{where}: <inertial> needs <mass value=...>")
