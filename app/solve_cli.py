@@ -19,6 +19,7 @@ from rich.table import Table
 from app.solver.gains import GainTable
 from app.solver.problem import job_errors
 from app.solver.progress import Progress as SolverProgress
+from app.web.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
 
 
 def _load(path: Path) -> Any:
@@ -72,10 +73,42 @@ def summary_table(r: dict[str, Any]) -> Table:
                 f"error {_fmt(c.get('max_tracking_error'), 'rad')},"
                 f" violation {_fmt(c.get('max_torque_violation'), 'N m')}",
             )
+    _deployed_rows(t, r)
+    _robust_rows(t, r)
     t.add_row("solve time", _fmt(r.get("solve_seconds"), "s", 3))
     t.add_row("verify time", _fmt(r.get("verify_seconds"), "s", 3))
     t.add_row("message", r.get("message", ""))
     return t
+
+
+def _deployed_rows(t: Table, r: dict[str, Any]) -> None:
+    """How the controller was verified (as deployed or continuous) and its sampled loop's spectral radius."""
+    v = r.get("verification") or {}
+    how = verified_how(v) if v.get("passed") else check_how(v)
+    if how:
+        t.add_row("verified how" if v.get("passed") else "checked how", how)
+    rho = spectral_words(v)
+    if rho:
+        t.add_row("sampled loop", rho)
+
+
+def _robust_rows(t: Table, r: dict[str, Any]) -> None:
+    """Nominal and robust capacity side by side, then one line per plant of the uncertainty set."""
+    cap = capacities(r)
+    if cap is None:
+        return
+    t.add_row("nominal capacity", _fmt(cap["nominal_kg"], "kg"))
+    t.add_row("robust capacity", _fmt(cap["robust_kg"], "kg") + " (every plant of the uncertainty set)")
+    t.add_row("robust bound", _fmt(cap["robust_bound_kg"], "kg"))
+    if cap["ratio"] is not None:
+        t.add_row("robust / robust bound", f"{100 * cap['ratio']:.2f} %")
+    for c in scenario_rows(r):
+        t.add_row(
+            f"  {c['case']}",
+            f"error {_fmt(c.get('max_tracking_error'), 'rad')},"
+            f" violation {_fmt(c.get('max_torque_violation'), 'N m')},"
+            f" {'passed' if c.get('passed') else 'FAILED'}",
+        )
 
 
 def write_outputs(result: dict[str, Any], out: Path) -> list[Path]:

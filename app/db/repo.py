@@ -155,6 +155,16 @@ class JobStore:
             rows = s.execute(select(Job.id, Job.document).where(Job.id.in_(ids))).all()
         return {r[0]: r[1] or {} for r in rows}
 
+    def robust_capacities(self, ids: list[str]) -> dict[str, float]:
+        """``robust_dlcc_kg`` (kg) of the given jobs' results, where present, in one query that
+        reads that one field of the JSON (not the whole result); ``{id: kg}``."""
+        if not ids:
+            return {}
+        field = Job.result["robust_dlcc_kg"].as_float()
+        with self.session() as s:
+            rows = s.execute(select(Job.id, field).where(Job.id.in_(ids), field.is_not(None))).all()
+        return {r[0]: float(r[1]) for r in rows}
+
     def request_cancel(self, job_id: str) -> Job | None:
         """Queued -> cancelled now; running -> cancel_requested (the supervisor stops it)."""
         now = utcnow()

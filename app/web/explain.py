@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.web.as_deployed import check_how, spectral_words, verified_how
+
 TERMINAL = {"succeeded", "infeasible", "failed", "cancelled"}
 
 
@@ -60,6 +62,20 @@ def binding_words(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
+def _deployed_details(r: dict[str, Any]) -> list[str]:
+    """The sampled loop's spectral radius and, with an uncertainty set, the robust capacity."""
+    ver = r.get("verification") or {}
+    out = [f"{w[0].upper()}{w[1:]}." for w in [spectral_words(ver)] if w]
+    if r.get("robust_dlcc_kg") is not None:
+        bound = r.get("robust_bound_kg")
+        share = f" ({100 * float(r['robust_dlcc_kg']) / float(bound):.1f}% of its bound {kg(bound)})" if bound else ""
+        out.append(
+            f"Robust capacity {kg(r['robust_dlcc_kg'])}{share}: verified {check_how(ver) or ''} on every plant of "
+            f"the uncertainty set; nominal capacity {kg(r.get('nominal_dlcc_kg'))}."
+        )
+    return out
+
+
 def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
     """Headline of a job: ``{"tone": ok|warn|bad|info, "title": ..., "details": [...]}``."""
     r = result or {}
@@ -71,13 +87,16 @@ def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -
         bound = (r.get("bounds") or {}).get("open_loop_dlcc_kg")
         if r.get("dlcc_kg") is not None and ver.get("passed"):
             ratio = r.get("ratio_to_open_loop")
-            title = f"Verified: DLCC {kg(r['dlcc_kg'])}"
+            how = verified_how(ver)
+            title = f"{how[0].upper() + how[1:] if how else 'Verified'}: DLCC {kg(r['dlcc_kg'])}"
             details = [
                 f"The {r.get('controller', '')} controller carries {kg(r['dlcc_kg'])} and stays within the "
                 f"tolerance ({num(ver.get('max_tracking_error'), 'rad')} worst error against "
                 f"{num(ver.get('tolerance'), 'rad')}) and the torque envelope (worst violation "
-                f"{num(ver.get('max_torque_violation'), 'N m', 3)}) in an independent simulation."
+                f"{num(ver.get('max_torque_violation'), 'N m', 3)}) in an independent simulation"
+                + (f", {how}." if how else ".")
             ]
+            details += _deployed_details(r)
             if bound is not None and ratio is not None:
                 details.append(
                     f"The open-loop bound is {kg(bound)}: closing the loop costs {100 * (1 - ratio):.2g}% of it."
@@ -86,7 +105,7 @@ def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -
         return {
             "tone": "warn",
             "title": "Solved, but the controller does not pass verification (no DLCC claimed)",
-            "details": [r.get("message", "")],
+            "details": [r.get("message", ""), *[f"Checked {w}." for w in [check_how(ver)] if w]],
         }
     if status == "infeasible":
         inf = r.get("infeasibility") or {}

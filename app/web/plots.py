@@ -24,6 +24,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from app.web.plot_tube import draw_tube, tube_data
+
 VERSION = "v1"  # bump when the drawings change: old cache files are then ignored
 FORMATS = {"png": "image/png", "svg": "image/svg+xml"}
 _RC = {
@@ -48,7 +50,7 @@ class PlotSpec:
 
     title: str
     alt: str
-    needs: str  # "series", "gains", "verification" or "spatial" (a urdf arm's 3-D series)
+    needs: str  # "series", "gains", "verification", "spatial" (a urdf arm's 3-D series) or "robust"
     draw: Callable[[Figure, dict[str, Any]], None]
 
 
@@ -305,6 +307,13 @@ def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
     )
 
 
+def _draw_tube(fig: Figure, result: dict[str, Any]) -> None:
+    tube = tube_data(result)
+    if tube is None:
+        raise PlotUnavailable("this job has no uncertainty scenarios")
+    draw_tube(fig, tube, _tolerance(result))
+
+
 def _draw_arm_3d(fig: Figure, result: dict[str, Any]) -> None:
     """A spatial (urdf or library) arm in two orthographic views of the base frame: top (x-y)
     and side (x-z), drawn at six instants, with the simulated and desired tool paths (m)."""
@@ -385,6 +394,12 @@ PLOTS: dict[str, PlotSpec] = {
         "verification",
         _draw_robustness,
     ),
+    "tube": PlotSpec(
+        "Error tube",
+        "Tracking error over time of the nominal plant and the band spanned by the uncertainty set, with the tolerance",
+        "robust",
+        _draw_tube,
+    ),
 }
 
 
@@ -412,6 +427,7 @@ def available(result: dict[str, Any] | None) -> list[str]:
         "gains": bool((result.get("gains") or {}).get("coefficients")),
         "verification": (result.get("verification") or {}).get("max_tracking_error") is not None,
         "spatial": bool((result.get("series") or {}).get("tool_xyz")),
+        "robust": bool((result.get("robust") or {}).get("scenarios")),
     }
     return [name for name, spec in PLOTS.items() if have[spec.needs]]
 

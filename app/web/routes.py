@@ -34,7 +34,7 @@ from app.db.repo import JobStore
 from app.services import deploy as deploy_service
 from app.services import jobs, validation
 from app.services.errors import Conflict
-from app.web import deploy, explain, forms, plots
+from app.web import as_deployed, deploy, explain, forms, plots
 
 log = logging.getLogger("dlcc.web")
 
@@ -56,6 +56,7 @@ templates.env.globals.update(
     HARMONIC_FIELDS=forms.HARMONIC_FIELDS,
     API=API_PREFIX,
 )
+templates.env.globals.update(as_deployed.TEMPLATE_GLOBALS)
 
 router = APIRouter(tags=["web"], include_in_schema=False)
 router.include_router(deploy.router)
@@ -107,6 +108,9 @@ def _index(
 ) -> HTMLResponse:
     listed, total = jobs.listing(store, limit=50, offset=offset)
     rows = [{"job": job_view(item.job), "doc": item.document} for item in listed]
+    robust = store.robust_capacities([r["job"].id for r in rows if r["doc"].get("uncertainty")])
+    for row in rows:
+        row["robust_kg"] = robust.get(row["job"].id)
     done = [r["job"].id for r in rows if r["job"].status.value == "succeeded"][:2]
     return templates.TemplateResponse(
         request,
