@@ -117,7 +117,8 @@ def _result(n_time: int = 41) -> dict[str, Any]:
     }
 
 
-@pytest.mark.parametrize("name", [n for n, p in plots.PLOTS.items() if p.needs != "spatial"])  # spatial: test_arms_3d
+# spatial: test_arms_3d; robust (the error tube over an uncertainty set): test_as_deployed_pages
+@pytest.mark.parametrize("name", [n for n, p in plots.PLOTS.items() if p.needs not in ("spatial", "robust")])
 def test_every_plot_renders_png_and_svg(name: str) -> None:
     result = _result()
     assert name in plots.available(result)
