@@ -8,6 +8,9 @@
 - :mod:`app.web.plots`: matplotlib (Agg) figures drawn from a result document, cached under
   ``<data_dir>/plots``.
 - :mod:`app.web.explain`: results and failures in words.
+- :mod:`app.web.as_deployed`: how a job was verified (rate, hold, delay), the sampled loop's
+  spectral radius, nominal vs robust capacity (shared with the ``dlcc solve`` table).
+- :mod:`app.web.plot_tube`: the tracking-error tube over an uncertainty set (plot ``tube``).
 - :mod:`app.web.deploy`: the job page's "Deploy to arm" section (``static/deploy.js``), served
   server-side by the gateway services under ``/jobs/{id}/deploy...``.
 
