@@ -5,7 +5,7 @@ perturbed-plant runs off) twice: as deployed (ZOH at the default rate) with the 
 {payload 5 %, link mass 5 %, initial angle 0.01 rad}, and with ``controller.hold`` continuous and
 no uncertainty. The outputs are solver outputs, never edited by hand::
 
-    PYTHONPATH=$PWD python tools/make_robust_fixture.py   # writes tests/web/data/*.json
+    PYTHONPATH=$PWD python tools/make_robust_fixture.py   # writes tests/web/fixtures/*.json
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 from app.solver.pipeline import solve_job
 
 REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "tests" / "web" / "data"
+OUT = REPO / "tests" / "web" / "fixtures"
 UNCERTAINTY = {"payload": 0.05, "link_mass": 0.05, "initial_angle": 0.01}
 
 

@@ -26,7 +26,7 @@ from app.settings import Settings
 from app.solve_cli import summary_table
 from app.web import as_deployed, explain, plot_tube, plots
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parent / "fixtures"
 ZOH_WORDS = "verified as deployed at 1 kHz (zero-order hold)"
 CONTINUOUS_WORDS = "continuous-time check (diagnostic)"
 
