@@ -34,12 +34,16 @@ def test_state_polynomial_stays_in_the_tolerance_band_between_nodes(name: str, e
 def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> None:
     # The AX-12A datasheet arm barely follows its path unloaded: a 0.8 % torque margin leaves no
     # feasible motion, 0.6 % does. Attempt 2 (of 3) doubles 0.4 % to 0.8 %; the attempt must then
-    # halve the growth (0.6 %) rather than give up.
+    # halve the growth (0.6 %) rather than give up. Designed for the zero-order hold (the default)
+    # the first attempt now verifies, so the halving is exercised with the continuous-time law
+    # (the diagnostic), whose first attempt fails; the verified capacity of the same example is
+    # checked as deployed.
     from app.solver.pipeline import solve_job
 
     doc = json.loads((ROOT / "examples" / "seed-experimental-datasheet.json").read_text())
     doc["verification"] = {"robustness": False}
-    doc["controller"] = {"type": "hjb-tracking", "torque_margin": 0.004, "tolerance_margin": 0.01, "max_attempts": 3}
+    margins = {"torque_margin": 0.004, "tolerance_margin": 0.01}
+    doc["controller"] = {"type": "hjb-tracking", **margins, "max_attempts": 3, "hold": "continuous"}
     r = solve_job(doc)
     stages = [(s["stage"], s["status"]) for s in r["stages"]]
     assert ("margin #2", "Infeasible_Problem_Detected") in stages
@@ -47,6 +51,8 @@ def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> 
     second = r["attempts"][1]
     assert second["torque_margins"] == pytest.approx([0.006, 0.006])
     assert second["tolerance_margins"] == pytest.approx([0.015, 0.015])
+    doc["controller"] = {"type": "hjb-tracking", **margins, "max_attempts": 3}
+    r = solve_job(doc)
     assert r["verification"]["passed"] is True
     assert 0 < r["dlcc_kg"] < r["bounds"]["open_loop_dlcc_kg"]
 
