@@ -54,6 +54,7 @@ from app.solver.tracking import (
 from app.solver.transcription import Transcription
 
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
+PROFILE_GROWTH = 1.0  # measured excess x this = time-local margin growth (attempts repeat until it fits)
 
 
 def robust_bound_kg(
@@ -105,7 +106,7 @@ class RobustDesign(TrackingDesign):
         return settings
 
     def grow_margins(self, checks: dict[str, Any] | None) -> None:
-        """Where a run left the envelope, grow the torque margin there: ``GROWTH_SAFETY`` x the
+        """Where a run left the envelope, grow the torque margin there: ``PROFILE_GROWTH`` x the
         worst excess over the runs (fraction of the stall torque), spread over +-2 elements
         around it (the feedback's transient); a joint that left the band grows its tolerance
         margin by ``GROWTH_SAFETY`` x its overshoot. Nothing is doubled blindly."""
@@ -136,7 +137,7 @@ class RobustDesign(TrackingDesign):
 
 
 def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem) -> MarginProfile:
-    """``profile`` plus ``GROWTH_SAFETY`` x the binned excess (N m, (bins, n)) / stall, dilated by
+    """``profile`` plus ``PROFILE_GROWTH`` x the binned excess (N m, (bins, n)) / stall, dilated by
     two elements on each side, on the bins' centres."""
     bins = excess.shape[0]
     duration = problem.reference.duration
@@ -145,7 +146,7 @@ def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem) 
     grown = np.zeros_like(excess)
     for shift in range(-reach, reach + 1):
         grown = np.maximum(grown, np.roll(excess, shift, axis=0) * _inside(bins, shift)[:, None])
-    extra = GROWTH_SAFETY * grown / problem.stall[None, :]
+    extra = PROFILE_GROWTH * grown / problem.stall[None, :]
     base = profile.at(centres) if len(profile.times) else np.zeros_like(extra)
     return MarginProfile(centres, np.minimum(MAX_TORQUE_MARGIN, base + extra))
 
