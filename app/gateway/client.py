@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +58,12 @@ __all__ = [
     "stop",
     "telemetry",
 ]
+
+
+#: READ lengths of the link barrier (:meth:`GatewayClient._settle`), shortest first; a barrier
+#: never uses a length a late answer to an earlier barrier may still carry, nor one the client
+#: otherwise reads.
+SYNC_LENGTHS = (2, 5, 6, 7, 8, 9, 10, 11, 12)
 
 
 @dataclass
@@ -111,6 +118,8 @@ class GatewayClient:
         self.stats = LinkStats()
         self.parser = p.PacketParser(max_length=65535)
         self._deadline: float | None = None
+        self._in_flight: list[tuple[int, bytes]] = []  # (instruction, params) maybe still answered
+        self._stale_sync: set[int] = set()  # barrier lengths whose late answers may arrive
         try:
             self.ser = serial.Serial(
                 port, baudrate=baudrate, timeout=0.002, write_timeout=max(1.0, timeout * 10)
@@ -131,10 +140,15 @@ class GatewayClient:
         self.close()
 
     # ------------------------------------------------------------------ transactions
-    def _attempt(self, wire: bytes) -> p.Packet | None:
+    def _attempt(self, wire: bytes, accept: Callable[[p.Packet], bool]) -> p.Packet | None:
+        """Send ``wire`` once; the first status from our id that ``accept`` takes, or None.
+
+        Statuses ``accept`` refuses are stale answers to earlier packets: skipped, and the
+        attempt goes on waiting for its own answer."""
         ser = self.ser
         ser.reset_input_buffer()
         self.parser.reset()
+        self.parser.stats.crc_errors = 0
         ser.write(wire)
         self.stats.attempts += 1
         self.stats.bytes_sent += len(wire)
@@ -161,9 +175,55 @@ class GatewayClient:
                 if pkt.error is not None and pkt.error & 0x7F == p.ERR_CRC:
                     nacked = True  # the device saw a corrupted packet; a valid answer may follow
                     continue
-                return pkt
+                if accept(pkt):
+                    return pkt
             if self.parser.bad_ids:
                 self.parser.bad_ids.clear()
+
+    def _settle(self) -> None:
+        """Make sure no answer to an earlier packet is still on its way (a barrier).
+
+        Protocol 2.0 statuses carry no sequence number: every WRITE is answered by the same
+        empty status, so after an attempt that got no answer in time, a late answer to it would
+        be taken as the answer to the next packet, and a lost WRITE counted as done. The barrier
+        READs a length that no other pending packet asks for; the device answers in order and
+        the link keeps order, so once that answer arrives every earlier answer has arrived (and
+        been flushed or skipped) before it."""
+        length = next((n for n in SYNC_LENGTHS if n not in self._stale_sync), SYNC_LENGTHS[-1])
+        wire = p.encode_instruction(self.device_id, p.READ, p.read_params(0, length))
+
+        def is_barrier(pkt: p.Packet) -> bool:
+            return pkt.error is not None and pkt.error & 0x7F == 0 and len(pkt.params) == length
+
+        for attempt in range(self.retries + 1):
+            self._check_deadline()
+            if attempt:
+                self.stats.retries += 1
+            if self._attempt(wire, is_barrier) is not None:
+                self._in_flight.clear()
+                # answered on a resend: that barrier's later copies may still answer
+                self._stale_sync = {length} if attempt else set()
+                return
+        self._stale_sync.add(length)
+        raise NoAnswerError(
+            f"no valid answer from id {self.device_id} on {self.port_name} to READ (link barrier) "
+            f"after {self.retries + 1} attempts (timeout {self.timeout} s each)"
+        )
+
+    def _covered(self, instruction: int, params: bytes) -> bool:
+        """True if every packet that may still be answered is a WRITE to the same address whose
+        data starts with this WRITE's: a late answer to one of them then stands for this one
+        (the upload resends a failed chunk shorter, at the same address)."""
+        if instruction != p.WRITE or len(params) < 2:
+            return False
+        return all(
+            inst == p.WRITE and q[:2] == params[:2] and q[2:].startswith(params[2:])
+            for inst, q in self._in_flight
+        )
+
+    def _check_deadline(self) -> None:
+        if self._deadline is not None and time.monotonic() >= self._deadline:
+            raise UploadTimeoutError(f"deadline passed talking to id {self.device_id} on {self.port_name}")
 
     def transact(
         self,
@@ -175,24 +235,30 @@ class GatewayClient:
     ) -> p.Packet:
         """Send one instruction and return its status packet (retrying on loss/corruption).
 
+        While an earlier packet may still be answered, a link barrier (:meth:`_settle`) goes
+        first, unless every such packet does at least what this one does (:meth:`_covered`).
         Raises :class:`NoAnswerError` after ``retries`` failed resends, :class:`UploadTimeoutError`
         when the upload deadline passes, :class:`DeviceError` if the status carries an error."""
         wire = p.encode_instruction(self.device_id, instruction, params)
         retries = self.retries if retries is None else retries
+
+        def is_answer(pkt: p.Packet) -> bool:  # an error-free status must have the expected length
+            ok = pkt.error is not None and pkt.error & 0x7F == 0
+            return not ok or expect_len is None or len(pkt.params) == expect_len
+
+        if self._in_flight and not self._covered(instruction, params):
+            self._settle()
+        clean = not self._in_flight
         for attempt in range(retries + 1):
-            if self._deadline is not None and time.monotonic() >= self._deadline:
-                raise UploadTimeoutError(
-                    f"deadline passed talking to id {self.device_id} on {self.port_name}"
-                )
+            self._check_deadline()
             if attempt:
                 self.stats.retries += 1
-            self.parser.stats.crc_errors = 0
-            pkt = self._attempt(wire)
+            self._in_flight.append((instruction, bytes(params)))  # until its answer is known in
+            pkt = self._attempt(wire, is_answer)
             if pkt is None:
                 continue
-            if expect_len is not None and pkt.error is not None and pkt.error & 0x7F == 0:
-                if len(pkt.params) != expect_len:
-                    continue  # a stale or mangled answer
+            if clean and attempt == 0:  # (on a resend it may be the late answer to the first copy)
+                self._in_flight.clear()
             self.stats.packets += 1
             if pkt.error and pkt.error & 0x7F:
                 raise DeviceError(

@@ -103,9 +103,12 @@ def write_slot(client: GatewayClient, data: bytes, info: DeviceInfo, chunk: int,
     client.write_u32(ct.ADDR_WINDOW_OFFSET, 0)
     pos = 0
     fails = 0  # consecutive failed attempts at this position
+    # A resend is never longer than the failed attempt before it, so a late answer to that one
+    # covers it and the client needs no link barrier first (GatewayClient._covered).
+    last_n = len(data)
     sizer = _ChunkSizer(min_chunk, chunk)
     while pos < len(data):
-        n = min(sizer.size() >> min(fails, 8), len(data) - pos)
+        n = min(sizer.size() >> min(fails, 8), len(data) - pos, last_n)
         n = max(n, min(min_chunk, len(data) - pos))
         if not (window <= pos and pos + n <= window + ct.WINDOW_SIZE):
             window = pos
@@ -122,6 +125,7 @@ def write_slot(client: GatewayClient, data: bytes, info: DeviceInfo, chunk: int,
         except NoAnswerError as exc:
             sizer.record(len(params) + PACKET_OVERHEAD, time.monotonic() - t_att, ok=False)
             fails += 1
+            last_n = n
             client.stats.retries += 1
             if fails > client.retries + 6 and n <= min_chunk:
                 raise NoAnswerError(
@@ -130,7 +134,7 @@ def write_slot(client: GatewayClient, data: bytes, info: DeviceInfo, chunk: int,
                 ) from exc
             continue
         sizer.record(len(params) + PACKET_OVERHEAD, time.monotonic() - t_att, ok=True)
-        fails = 0
+        fails, last_n = 0, len(data)
         pos += n
     return sizer.size()
 
