@@ -6,12 +6,21 @@ One :class:`Settings` object describes where data lives and how the service beha
 - ``DLCC_DATABASE_URL``: SQLAlchemy URL; empty -> ``sqlite:///<DATA_DIR>/dlcc.db``.
 - ``DLCC_QUEUE_URL``: empty -> SqliteHuey in ``<DATA_DIR>/queue.db``; ``redis://...`` -> RedisHuey.
 - ``DLCC_API_TOKEN``: bearer token required on every write. Outside development mode
-  (``DLCC_ENV`` other than ``development``) a missing or default token stops start-up.
+  (``DLCC_ENV`` other than ``development``) a missing or default token stops start-up; a weak
+  one (under 32 random bytes' worth, :func:`token_strength_problem`) stops it in every mode.
+  ``DLCC_API_TOKEN_FILE``: where to read the token (created with 32 random bytes if missing)
+  when ``DLCC_API_TOKEN`` is empty.
+- HTTP hardening (``DLCC_ALLOWED_HOSTS``, validation pool and time cap, 401 rate limit, JSON
+  depth): the block marked "HTTP hardening" below.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import json
+import math
+import os
+import secrets
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Literal
@@ -20,6 +29,8 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 DEFAULT_API_TOKEN = "dev-token"
+MIN_TOKEN_BITS = 256  # 32 random bytes
+LOOPBACK_HOSTS = ["localhost", "127.0.0.1", "::1", "[::1]"]
 
 
 class Settings(BaseSettings):
@@ -56,7 +67,24 @@ class Settings(BaseSettings):
         default_factory=list, description="Serial ports the gateway may open (JSON list or comma list)."
     )
 
-    @field_validator("serial_allowlist", mode="before")
+    # ------------------------------------------------------------------ HTTP hardening
+    api_token_file: Path | None = Field(
+        None, description="Token file read (or created with 32 random bytes) when DLCC_API_TOKEN is empty."
+    )
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=lambda: list(LOOPBACK_HOSTS),
+        description="Host header names served (port ignored; JSON list or comma list; '*' = any).",
+    )
+    validation_workers: int = Field(2, ge=1, le=64, description="Threads checking job documents at once.")
+    validation_timeout: float = Field(
+        20.0, gt=0, description="Longest a document check may take, queueing included (s)."
+    )
+    max_json_depth: int = Field(64, ge=4, le=1000, description="Deepest nesting of a submitted JSON document.")
+    auth_failures_per_minute: int = Field(
+        20, ge=1, description="401s one client address may get per minute before it is answered 429."
+    )
+
+    @field_validator("serial_allowlist", "allowed_hosts", mode="before")
     @classmethod
     def _split(cls, v: object) -> object:
         if isinstance(v, str):
@@ -89,14 +117,89 @@ class Settings(BaseSettings):
         return self.data_dir
 
     def check_secrets(self) -> None:
-        """Refuse to start outside development with a missing or default token."""
-        if self.development:
-            return
-        if not self.api_token or self.api_token == DEFAULT_API_TOKEN:
+        """Refuse to start outside development with a missing or default token, and in any mode
+        with a weak one (the development default excepted: the JSON API never accepts it)."""
+        if not self.api_token and self.api_token_file is not None:
+            self.api_token = read_or_create_token(self.api_token_file)
+        if not self.development and (not self.api_token or self.api_token == DEFAULT_API_TOKEN):
             raise RuntimeError(
                 f"DLCC_API_TOKEN is {'missing' if not self.api_token else 'the default'}; "
                 f"set a secret token (DLCC_ENV={self.env} is not development)."
             )
+        if self.api_token and self.api_token != DEFAULT_API_TOKEN:
+            problem = token_strength_problem(self.api_token)
+            if problem:
+                raise RuntimeError(f"DLCC_API_TOKEN is too weak: {problem}")
+
+    @property
+    def api_token_accepted(self) -> bool:
+        """Whether the JSON API accepts the configured token (never the public default)."""
+        return bool(self.api_token) and self.api_token != DEFAULT_API_TOKEN
+
+    def check_bind(self, host: str) -> None:
+        """Refuse to serve development mode (no token on the pages) on a non-loopback address."""
+        if self.development and not is_loopback(host):
+            raise RuntimeError(
+                f"development mode (DLCC_ENV=development) serves loopback addresses only, not {host!r}; "
+                "set DLCC_ENV=production and a DLCC_API_TOKEN to serve other hosts"
+            )
+
+    def host_allowed(self, host_header: str) -> bool:
+        """Whether a request's ``Host`` header (port ignored) names this service."""
+        name = host_name(host_header)
+        return "*" in self.allowed_hosts or name in {h.lower() for h in self.allowed_hosts}
+
+
+def host_name(host_header: str) -> str:
+    """``Host`` without its port, lower case (``[::1]:8000`` -> ``[::1]``)."""
+    host = host_header.strip().lower()
+    if host.startswith("["):
+        return host.split("]", 1)[0] + "]"
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def is_loopback(host: str) -> bool:
+    """Whether a bind address or host name is loopback only (``localhost``, 127/8, ``::1``)."""
+    name = host.strip("[]").lower()
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
+HOW_TO_MAKE_A_TOKEN = "e.g. `python -c 'import secrets; print(secrets.token_urlsafe(32))'`"
+
+
+def token_strength_problem(token: str) -> str:
+    """Why ``token`` is weaker than 32 random bytes, or "" if it is not.
+
+    The estimate is length x bits per character of the smallest alphabet holding it (hex: 4,
+    base64/url-safe: 6, other printable: 6.5), and at least 10 distinct characters."""
+    if len(set(token)) < 10:
+        return f"{len(set(token))} distinct characters; use {HOW_TO_MAKE_A_TOKEN}"
+    hexdigits = set("0123456789abcdefABCDEF")
+    b64 = hexdigits | set("ghijklmnopqrstuvwxyzGHIJKLMNOPQRSTUVWXYZ-_+/=")
+    per_char = 4.0 if set(token) <= hexdigits else 6.0 if set(token) <= b64 else math.log2(94)
+    bits = len(token) * per_char
+    if bits < MIN_TOKEN_BITS:
+        return f"about {bits:.0f} bits; at least {MIN_TOKEN_BITS} (32 random bytes) are required, {HOW_TO_MAKE_A_TOKEN}"
+    return ""
+
+
+def read_or_create_token(path: Path) -> str:
+    """The token stored in ``path``; a new one (32 random bytes, url-safe) if it does not exist."""
+    path = Path(path)
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:  # another process created it first
+            return path.read_text().strip()
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_urlsafe(32) + "\n")
+    return path.read_text().strip()
 
 
 @lru_cache(maxsize=1)

@@ -16,8 +16,10 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from app.api.checking import DocumentChecker
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimit
+from app.api.security import AuthFailures, HttpGuard, session_secret
 from app.api.views import API_PREFIX
 from app.db.engine import is_sqlite
 from app.db.repo import JobStore
@@ -48,11 +50,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             upgrade(url)
         app.state.store = JobStore.from_url(url)
         app.state.queue = JobQueue(settings)
-        if settings.development and settings.api_token == "dev-token":
-            log.warning("development mode with the default API token 'dev-token'")
+        if not settings.api_token_accepted:
+            log.warning("development mode without DLCC_API_TOKEN: the JSON API refuses every write")
         try:
             yield
         finally:
+            app.state.checker.close()
             app.state.store.dispose()
 
     app = FastAPI(
@@ -61,12 +64,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         openapi_url=f"{API_PREFIX}/openapi.json",
-        docs_url=f"{API_PREFIX}/docs",
+        docs_url=None,
         redoc_url=None,
     )
     app.state.settings = settings
+    app.state.checker = DocumentChecker(settings)
+    app.state.auth_failures = AuthFailures(settings.auth_failures_per_minute)
+    app.state.session_secret = session_secret(settings)
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(HttpGuard, settings=settings)
 
     # Imported here: the routers import app.api.deps, which imports this package first.
     from app.api import gateway, jobs, system
@@ -74,8 +81,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(system.router, prefix=API_PREFIX)
+    app.include_router(system.root_router)
     app.include_router(gateway.router, prefix=API_PREFIX)
     app.include_router(web.router)
     app.include_router(web.plots_router)
+    app.add_api_route(
+        f"{API_PREFIX}/docs", lambda: system.docs_page(f"{API_PREFIX}/openapi.json"), include_in_schema=False
+    )
+    app.mount(system.SWAGGER_STATIC, system.swagger_static(), name="swagger")
     app.mount("/static", web.static_files(), name="static")
     return app

@@ -1,10 +1,12 @@
 """FastAPI dependencies: settings, store, queue, bearer-token auth, and page auth.
 
 Two rules serve every caller: :func:`token_matches` (the one comparison with
-``DLCC_API_TOKEN``, constant time) and :func:`same_origin` (a browser's ``Origin``, when it sends
-one, must name this host). API writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`);
-reads are open unless ``DLCC_PROTECT_READS`` (:data:`ReadAuth`). Our own pages use
-:class:`PageAuth`, which never lets the browser hold the server's token.
+``DLCC_API_TOKEN``, constant time; the public development default never matches) and
+:func:`same_origin` (a browser's ``Origin``, when it sends one, must be an allowed host). API
+writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`); reads are open unless
+``DLCC_PROTECT_READS`` (:data:`ReadAuth`). A client address past its 401 budget
+(:class:`app.api.security.AuthFailures`) is answered 429 with ``Retry-After``. Our own pages use
+:class:`PageAuth` (per-session CSRF token), which never lets the browser hold the server's token.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from urllib.parse import urlsplit
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from app.api.security import CSRF_FIELD, CSRF_HEADER, AuthFailures, client_address, csrf_ok
 from app.db.repo import JobStore
 from app.settings import Settings
 from worker.queue import JobQueue
@@ -44,50 +47,78 @@ QueueDep = Annotated[JobQueue, Depends(get_queue)]
 
 def token_matches(settings: Settings, presented: str | None) -> bool:
     """Whether ``presented`` is the server's token (never true when either is empty)."""
-    token = settings.api_token
-    return bool(presented) and bool(token) and hmac.compare_digest(str(presented).encode(), token.encode())
+    if not settings.api_token_accepted or not presented:
+        return False
+    return hmac.compare_digest(str(presented).encode(), settings.api_token.encode())
 
 
 def same_origin(request: Request) -> bool:
-    """No ``Origin`` header (not a cross-site browser request), or one naming this host."""
+    """No ``Origin`` header (not a cross-site browser request), or one naming an allowed host
+    that is also this request's ``Host``."""
     origin = request.headers.get("origin")
     if origin is None:
         return True
     if not origin or origin == "null":
         return False
-    return urlsplit(origin).netloc == request.headers.get("host", "")
+    netloc = urlsplit(origin).netloc
+    settings: Settings = request.app.state.settings
+    return netloc == request.headers.get("host", "") and settings.host_allowed(netloc)
 
 
-def _check(settings: Settings, creds: HTTPAuthorizationCredentials | None) -> None:
-    if not token_matches(settings, None if creds is None else creds.credentials):
+def _failures(request: Request) -> AuthFailures:
+    return request.app.state.auth_failures
+
+
+def refuse_if_throttled(request: Request) -> None:
+    """429 (with ``Retry-After``) for a client address past its budget of 401s."""
+    wait = _failures(request).retry_after(client_address(request))
+    if wait:
         raise HTTPException(
-            status_code=status.HTTP_401_UNAUTHORIZED,
-            detail="missing or invalid bearer token (Authorization: Bearer <DLCC_API_TOKEN>)",
-            headers={"WWW-Authenticate": "Bearer"},
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+            detail=f"too many requests with a wrong token; retry in {wait} s",
+            headers={"Retry-After": str(wait)},
         )
+
+
+def unauthorized(request: Request, detail: str, headers: dict[str, str] | None = None) -> HTTPException:
+    """Count a 401 against the client address and build it."""
+    _failures(request).record(client_address(request))
+    return HTTPException(status_code=status.HTTP_401_UNAUTHORIZED, detail=detail, headers=headers)
+
+
+def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -> None:
+    settings: Settings = request.app.state.settings
+    refuse_if_throttled(request)
+    if not token_matches(settings, None if creds is None else creds.credentials):
+        detail = "missing or invalid bearer token (Authorization: Bearer <DLCC_API_TOKEN>)"
+        if not settings.api_token_accepted:
+            detail += "; the JSON API accepts no token until DLCC_API_TOKEN is set to a secret"
+        raise unauthorized(request, detail, {"WWW-Authenticate": "Bearer"})
 
 
 def require_token(request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
     """Every write needs ``Authorization: Bearer <DLCC_API_TOKEN>``."""
-    _check(request.app.state.settings, creds)
+    _check(request, creds)
 
 
 def read_access(request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
     """Reads are open unless ``DLCC_PROTECT_READS`` is set."""
     settings: Settings = request.app.state.settings
     if settings.protect_reads:
-        _check(settings, creds)
+        _check(request, creds)
 
 
 class PageAuth:
-    """Writes from our own pages: refused (403) unless same-origin; the token is the server's
-    own in development mode (it never reaches the browser), else the one the page's user typed.
+    """Writes from our own pages: refused (403) unless same-origin and carrying the page's
+    per-session CSRF token (:func:`app.api.security.csrf_ok`); the token is the server's own in
+    development mode (it never reaches the browser), else the one the page's user typed.
 
     - ``script=True`` (the job page's ``fetch`` calls): the request must also carry
-      ``X-DLCC-Page: 1`` (a cross-site page cannot send it without a CORS preflight, which is
-      never granted); the token comes in ``X-DLCC-Token``, and a wrong one is a 401.
-    - ``script=False`` (an HTML form post): the token is the form's ``token`` field; the
-      dependency answers whether it matched, so the form can show the error next to the field.
+      ``X-DLCC-Page: 1`` and ``X-DLCC-CSRF``; the token comes in ``X-DLCC-Token``, and a wrong
+      one is a 401 (counted against the client's 401 budget).
+    - ``script=False`` (an HTML form post): CSRF in the form's ``csrf`` field, the token in its
+      ``token`` field; the dependency answers whether the token matched, so the form can show
+      the error next to the field.
     """
 
     def __init__(self, *, script: bool) -> None:
@@ -98,14 +129,30 @@ class PageAuth:
         if (self.script and request.headers.get("x-dlcc-page") != "1") or not same_origin(request):
             words = "cross-site request refused" if self.script else "cross-site form submission refused"
             raise HTTPException(status_code=status.HTTP_403_FORBIDDEN, detail=words)
+        refuse_if_throttled(request)
+        if self.script:
+            if not settings.development and not token_matches(settings, request.headers.get("x-dlcc-token")):
+                raise unauthorized(request, TOKEN_REFUSED)
+            self._require_csrf(request, request.headers.get(CSRF_HEADER))
+            return True
+        form = await request.form()
+        presented = form.get(CSRF_FIELD)
+        self._require_csrf(request, presented if isinstance(presented, str) else None)
         if settings.development:
             return True
-        if self.script:
-            if not token_matches(settings, request.headers.get("x-dlcc-token")):
-                raise HTTPException(status_code=status.HTTP_401_UNAUTHORIZED, detail=TOKEN_REFUSED)
-            return True
-        token = (await request.form()).get("token")
-        return isinstance(token, str) and token_matches(settings, token)
+        token = form.get("token")
+        ok = isinstance(token, str) and token_matches(settings, token)
+        if not ok:
+            _failures(request).record(client_address(request))
+        return ok
+
+    @staticmethod
+    def _require_csrf(request: Request, presented: str | None) -> None:
+        if not csrf_ok(request, presented):
+            raise HTTPException(
+                status_code=status.HTTP_403_FORBIDDEN,
+                detail="missing or stale page token (CSRF); reload the page and try again",
+            )
 
 
 WriteAuth = Depends(require_token)

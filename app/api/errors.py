@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -12,6 +13,9 @@ from pydantic import BaseModel
 
 from app.schemas import format_validation_errors
 from app.services.errors import DeployRefused, DocumentRejected, GatewayFailure, ServiceError
+
+log = logging.getLogger("dlcc.api")
+RETRY_AFTER_S = 2
 
 
 class FieldError(BaseModel):
@@ -81,13 +85,21 @@ def service_error_response(exc: ServiceError) -> JSONResponse:
         body["error_type"] = exc.error_type
         if exc.deployment_id is not None:
             body["deployment_id"] = exc.deployment_id
-    return JSONResponse(body, status_code=exc.status)
+    headers = {"Retry-After": str(RETRY_AFTER_S)} if exc.status == 503 else None
+    return JSONResponse(body, status_code=exc.status, headers=headers)
 
 
 async def _on_service_error(_request: Request, exc: ServiceError) -> JSONResponse:
     return service_error_response(exc)
 
 
+async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:
+    """Any other exception: logged with its traceback; the client sees a reason, never its text."""
+    log.error("unhandled %s on %s %s", type(exc).__name__, request.method, request.url.path, exc_info=exc)
+    return JSONResponse({"detail": "internal error; it was logged on the server"}, status_code=500)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _on_request_validation)  # type: ignore[arg-type]
     app.add_exception_handler(ServiceError, _on_service_error)  # type: ignore[arg-type]
+    app.add_exception_handler(Exception, _on_unexpected)

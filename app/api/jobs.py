@@ -7,8 +7,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Header, Path, Query, Response
+from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.examples import JOB_EXAMPLES
@@ -26,14 +27,16 @@ JobId = Annotated[str, Path(description="Job id (UUID).", pattern=r"^[0-9A-Za-z-
     status_code=202,
     response_model=JobView,
     dependencies=[WriteAuth],
-    responses=responses(400, 401, 409, 413, 422),
+    responses=responses(400, 401, 409, 413, 422, 429, 503),
     summary="Submit a job",
     description="Validates the job document, stores it, queues it and answers 202 with the job's URL in "
-    "`Location`. With an `Idempotency-Key`, the same key and body return the same job; the same key with "
-    "a different body is a 409.",
+    "`Location`. With an `Idempotency-Key`, the same key and body return the same job (looked up before "
+    "any check); the same key with a different body is a 409. The check runs off the event loop with a "
+    "time cap (`DLCC_VALIDATION_TIMEOUT`); a saturated checker answers 503 with `Retry-After`.",
 )
-def submit_job(
+async def submit_job(
     document: Annotated[JobDocument, Body(openapi_examples=JOB_EXAMPLES)],
+    request: Request,
     response: Response,
     store: StoreDep,
     queue: QueueDep,
@@ -47,7 +50,12 @@ def submit_job(
         ),
     ] = None,
 ) -> Any:
-    submitted = jobs.submit(store, queue, settings, document, idempotency_key=idempotency_key)
+    submitted = await run_in_threadpool(jobs.replay, store, document, idempotency_key)
+    if submitted is None:
+        checked = await request.app.state.checker.check(document)
+        submitted = await run_in_threadpool(
+            jobs.submit, store, queue, settings, checked, idempotency_key=idempotency_key
+        )
     if not submitted.created:
         response.headers["Idempotent-Replayed"] = "true"
     response.headers["Location"] = f"{API_PREFIX}/jobs/{submitted.job.id}"

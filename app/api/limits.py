@@ -1,4 +1,7 @@
-"""ASGI middleware refusing request bodies above ``max_body_bytes`` with 413."""
+"""ASGI middleware refusing request bodies above ``max_body_bytes`` with 413: at once when
+``Content-Length`` says so, else (chunked bodies) as soon as the bytes received pass the limit.
+In the second case whatever the application answers to its aborted body read (a 400 for "the
+body could not be parsed", an exception) is replaced by the 413."""
 
 from __future__ import annotations
 
@@ -44,15 +47,22 @@ class BodySizeLimit:
 
         async def tracking_send(message: Message) -> None:
             nonlocal started
+            if rejected:  # the application's answer to a body cut short: the 413 instead
+                if not started:
+                    started = True
+                    await self._reject(send)
+                return
             if message["type"] == "http.response.start":
                 started = True
             await send(message)
 
         try:
             await self.app(scope, limited_receive, tracking_send)
-        except _TooLarge:
-            if not started:
-                await self._reject(send)
+        except Exception:
+            if not rejected:
+                raise
+        if rejected and not started:
+            await self._reject(send)
 
     async def _reject(self, send: Send) -> None:
         body: dict[str, Any] = {"detail": f"request body larger than {self.max_bytes} bytes"}

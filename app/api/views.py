@@ -102,7 +102,8 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         409: "Not possible in the job's current state.",
         413: "Request body too large.",
         422: "Invalid request: each entry names the field and the reason.",
-        503: "Database unavailable.",
+        429: "Too many requests with a wrong token from this address (see Retry-After).",
+        503: "Busy (document checks saturated) or database unavailable; see Retry-After.",
     }
     out: dict[int | str, dict[str, Any]] = {}
     for c in codes:

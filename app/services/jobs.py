@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from app.db.models import TERMINAL_STATUSES, Job, JobStatus
-from app.db.repo import IdempotencyConflict, JobStore
+from app.db.repo import IdempotencyConflict, JobStore, body_hash
 from app.schemas import JobDocument, ResultDocument
 from app.services import validation
 from app.services.errors import Conflict, DocumentRejected, NotFound
@@ -56,7 +56,7 @@ def submit(
     if not checked.ok or checked.job is None:
         raise DocumentRejected(checked.problems)
     job = checked.job
-    stored = job.model_dump(mode="json", exclude_unset=True)
+    stored = stored_form(job)
     try:
         row, created = store.create(stored, name=job.name, idempotency_key=idempotency_key)
     except IdempotencyConflict as exc:
@@ -69,6 +69,24 @@ def submit(
     except Exception:
         log.exception("job %s stored but not enqueued; a worker's sweeper will pick it up", row.id)
     return Submission(row, True)
+
+
+def stored_form(job: JobDocument) -> dict[str, Any]:
+    """The job document as stored (and hashed for ``Idempotency-Key`` replays)."""
+    return job.model_dump(mode="json", exclude_unset=True)
+
+
+def replay(store: JobStore, job: JobDocument, idempotency_key: str | None) -> Submission | None:
+    """The earlier job of ``idempotency_key`` for the same body, looked up before any check;
+    None when the key is new (or absent). Raises :class:`Conflict` for a different body."""
+    if idempotency_key is None:
+        return None
+    existing = store._by_key(idempotency_key)  # the repository has no public key lookup yet
+    if existing is None:
+        return None
+    if existing.body_hash != body_hash(stored_form(job)):
+        raise Conflict(f"Idempotency-Key already used for job {existing.id} with a different body")
+    return Submission(get(store, existing.id), False)
 
 
 def get(store: JobStore, job_id: str, *, full: bool = False) -> Job:

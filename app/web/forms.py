@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -359,8 +360,22 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
     return out
 
 
-def document_from_json(text: str) -> FormResult:
-    """A pasted JSON document, or the syntax error with its line and column."""
+def json_depth(value: Any) -> int:
+    """Nesting depth of a parsed JSON value (a scalar is 0, ``[]`` is 1), without recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        deepest = max(deepest, depth)
+        if isinstance(item, dict):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            stack.extend((v, depth + 1) for v in item)
+    return deepest
+
+
+def document_from_json(text: str, max_depth: int = 64) -> FormResult:
+    """A pasted JSON document, or the syntax error with its line and column; nesting deeper
+    than ``max_depth`` and integers of more than 4300 digits are refused with a reason."""
     out = FormResult(None)
     if not text.strip():
         out.add("document", "paste a job document (JSON)")
@@ -369,6 +384,15 @@ def document_from_json(text: str) -> FormResult:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         out.add("document", f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}")
+        return out
+    except RecursionError:
+        out.add("document", f"not accepted: JSON nested deeper than {max_depth} levels")
+        return out
+    except ValueError:  # int() refuses integer literals over sys.get_int_max_str_digits() digits
+        out.add("document", f"not accepted: an integer longer than {sys.get_int_max_str_digits()} digits")
+        return out
+    if json_depth(doc) > max_depth:
+        out.add("document", f"not accepted: JSON nested deeper than {max_depth} levels")
         return out
     if not isinstance(doc, dict):
         out.add("document", "the job document must be a JSON object")

@@ -8,6 +8,7 @@ Every plot is drawn from the stored result document only (``series``, ``gains``,
 
 from __future__ import annotations
 
+import fcntl
 import io
 import os
 import threading
@@ -24,6 +25,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+RENDERS: dict[str, int] = {}  # renders per plot name in this process (tests, diagnostics)
 VERSION = "v1"  # bump when the drawings change: old cache files are then ignored
 FORMATS = {"png": "image/png", "svg": "image/svg+xml"}
 _RC = {
@@ -82,6 +84,8 @@ def _tolerance(result: dict[str, Any]) -> float | None:
 
 
 def _arm(result: dict[str, Any]) -> Any | None:
+    """The planar arm to draw, or None: URDF arms are not drawn (building their model is the
+    workers' job, never the API's)."""
     robot = (result.get("gains") or {}).get("robot")
     if robot is None:
         spec_robot = (result.get("spec") or {}).get("robot") or {}
@@ -91,7 +95,7 @@ def _arm(result: dict[str, Any]) -> Any | None:
             robot = PRESETS.get(spec_robot.get("name", ""), {}).get("robot")
         elif spec_robot.get("type") == "planar":
             robot = spec_robot
-    if robot is None:
+    if robot is None or robot.get("type", "planar") != "planar":
         return None
     from app.solver.models import arm_from_spec
 
@@ -134,11 +138,8 @@ def _draw_path(fig: Figure, result: dict[str, Any]) -> None:
     spatial = ((result.get("spec") or {}).get("robot") or {}).get("type") == "urdf"
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)" if spatial else "y (m)  (gravity along -y)")
-    ax.set_title(
-        "Tool path projected on the base x-y plane, arm drawn at six instants"
-        if spatial
-        else "Tool path in the plane, arm drawn at six instants"
-    )
+    drawn = ", arm drawn at six instants" if arm is not None and q is not None else ""
+    ax.set_title(("Tool path projected on the base x-y plane" if spatial else "Tool path in the plane") + drawn)
     ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
 
 
@@ -399,13 +400,22 @@ def cache_path(data_dir: Path, job_id: str, name: str, fmt: str) -> Path:
 
 def cached_plot(data_dir: Path, job_id: str, result: dict[str, Any], name: str, fmt: str) -> Path:
     """The plot file, rendered on first request (atomic write, so concurrent readers never see
-    half a file)."""
+    half a file). Concurrent first requests render it once: the renderer holds an exclusive
+    ``flock`` on ``<file>.lock`` (threads and processes alike) and the others find the file."""
     path = cache_path(data_dir, job_id, name, fmt)
     if path.exists():
         return path
-    data = render(result, name, fmt)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    fd = os.open(path.with_suffix(f".{fmt}.lock"), os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        if path.exists():  # rendered while we waited
+            return path
+        data = render(result, name, fmt)
+        tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+        RENDERS[name] = RENDERS.get(name, 0) + 1
+    finally:
+        os.close(fd)
     return path

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -26,13 +27,15 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
+from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
+from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
+from app.api.security import page_csrf, set_session_cookie
 from app.api.views import API_PREFIX, job_view, responses
 from app.db.models import Job
 from app.db.repo import JobStore
 from app.services import deploy as deploy_service
-from app.services import jobs, validation
+from app.services import jobs
 from app.services.errors import Conflict
 from app.web import deploy, explain, forms, plots
 
@@ -61,6 +64,7 @@ router = APIRouter(tags=["web"], include_in_schema=False)
 router.include_router(deploy.router)
 plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 
 
 def static_files() -> StaticFiles:
@@ -96,6 +100,14 @@ def _job_context(job: Job) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- pages
+def page(request: Request, name: str, context: dict[str, Any], status_code: int = 200) -> HTMLResponse:
+    """A page with its per-session CSRF token (``csrf``); sets the session cookie when new."""
+    csrf, new_session = page_csrf(request)
+    response = templates.TemplateResponse(request, name, {**context, "csrf": csrf}, status_code=status_code)
+    set_session_cookie(response, new_session)
+    return response
+
+
 def _index(
     request: Request,
     store: JobStore,
@@ -104,11 +116,12 @@ def _index(
     errors: dict[str, list[str]] | None = None,
     offset: int = 0,
     status_code: int = 200,
+    show_jobs: bool = True,
 ) -> HTMLResponse:
-    listed, total = jobs.listing(store, limit=50, offset=offset)
+    listed, total = jobs.listing(store, limit=50, offset=offset) if show_jobs else ([], 0)
     rows = [{"job": job_view(item.job), "doc": item.document} for item in listed]
     done = [r["job"].id for r in rows if r["job"].status.value == "succeeded"][:2]
-    return templates.TemplateResponse(
+    return page(
         request,
         "index.html",
         {
@@ -146,30 +159,38 @@ def index(
 async def submit(
     request: Request, store: StoreDep, queue: QueueDep, settings: SettingsDep, token_ok: PageFormAuth
 ) -> Response:
-    """The submit form, checked server-side; a malformed submission creates no job."""
+    """The submit form, checked server-side; a malformed submission creates no job.
+
+    Same origin, CSRF and token come first (:class:`app.api.deps.PageAuth`): a submission
+    without the token is answered before its document is even read. The check itself runs off
+    the event loop (:class:`app.api.checking.DocumentChecker`)."""
     raw_form = await request.form()
     form = {k: str(v) for k, v in raw_form.items() if isinstance(v, str)}
+    values = {k: v for k, v in form.items() if k not in ("token", "csrf")}  # never echo the token back
+    if not token_ok:  # no listing either when reads need the token
+        values.setdefault("document", "")
+        errors = {"token": [TOKEN_REFUSED]}
+        return await run_in_threadpool(
+            _index, request, store, settings, values, errors, status_code=422, show_jobs=not settings.protect_reads
+        )
     read = (
-        forms.document_from_json(form.get("document", ""))
+        forms.document_from_json(form.get("document", ""), settings.max_json_depth)
         if form.get("mode") == "json"
         else forms.document_from_guided(form)
     )
     errors = dict(read.errors)
     document = read.document
     checked = None
-    if document is not None:  # all problems at once, token or not
-        checked = validation.check(document, settings)
+    if document is not None:
+        checked = await request.app.state.checker.check(document)
         known = forms.known_fields()
         for path, reason in checked.problems:
             key = forms.field_for(path, form, known)
             errors.setdefault(key, []).append(reason if key == path else f"{path}: {reason}")
-    if not token_ok:
-        errors.setdefault("token", []).append("missing or wrong API token (DLCC_API_TOKEN)")
     if errors or checked is None:
-        values = {k: v for k, v in form.items() if k != "token"}  # never echo the token back
         values.setdefault("document", forms.values_from_document(document)["document"] if document else "")
-        return _index(request, store, settings, values, errors, status_code=422)
-    job = jobs.submit(store, queue, settings, checked).job
+        return await run_in_threadpool(_index, request, store, settings, values, errors, status_code=422)
+    job = (await run_in_threadpool(jobs.submit, store, queue, settings, checked)).job
     return RedirectResponse(f"/jobs/{job.id}", status_code=303)
 
 
@@ -189,7 +210,7 @@ def job_page(request: Request, job_id: JobId, store: StoreDep, settings: Setting
         "allowlist": list(settings.serial_allowlist),
         "history": deploy_service.recent(store, job.id) if ctx["terminal"] else [],
     }
-    return templates.TemplateResponse(request, "job.html", ctx)
+    return page(request, "job.html", ctx)
 
 
 @router.get("/compare", response_class=HTMLResponse, dependencies=[ReadAuth])
@@ -201,15 +222,15 @@ def compare(
     """Jobs side by side: ``?ids=a,b`` (or ``?ids=a&ids=b`` from the list's checkboxes)."""
     wanted = [i.strip() for chunk in ids or [] for i in chunk.split(",") if i.strip()][:6]
     jobs = []
-    missing = []
+    missing = 0
     for i in dict.fromkeys(wanted):
-        job = store.get(i, full=True) if len(i) <= 64 else None
+        job = store.get(i, full=True) if JOB_ID.fullmatch(i) else None
         if job is None:
-            missing.append(i)
+            missing += 1  # counted, never echoed: the page shows no text of the caller's choosing
         else:
             jobs.append(_job_context(job))
     shared = [n for n in plots.PLOTS if any(n in j["plot_names"] for j in jobs)]
-    return templates.TemplateResponse(
+    return page(
         request,
         "compare.html",
         {"jobs": jobs, "missing": missing, "plot_names": shared},
@@ -246,9 +267,10 @@ def get_plot(
             path = plots.cached_plot(settings.data_dir, job_id, job.result, name, fmt)
         except plots.PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
+    cache = "private, max-age=86400" if settings.protect_reads else "public, max-age=86400"
     return FileResponse(
         path,
         media_type=plots.FORMATS[fmt],
-        headers={"Cache-Control": "public, max-age=86400"},
+        headers={"Cache-Control": cache},
         filename=None,
     )

@@ -14,7 +14,8 @@
   var tokenEl = $("deploy-token");
 
   var headers = function (json) {
-    var h = { Accept: "application/json", "X-DLCC-Page": "1" };
+    var csrf = document.querySelector('meta[name="dlcc-csrf"]');
+    var h = { Accept: "application/json", "X-DLCC-Page": "1", "X-DLCC-CSRF": csrf ? csrf.content : "" };
     if (json) h["Content-Type"] = "application/json";
     if (tokenEl && tokenEl.value) h["X-DLCC-Token"] = tokenEl.value;
     return h;
@@ -74,7 +75,7 @@
     }
     var keep = portSel.value;
     note.textContent = "Looking for gateways at id " + device.value + "…";
-    var q = "?device_id=" + encodeURIComponent(device.value) + "&baudrate=" + encodeURIComponent(baud.value);
+    var q = "?probe=true&device_id=" + encodeURIComponent(device.value) + "&baudrate=" + encodeURIComponent(baud.value);
     return call("GET", "/ports" + q).then(function (res) {
       if (!res.ok) { note.textContent = words(res); return; }
       var ports = res.data.ports || [];
