@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from app.services.numbers import out_of_range
 from app.solver.gains import GainTable
 from app.solver.problem import job_errors
 from app.solver.progress import Progress as SolverProgress
@@ -30,6 +31,23 @@ def _load(path: Path) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise _InputError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise _InputError(f"{path}: JSON nested too deeply") from None
+    except ValueError:  # an integer literal over sys.get_int_max_str_digits() digits
+        raise _InputError(f"{path}: an integer longer than {sys.get_int_max_str_digits()} digits") from None
+
+
+def document_errors(doc: Any) -> list[tuple[str, str]]:
+    """Every problem with ``doc`` as ``(field, reason)``: numbers of no physical size first
+    (:func:`app.services.numbers.out_of_range`), then the solver's own checks. A check that
+    crashes is reported as a problem of the document, never as a traceback."""
+    big = out_of_range(doc)
+    if big:
+        return big
+    try:
+        return job_errors(doc)
+    except (OverflowError, ValueError, ArithmeticError, RecursionError) as exc:
+        return [("(document)", f"could not be checked: {type(exc).__name__}")]
 
 
 class _InputError(Exception):
@@ -103,7 +121,7 @@ def register(app: typer.Typer) -> None:
         except _InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise typer.Exit(2) from None
-        errors = job_errors(doc)
+        errors = document_errors(doc)
         if errors:
             for field, reason in errors:
                 print(f"error: {field}: {reason}", file=sys.stderr)

@@ -19,7 +19,8 @@ import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-from app.services import validation
+from app.schemas import JobDocument
+from app.services import numbers, validation
 from app.services.errors import ServiceError
 from app.settings import Settings
 
@@ -59,6 +60,10 @@ class DocumentChecker:
         self._lock = threading.Lock()
 
     def _run(self, document: Any) -> validation.CheckedDocument:
+        raw = document.model_dump(mode="python") if isinstance(document, JobDocument) else document
+        big = numbers.out_of_range(raw)
+        if big:
+            return validation.CheckedDocument(None, big)
         try:
             checked = validation.check(document, self.settings)
         except Exception:  # validation promises not to raise; if it does, the caller gets a reason

@@ -37,21 +37,38 @@ def parse_expression(text: str, t: ca.SX, parameters: Mapping[str, float], field
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise SpecError(field, f"not a valid formula ({exc.msg} at column {exc.offset})") from None
+    except (RecursionError, MemoryError, ValueError):  # nesting too deep, or a huge integer literal
+        raise SpecError(field, "formula too deeply nested or with a number too long to read") from None
     if sum(1 for _ in ast.walk(tree)) > MAX_NODES:
         raise SpecError(field, f"formula has more than {MAX_NODES} parts")
     for name in parameters:
         if name == "t" or name in FUNCTIONS:
             raise SpecError(f"{field}", f"parameter name '{name}' is reserved")
-    return _build(tree.body, t, parameters, field)
+    try:
+        return _build(tree.body, t, parameters, field)
+    except RecursionError:
+        raise SpecError(field, "formula too deeply nested") from None
+
+
+def _finite(value: float, field: str) -> float:
+    """A constant sub-result, refused unless finite (``1e308 * 10`` is inf, not an error, in Python)."""
+    if not math.isfinite(value):
+        raise SpecError(field, "a constant part of the formula is not a finite number")
+    return value
 
 
 def _build(node: ast.AST, t: ca.SX, params: Mapping[str, float], field: str):  # noqa: C901
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, int | float):
             raise SpecError(field, f"only numbers are allowed as constants, not {node.value!r}")
-        if not math.isfinite(float(node.value)):
+        try:
+            value = float(node.value)
+        except OverflowError:  # an integer literal beyond the float range (about 1.8e308)
+            digits = len(str(node.value))
+            raise SpecError(field, f"the number {str(node.value)[:12]}... ({digits} digits) is too large") from None
+        if not math.isfinite(value):
             raise SpecError(field, "non-finite number")
-        return float(node.value)
+        return value
     if isinstance(node, ast.Name):
         if node.id == "t":
             return t
@@ -66,16 +83,17 @@ def _build(node: ast.AST, t: ca.SX, params: Mapping[str, float], field: str):  #
         a = _build(node.left, t, params, field)
         b = _build(node.right, t, params, field)
         op = type(node.op)
+        constants = isinstance(a, float) and isinstance(b, float)
         if op is ast.Add:
-            return a + b
+            return _finite(a + b, field) if constants else a + b
         if op is ast.Sub:
-            return a - b
+            return _finite(a - b, field) if constants else a - b
         if op is ast.Mult:
-            return a * b
+            return _finite(a * b, field) if constants else a * b
         if op is ast.Div:
             if isinstance(b, float) and b == 0.0:
                 raise SpecError(field, "division by zero")
-            return a / b
+            return _finite(a / b, field) if constants else a / b
         if isinstance(b, float) and abs(b) > 64:
             raise SpecError(field, "exponent larger than 64 in magnitude")
         if isinstance(a, float) and isinstance(b, float):
