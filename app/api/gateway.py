@@ -60,8 +60,9 @@ def _responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     summary="Push a job's controller to an arm gateway",
     description="Uploads the job's gain table to the gateway at `port` (on `DLCC_SERIAL_ALLOWLIST`, else 403 "
     "before anything is opened), verifies it by reading back the slot's CRC-32 and arms it. A controller "
-    "whose verification did not pass is refused (409) unless `force` is true and a `reason` is given. Every "
-    "attempt on an existing job is recorded in its deployment history.",
+    "whose verification did not pass is refused (409) unless `force` is true and a `reason` is given; so is "
+    "a device that is running a controller (an upload would halt the arm). Every attempt on an existing job "
+    "is recorded in its deployment history (the newest 200 are kept).",
 )
 def deploy_job(job_id: JobId, body: Annotated[DeployRequest, Body()], store: StoreDep, settings: SettingsDep) -> Any:
     return deploy.deploy(store, settings, job_id, body)
@@ -91,11 +92,17 @@ def job_deployments(
     responses=_responses(401, 422),
     summary="Allowlisted serial ports and what answers on each",
 )
-def gateway_ports(settings: SettingsDep, baudrate: Baudrate = DEFAULT_BAUDRATE, device_id: DeviceId = 1) -> PortList:
-    """The existing character devices named by `DLCC_SERIAL_ALLOWLIST` (globs expanded, at most 64), each
-    probed with a PING at `device_id`. Names of the same device (symlinks) share one probe; a device busy
-    with another operation is not probed (`busy: true`)."""
-    return devices.ports(settings, baudrate, device_id)
+def gateway_ports(
+    settings: SettingsDep,
+    baudrate: Baudrate = DEFAULT_BAUDRATE,
+    device_id: DeviceId = 1,
+    probe: Annotated[bool, Query(description="Send each device a PING (nothing is opened otherwise).")] = False,
+) -> PortList:
+    """The existing character devices named by `DLCC_SERIAL_ALLOWLIST` (globs expanded, at most 64). Only
+    with `probe=true` is each sent a PING at `device_id`: names of the same device (symlinks) share one
+    probe, sent through an exact allowlist entry when one names it; a device busy with another operation is
+    not probed (`busy: true`)."""
+    return devices.ports(settings, baudrate, device_id, probe)
 
 
 _STATUS_DOC = "Device status: state, flags, last_command, last_result (plus port, baudrate, device_id)."

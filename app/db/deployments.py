@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 
 from app.db.models import Deployment, utcnow
 from app.db.repo import JobStore
@@ -54,3 +54,16 @@ def list_deployments(
 def get_deployment(store: JobStore, deployment_id: int) -> Deployment | None:
     with store.session() as s:
         return s.get(Deployment, deployment_id)
+
+
+def prune_deployments(store: JobStore, job_id: str, keep: int) -> int:
+    """Delete all but the ``keep`` newest attempts of a job; returns how many were deleted."""
+    with store.write.begin() as s:
+        newest = (
+            select(Deployment.id)
+            .where(Deployment.job_id == job_id)
+            .order_by(Deployment.created_at.desc(), Deployment.id.desc())
+            .limit(keep)
+        )
+        gone = s.execute(delete(Deployment).where(Deployment.job_id == job_id, Deployment.id.not_in(newest)))
+    return int(gone.rowcount or 0)

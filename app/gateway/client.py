@@ -39,6 +39,8 @@ __all__ = [
     "ArmRefusedError",
     "DeviceError",
     "DeviceInfo",
+    "DeviceRunningError",
+    "SlotMismatchError",
     "GatewayClient",
     "GatewayError",
     "LayoutMismatchError",
@@ -57,6 +59,14 @@ __all__ = [
     "stop",
     "telemetry",
 ]
+
+
+class DeviceRunningError(GatewayError):
+    """The device is running a controller: an upload would halt the arm mid-motion."""
+
+
+class SlotMismatchError(GatewayError):
+    """The controller in the device's slot is not the one the caller meant to run."""
 
 
 @dataclass
@@ -111,9 +121,9 @@ class GatewayClient:
         self.stats = LinkStats()
         self.parser = p.PacketParser(max_length=65535)
         self._deadline: float | None = None
-        try:
+        try:  # exclusive: a second opener (another program, another host process) is refused
             self.ser = serial.Serial(
-                port, baudrate=baudrate, timeout=0.002, write_timeout=max(1.0, timeout * 10)
+                port, baudrate=baudrate, timeout=0.002, write_timeout=max(1.0, timeout * 10), exclusive=True
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortError(f"cannot open {port}: {exc}") from exc
@@ -368,12 +378,19 @@ def deploy(
     timeout: float = 0.1,
     retries: int = 8,
     deadline_s: float = 120.0,
+    halt_running: bool = False,
 ) -> dict[str, Any]:
     """Open ``port``, upload the gain-table document, verify by CRC-32, arm; close the port.
 
-    Returns the :meth:`GatewayClient.upload` report plus ``port``, ``baudrate``, ``device_id``.
-    Raises :class:`GatewayError` subclasses (see module) on failure."""
+    A device that is running a controller is left alone (:class:`DeviceRunningError`) unless
+    ``halt_running``. Returns the :meth:`GatewayClient.upload` report plus ``port``,
+    ``baudrate``, ``device_id``. Raises :class:`GatewayError` subclasses (see module) on failure."""
     with GatewayClient(port, baudrate, device_id, timeout=timeout, retries=retries) as client:
+        client.info()
+        if not halt_running and client.status()["state"] == "running":
+            raise DeviceRunningError(
+                f"device {device_id} on {port} is running a controller; an upload would halt the arm"
+            )
         report = client.upload(table, arm=arm, deadline_s=deadline_s)
     return {**report, "port": port, "baudrate": baudrate, "device_id": device_id}
 
@@ -409,10 +426,19 @@ def run(
     *,
     realtime: bool | None = None,
     timeout: float = 0.1,
+    expected_crc: int | None = None,
 ) -> dict[str, Any]:
-    """Start the armed controller; returns the status dict."""
+    """Start the armed controller; returns the status dict. With ``expected_crc`` the slot's
+    CRC-32 (as the device computed it) must equal it first, else :class:`SlotMismatchError`."""
     with GatewayClient(port, baudrate, device_id, timeout=timeout) as client:
         client.info()
+        if expected_crc is not None:
+            device_crc = client.read_u32(ct.ADDR_SLOT_CRC_COMPUTED)
+            if device_crc != expected_crc:
+                raise SlotMismatchError(
+                    f"the slot of device {device_id} on {port} holds controller CRC-32 {device_crc:08x}, "
+                    f"not this job's {expected_crc:08x}; deploy this job first"
+                )
         client.run(realtime=realtime)
         return client.status()
 

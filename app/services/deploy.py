@@ -16,7 +16,7 @@ import time
 from typing import Any
 
 from app import gateway
-from app.db.deployments import list_deployments, record_deployment
+from app.db.deployments import list_deployments, prune_deployments, record_deployment
 from app.db.models import Deployment, Job
 from app.db.repo import JobStore
 from app.gateway import control_table
@@ -32,6 +32,7 @@ DEPLOY_TIMEOUT_S = 0.1  # per exchange attempt without any answer
 DEPLOY_RETRIES = 8
 DEPLOY_DEADLINE_S = 60.0  # a whole upload
 HISTORY_LIMIT = 50
+HISTORY_KEEP = 200  # attempts kept per job; older ones are deleted as new ones are recorded
 
 
 def gate(job: Job, request: DeployRequest) -> tuple[dict[str, Any], bool]:
@@ -57,8 +58,23 @@ def gate(job: Job, request: DeployRequest) -> tuple[dict[str, Any], bool]:
     try:
         control_table.encode_slot(table)
     except Exception as exc:  # a table the gateway format cannot hold
-        raise DeployRefused(409, f"the gain table cannot be encoded for the gateway: {exc}") from exc
+        log.warning("gain table of job %s cannot be encoded: %s", job.id, exc)
+        raise DeployRefused(409, "the gain table cannot be encoded for the gateway (logged on the server)") from exc
     return table, verified
+
+
+def slot_crc(store: JobStore, job_id: str) -> int:
+    """CRC-32 of the slot image of the job's gain table: what a device armed with it holds.
+    Raises :class:`~app.services.errors.NotFound`, or :class:`DeployRefused` (409) without one."""
+    job = jobs.get(store, job_id, full=True)
+    table = (job.result or {}).get("gains") if isinstance(job.result, dict) else None
+    if not isinstance(table, dict) or not table:
+        raise DeployRefused(409, f"job {job.status} without a gain table; nothing of it can be running")
+    try:
+        return control_table.crc32(control_table.encode_slot(table))
+    except Exception as exc:  # a table the gateway format cannot hold was never deployed
+        log.warning("gain table of job %s cannot be encoded: %s", job_id, exc)
+        raise DeployRefused(409, "this job's gain table cannot be encoded for the gateway") from exc
 
 
 def _clean(text: str | None) -> str | None:
@@ -79,6 +95,7 @@ def _record(store: JobStore, job: Job, request: DeployRequest, job_verified: boo
             job_verified=job_verified,
             **fields,
         )
+        prune_deployments(store, job.id, HISTORY_KEEP)
         return row.id
     except Exception:  # the device outcome is the answer; the history is best effort
         log.exception("could not record a deployment of job %s", job.id)
@@ -86,6 +103,8 @@ def _record(store: JobStore, job: Job, request: DeployRequest, job_verified: boo
 
 
 def _upload(settings: Settings, table: dict[str, Any], request: DeployRequest) -> dict[str, Any]:
+    """The upload; a running arm is halted only when forced with a reason (the row records both)."""
+    halt_running = request.force and bool((request.reason or "").strip())
     with devices.session(settings, request.port, LOCK_WAIT_S):
         return gateway.deploy(
             table,
@@ -96,6 +115,7 @@ def _upload(settings: Settings, table: dict[str, Any], request: DeployRequest) -
             timeout=DEPLOY_TIMEOUT_S,
             retries=DEPLOY_RETRIES,
             deadline_s=DEPLOY_DEADLINE_S,
+            halt_running=halt_running,
         )
 
 

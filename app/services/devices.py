@@ -45,7 +45,7 @@ def classify(exc: BaseException, port: str) -> GatewayFailure:
     if isinstance(exc, serial.SerialException | OSError):
         return GatewayFailure(502, f"serial I/O error on {port}: {exc}", name)
     log.error("unexpected gateway failure on %s", port, exc_info=exc)
-    return GatewayFailure(502, f"unexpected gateway failure on {port}: {name}: {exc}", name)
+    return GatewayFailure(502, f"unexpected gateway failure on {port} ({name}; logged on the server)", name)
 
 
 def forbidden(port: str) -> DeployRefused:
@@ -72,12 +72,16 @@ def session(settings: Settings, port: str, wait_s: float = LOCK_WAIT_S) -> Itera
         with port_lock(settings, port, wait_s):
             try:
                 yield
-            except (DeployRefused, GatewayFailure):
+            except (DeployRefused, GatewayFailure, gateway.DeviceRunningError, gateway.SlotMismatchError):
                 raise
             except Exception as exc:  # every gateway failure becomes a 502/504
                 raise classify(exc, port) from exc
     except PortBusy as exc:
         raise DeployRefused(409, f"port {port} is busy with another gateway operation; try again") from exc
+    except gateway.DeviceRunningError as exc:
+        raise DeployRefused(409, f"{exc}; stop it first, or send force: true and a reason") from exc
+    except gateway.SlotMismatchError as exc:
+        raise DeployRefused(409, str(exc)) from exc
 
 
 def _call(
@@ -88,9 +92,10 @@ def _call(
     return {**out, "port": target.port, "baudrate": target.baudrate, "device_id": target.device_id}
 
 
-def run(settings: Settings, target: RunRequest) -> dict[str, Any]:
-    """Command RUN (the device re-checks the slot's CRC); returns the device status."""
-    return _call(settings, target, gateway.run, realtime=target.realtime)
+def run(settings: Settings, target: RunRequest, expected_crc: int | None = None) -> dict[str, Any]:
+    """Command RUN (the device re-checks the slot's CRC); returns the device status. With
+    ``expected_crc`` a slot holding another controller is refused (409) before RUN is sent."""
+    return _call(settings, target, gateway.run, realtime=target.realtime, expected_crc=expected_crc)
 
 
 def stop(settings: Settings, target: GatewayTarget) -> dict[str, Any]:
@@ -116,16 +121,18 @@ def _probe(settings: Settings, port: str, baudrate: int, device_id: int) -> tupl
         return True, None
 
 
-def ports(settings: Settings, baudrate: int, device_id: int) -> PortList:
-    """The existing character devices named by the allowlist, each probed with a PING at
-    ``device_id``. Names of the same device (symlinks) share one probe; a device busy with
-    another operation is not probed (``busy``)."""
+def ports(settings: Settings, baudrate: int, device_id: int, probe: bool = False) -> PortList:
+    """The existing character devices named by the allowlist; with ``probe`` each is sent a
+    PING at ``device_id`` (nothing is opened otherwise). Names of the same device (symlinks)
+    share one probe, sent through an exact allowlist entry when one names the device; a device
+    busy with another operation is not probed (``busy``)."""
     names = expand_allowlist(settings.serial_allowlist)
+    exact = set(settings.serial_allowlist)
     devices: dict[str, str] = {}  # real path -> the name it is probed through
-    for name in names:
+    for name in sorted(names, key=lambda n: n not in exact):  # exact entries first
         devices.setdefault(os.path.realpath(name), name)
-    answers: dict[str, tuple[bool, dict[str, Any] | None]] = {}
-    if devices:
+    answers: dict[str, tuple[bool, dict[str, Any] | None]] = {real: (False, None) for real in devices}
+    if devices and probe:
         with ThreadPoolExecutor(max_workers=min(PROBE_WORKERS, len(devices))) as pool:
             found = pool.map(lambda p: _probe(settings, p, baudrate, device_id), devices.values())
             answers = dict(zip(devices, found, strict=True))

@@ -8,7 +8,8 @@ the token the user typed, sent as ``X-DLCC-Token``).
 - ``GET  /jobs/{id}/deploy/ports?device_id=&baudrate=``: allowlisted ports and what answers.
 - ``POST /jobs/{id}/deploy`` ``{port, device_id, baudrate, force, reason}``: upload, verify, arm.
 - ``GET  /jobs/{id}/deploy/history``: the job's deployment history (newest first).
-- ``POST /jobs/{id}/deploy/run`` ``{port, device_id, baudrate, realtime}``, ``POST .../stop``.
+- ``POST /jobs/{id}/deploy/run`` ``{port, device_id, baudrate, realtime}`` (refused, 409, unless
+  the device's slot holds this job's controller: CRC-32 compared first), ``POST .../stop``.
 - ``GET  /jobs/{id}/deploy/telemetry?port=&device_id=&baudrate=``.
 
 Answers are the API's own (status code and JSON body), so the page shows the API's words.
@@ -77,8 +78,9 @@ def deploy_ports(
     _auth: PageScriptAuth,
     baudrate: Baud = DEFAULT_BAUDRATE,
     device_id: DeviceId = 1,
+    probe: bool = False,
 ) -> Response:
-    return _answer(devices.ports(settings, baudrate, device_id))
+    return _answer(devices.ports(settings, baudrate, device_id, probe))
 
 
 @router.post("/jobs/{job_id}/deploy")
@@ -94,8 +96,13 @@ def deploy_history(job_id: JobId, store: StoreDep) -> Response:
 
 
 @router.post("/jobs/{job_id}/deploy/run")
-async def deploy_run(request: Request, job_id: JobId, settings: SettingsDep, _auth: PageScriptAuth) -> Response:
-    return await _post(request, RunRequest, lambda body: devices.run(settings, body))
+async def deploy_run(
+    request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep, _auth: PageScriptAuth
+) -> Response:
+    """RUN, refused (409) unless the device's slot holds this job's controller (CRC-32)."""
+    return await _post(
+        request, RunRequest, lambda body: devices.run(settings, body, deploy_service.slot_crc(store, job_id))
+    )
 
 
 @router.post("/jobs/{job_id}/deploy/stop")
