@@ -40,6 +40,7 @@ _TEXT = {
     401: ("Missing or invalid bearer token.", ErrorBody),
     403: ("The port is not on DLCC_SERIAL_ALLOWLIST (nothing was opened).", ErrorBody),
     413: ("Request body too large.", ErrorBody),
+    429: ("Too many requests with a wrong token from this address (see Retry-After).", ErrorBody),
     404: ("No such job.", ErrorBody),
     409: ("The job has no gain table, its controller is unverified, or the port is busy.", ErrorBody),
     422: ("Invalid request: each entry names the field and the reason.", ValidationErrorBody),
@@ -49,6 +50,8 @@ _TEXT = {
 
 
 def _responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    if 401 in codes:  # every token check is rate limited
+        codes = (*codes, 429)
     return {c: {"description": _TEXT[c][0], "model": _TEXT[c][1]} for c in codes}
 
 

@@ -8,6 +8,7 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from app.db.models import Job, JobStatus
+from app.services.errors import public_error
 
 API_PREFIX = "/api/v1"
 
@@ -69,8 +70,8 @@ def job_view(job: Job) -> JobView:
         attempts=int(job.attempts or 0),
         worker_id=job.worker_id,
         cancel_requested=bool(job.cancel_requested),
-        error=job.error,
-        infeasibility_reason=job.error if job.status == JobStatus.infeasible else None,
+        error=public_error(job.error),
+        infeasibility_reason=public_error(job.error) if job.status == JobStatus.infeasible else None,
         dlcc_kg=job.dlcc_kg,
         summary=JobSummary(
             dlcc_kg=job.dlcc_kg,
@@ -106,6 +107,8 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         503: "Busy (document checks saturated) or database unavailable; see Retry-After.",
     }
     out: dict[int | str, dict[str, Any]] = {}
+    if 401 in codes and 429 not in codes:  # every token check is rate limited
+        codes = (*codes, 429)
     for c in codes:
         out[c] = {"description": text[c], "model": ValidationErrorBody if c == 422 else ErrorBody}
     return out

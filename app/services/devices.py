@@ -121,6 +121,15 @@ def _probe(settings: Settings, port: str, baudrate: int, device_id: int) -> tupl
         return True, None
 
 
+def _busy(settings: Settings, port: str) -> bool:
+    """Whether another operation holds the device's lock (the device itself is not opened)."""
+    try:
+        with port_lock(settings, port, wait_s=0.0):
+            return False
+    except PortBusy:
+        return True
+
+
 def ports(settings: Settings, baudrate: int, device_id: int, probe: bool = False) -> PortList:
     """The existing character devices named by the allowlist; with ``probe`` each is sent a
     PING at ``device_id`` (nothing is opened otherwise). Names of the same device (symlinks)
@@ -131,7 +140,7 @@ def ports(settings: Settings, baudrate: int, device_id: int, probe: bool = False
     devices: dict[str, str] = {}  # real path -> the name it is probed through
     for name in sorted(names, key=lambda n: n not in exact):  # exact entries first
         devices.setdefault(os.path.realpath(name), name)
-    answers: dict[str, tuple[bool, dict[str, Any] | None]] = {real: (False, None) for real in devices}
+    answers = {real: (_busy(settings, name), None) for real, name in devices.items()}
     if devices and probe:
         with ThreadPoolExecutor(max_workers=min(PROBE_WORKERS, len(devices))) as pool:
             found = pool.map(lambda p: _probe(settings, p, baudrate, device_id), devices.values())

@@ -17,7 +17,7 @@ from app.db.models import TERMINAL_STATUSES, Job, JobStatus
 from app.db.repo import IdempotencyConflict, JobStore, body_hash
 from app.schemas import JobDocument, ResultDocument
 from app.services import validation
-from app.services.errors import Conflict, DocumentRejected, NotFound
+from app.services.errors import Conflict, DocumentRejected, NotFound, public_error
 from app.settings import Settings
 from worker.queue import JobQueue
 
@@ -114,8 +114,11 @@ def result(store: JobStore, job_id: str) -> dict[str, Any]:
     job = get(store, job_id, full=True)
     if job.result is None:
         if job.status in TERMINAL_STATUSES:
-            raise Conflict(f"job {job.status} without a result: {job.error or ''}".strip())
+            raise Conflict(f"job {job.status} without a result: {public_error(job.error) or ''}".strip())
         raise Conflict(f"job is {job.status}; no result yet")
+    message = job.result.get("message") if isinstance(job.result, dict) else None
+    if isinstance(message, str) and public_error(message) != message:
+        return {**job.result, "message": public_error(message)}
     return job.result
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.services.errors import public_error
+
 TERMINAL = {"succeeded", "infeasible", "failed", "cancelled"}
 
 
@@ -61,8 +63,12 @@ def binding_words(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
-    """Headline of a job: ``{"tone": ok|warn|bad|info, "title": ..., "details": [...]}``."""
-    r = result or {}
+    """Headline of a job: ``{"tone": ok|warn|bad|info, "title": ..., "details": [...]}``.
+    Exception text (from the worker or the result's message) is shown as a reason only."""
+    r = dict(result or {})
+    if r.get("message"):
+        r["message"] = public_error(r["message"])
+    error = public_error(error)
     status = r.get("status") or job_status
     if job_status not in TERMINAL:
         return {"tone": "info", "title": f"Job {job_status}", "details": []}

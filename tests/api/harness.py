@@ -17,7 +17,7 @@ from typing import Any
 import httpx
 
 REPO = Path(__file__).resolve().parents[2]
-TOKEN = "test-token-0123456789"
+TOKEN = "test-token-Kq3vZ8pW1xYb7N2mR5tL0cJ9hF4dG6sA"  # >= 32 random bytes' worth (item 16)
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 API = "/api/v1"
 

@@ -284,7 +284,7 @@ def test_off_allowlist_is_403_and_opens_nothing(rig: Rig) -> None:
 
 
 def test_ports_lists_allowlisted_devices_and_what_answers(rig: Rig) -> None:
-    r = rig.http.get("/gateway/ports", headers=AUTH)
+    r = rig.http.get("/gateway/ports", params={"probe": "true"}, headers=AUTH)
     assert r.status_code == 200, r.text
     body = r.json()
     ports = {p["port"]: p for p in body["ports"]}
@@ -299,7 +299,7 @@ def test_ports_lists_allowlisted_devices_and_what_answers(rig: Rig) -> None:
     assert ports[rig.sim_link]["realpath"] == rig.sim
     assert ports[rig.sim_link]["patterns"] == [body["allowlist"][2]]
     # another id on the same bus: nothing answers
-    other = rig.http.get("/gateway/ports", params={"device_id": 7}, headers=AUTH).json()
+    other = rig.http.get("/gateway/ports", params={"device_id": 7, "probe": "true"}, headers=AUTH).json()
     assert all(p["answer"] is None for p in other["ports"])
 
 

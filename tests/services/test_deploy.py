@@ -191,7 +191,7 @@ def test_a_busy_port_is_refused_and_not_probed(
 def test_ports_lists_what_answers_on_each(
     allowed: Settings, gateway: VirtualGateway, wrong_arm: VirtualGateway, silent: SilentPort
 ) -> None:
-    listing = devices.ports(allowed, 1_000_000, 1)
+    listing = devices.ports(allowed, 1_000_000, 1, probe=True)
     answers = {p.port: p.answer for p in listing.ports}
     assert set(answers) == {gateway.port, wrong_arm.port, silent.path}
     assert answers[gateway.port]["is_gateway"] and answers[gateway.port]["dof"] == 2
