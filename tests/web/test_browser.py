@@ -214,8 +214,10 @@ def test_malformed_form_shows_field_errors_and_creates_no_job(
     doc = quick_job("bad")
     doc["robot"]["links"][0]["mass"] = -2
     page.get_by_label("Job document (JSON", exact=False).fill(json.dumps(doc))
-    page.get_by_role("button", name="Submit job").click()  # no token this time: both problems shown
+    page.get_by_role("button", name="Submit job").click()  # no token: refused before the document is read
     assert "token" in (page.text_content("#err-token") or "")
+    page.get_by_label("API token (DLCC_API_TOKEN)").fill(TOKEN)
+    page.get_by_role("button", name="Submit job").click()
     assert "robot.links.0.mass" in (page.text_content("#err-document") or "")
     page.get_by_label("Job document (JSON", exact=False).fill(json.dumps(quick_job("no token")))
     page.get_by_label("API token (DLCC_API_TOKEN)").fill("wrong")

@@ -7,6 +7,7 @@ watch the telemetry update, and see that the port off the allowlist is never off
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -172,9 +173,10 @@ def test_proxy_asks_for_the_token_outside_development(
 
     settings = Settings(env="test", api_token=TOKEN, data_dir=service.data_dir, serial_allowlist=[sims["allowed"].port])
     page = {"X-DLCC-Page": "1"}
-    with TestClient(create_app(settings)) as c:
+    with TestClient(create_app(settings), base_url="http://localhost") as c:  # an allowed Host
         html = c.get(f"/jobs/{verified_job['id']}").text
         assert 'id="deploy-token"' in html and TOKEN not in html
+        page["X-DLCC-CSRF"] = re.search(r'name="dlcc-csrf" content="([0-9a-f]+)"', html).group(1)  # type: ignore[union-attr]
         assert c.get(f"/jobs/{verified_job['id']}/deploy/ports", headers=page).status_code == 401
         wrong = {**page, "X-DLCC-Token": "nope"}
         assert c.get(f"/jobs/{verified_job['id']}/deploy/ports", headers=wrong).status_code == 401
