@@ -383,14 +383,16 @@ def deploy(
     """Open ``port``, upload the gain-table document, verify by CRC-32, arm; close the port.
 
     A device that is running a controller is left alone (:class:`DeviceRunningError`) unless
-    ``halt_running``. Returns the :meth:`GatewayClient.upload` report plus ``port``,
+    ``halt_running``, which sends STOP first. Returns the :meth:`GatewayClient.upload` report plus ``port``,
     ``baudrate``, ``device_id``. Raises :class:`GatewayError` subclasses (see module) on failure."""
     with GatewayClient(port, baudrate, device_id, timeout=timeout, retries=retries) as client:
         client.info()
-        if not halt_running and client.status()["state"] == "running":
-            raise DeviceRunningError(
-                f"device {device_id} on {port} is running a controller; an upload would halt the arm"
-            )
+        if client.status()["state"] == "running":
+            if not halt_running:
+                raise DeviceRunningError(
+                    f"device {device_id} on {port} is running a controller; an upload would halt the arm"
+                )
+            client.stop()
         report = client.upload(table, arm=arm, deadline_s=deadline_s)
     return {**report, "port": port, "baudrate": baudrate, "device_id": device_id}
 
