@@ -66,7 +66,7 @@ def job_view(job: Job) -> JobView:
         progress=float(job.progress or 0.0),
         stage=job.stage or "",
         iteration=int(job.iteration or 0),
-        message=job.message or "",
+        message=public_error(job.message) or "",
         attempts=int(job.attempts or 0),
         worker_id=job.worker_id,
         cancel_requested=bool(job.cancel_requested),

@@ -129,8 +129,10 @@ def test_weak_tokens_stop_start_up(tmp_path: Path) -> None:
 
 def test_repeated_wrong_tokens_are_answered_429(tmp_path: Path) -> None:
     with app_client(tmp_path, auth_failures_per_minute=5) as c:
-        codes = [c.post("/api/v1/jobs", json=quick_job(), headers={"Authorization": f"Bearer guess{i}"}).status_code
-                 for i in range(8)]
+        codes = [
+            c.post("/api/v1/jobs", json=quick_job(), headers={"Authorization": f"Bearer guess{i}"}).status_code
+            for i in range(8)
+        ]
         assert codes == [401] * 5 + [429] * 3
         r = c.post("/api/v1/jobs", json=quick_job(), headers=AUTH)
         assert r.status_code == 429 and 1 <= int(r.headers["retry-after"]) <= 61  # even the right one waits

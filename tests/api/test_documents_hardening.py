@@ -1,0 +1,183 @@
+"""Hostile documents and what clients get to read (issue 13, items 11, 12, 14, 18): every one is
+refused with the field named, or answered without the server's internals."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from app.web import plots
+from tests.api.harness import AUTH, REPO, TOKEN, quick_job, small_job
+from tests.api.security_app import app_client, submit_form
+from tests.services.conftest import finished_job
+
+
+def _expression_job() -> dict[str, Any]:
+    doc = json.loads((REPO / "examples" / "seed-expression.json").read_text())
+    doc["trajectory"]["joints"][0] = "1" * 400 + " * t**2"
+    return doc
+
+
+def _geared_job() -> dict[str, Any]:
+    doc = small_job("geared")
+    doc["actuators"][0]["gear_ratio"] = 1e300
+    return doc
+
+
+# ---------------------------------------------------------------------------- item 11
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("[" * 50_000 + "]" * 50_000, "nested deeper"),
+        ('{"name": ' + "[" * 100 + "]" * 100 + "}", "nested deeper"),
+        ('{"name": ' + "9" * 5000 + "}", "4300 digits"),
+        (json.dumps(_expression_job()), "trajectory.joints.0: the number 111111111111... (400 digits) is too large"),
+        (json.dumps(_geared_job()), "actuators.0.gear_ratio: 1e+300 is out of range"),
+    ],
+    ids=["deep-array", "deep-field", "huge-integer", "formula-integer", "gear-ratio"],
+)
+def test_hostile_json_on_the_form_is_a_field_error_not_a_500(tmp_path: Path, text: str, words: str) -> None:
+    with app_client(tmp_path) as c:
+        r = submit_form(c, {"mode": "json", "document": text, "token": TOKEN})
+        assert r.status_code == 422, r.text[:300]
+        assert words in r.text
+        assert c.get("/api/v1/jobs").json()["total"] == 0
+
+
+def test_overflowing_numbers_on_the_api_name_their_field(tmp_path: Path) -> None:
+    with app_client(tmp_path) as c:
+        for doc, field in ((_geared_job(), "actuators.0.gear_ratio"), (_expression_job(), "trajectory.joints.0")):
+            r = c.post("/api/v1/jobs", json=doc, headers=AUTH)
+            assert r.status_code == 422, r.text
+            assert [d["field"] for d in r.json()["detail"]] == [field]
+        deep = c.post(
+            "/api/v1/jobs", content="[" * 50_000 + "]" * 50_000, headers={**AUTH, "content-type": "application/json"}
+        )
+        assert deep.status_code in (400, 422)
+
+
+@pytest.mark.parametrize(
+    ("doc", "field"), [(_geared_job(), "actuators.0.gear_ratio"), (_expression_job(), "trajectory.joints.0")]
+)
+def test_dlcc_solve_exits_2_with_the_field_named(tmp_path: Path, doc: dict[str, Any], field: str) -> None:
+    path = tmp_path / "job.json"
+    path.write_text(json.dumps(doc))
+    r = subprocess.run(
+        [sys.executable, "-c", "from app.cli import main; main()", "solve", str(path)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith(f"error: {field}: ") and "Traceback" not in r.stderr
+
+
+# ---------------------------------------------------------------------------- item 12
+def test_exception_text_reaches_neither_the_api_nor_the_pages(tmp_path: Path) -> None:
+    leak = "AttributeError: 'NoneType' object has no attribute 'shape'"
+    with app_client(tmp_path) as c:
+        store = c.app.state.store
+        failed = finished_job(store, "failed", {"status": "failed", "controller": "x", "message": leak}, error=leak)
+        view = c.get(f"/api/v1/jobs/{failed.id}").json()
+        assert "NoneType" not in view["error"] and "AttributeError" in view["error"]
+        assert "NoneType" not in c.get(f"/api/v1/jobs/{failed.id}/result").json()["message"]
+        page = c.get(f"/jobs/{failed.id}").text
+        assert "NoneType" not in page and "internal error" in page
+
+
+# ---------------------------------------------------------------------------- item 14
+@pytest.fixture(scope="module")
+def solved() -> dict[str, Any]:
+    from app.solver.pipeline import solve_job
+
+    result = solve_job(quick_job("plots"))
+    assert result["status"] == "succeeded", result.get("message")
+    return result
+
+
+def test_concurrent_first_requests_render_a_plot_once(tmp_path: Path, solved: dict[str, Any]) -> None:
+    name = plots.available(solved)[0]
+    with app_client(tmp_path) as c:
+        job = finished_job(c.app.state.store, "succeeded", solved)
+        before = plots.RENDERS.get(name, 0)
+        barrier, codes = threading.Barrier(8), []
+
+        def fetch() -> None:
+            barrier.wait()
+            codes.append(c.get(f"/api/v1/jobs/{job.id}/plots/{name}.png").status_code)
+
+        threads = [threading.Thread(target=fetch) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert codes == [200] * 8
+    assert plots.RENDERS[name] - before == 1
+
+
+def test_plots_of_protected_jobs_are_not_publicly_cacheable(tmp_path: Path, solved: dict[str, Any]) -> None:
+    name = plots.available(solved)[0]
+    for protect, cache in ((False, "public"), (True, "private")):
+        with app_client(tmp_path / str(protect), protect_reads=protect) as c:
+            job = finished_job(c.app.state.store, "succeeded", solved)
+            r = c.get(f"/api/v1/jobs/{job.id}/plots/{name}.png", headers=AUTH)
+            assert r.status_code == 200 and r.headers["cache-control"].startswith(cache)
+
+
+def test_a_urdf_path_plot_builds_no_model_in_the_api_process(tmp_path: Path, solved: dict[str, Any]) -> None:
+    result = copy.deepcopy(solved)
+    robot = {
+        "type": "urdf",
+        "urdf": (REPO / "examples/urdf/seed2r.urdf").read_text(),
+        "joints": ["joint1", "joint2"],
+        "tool": "tool0",
+        "gravity": [0, -9.81, 0],
+    }
+    result["gains"]["robot"] = robot
+    result.setdefault("spec", {})["robot"] = robot
+    (tmp_path / "result.json").write_text(json.dumps(result))
+    code = (
+        "import json, sys; from app.web import plots; r = json.load(open(sys.argv[1]));"
+        "png = plots.render(r, 'path', 'png');"
+        "print(len(png), 'app.solver.urdf' in sys.modules, 'casadi' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "result.json")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout.split()
+    assert int(out[0]) > 10_000 and out[1:] == ["False", "False"]
+
+
+# ---------------------------------------------------------------------------- item 18
+def test_an_idempotent_replay_is_answered_before_the_document_is_checked(tmp_path: Path) -> None:
+    doc = small_job("replayed")  # 10 elements
+    key = {"Idempotency-Key": "order-42"}
+    with app_client(tmp_path) as c:
+        first = c.post("/api/v1/jobs", json=doc, headers={**AUTH, **key})
+        assert first.status_code == 202
+    with app_client(tmp_path, max_elements=5) as c:  # the same document would now be refused...
+        assert c.post("/api/v1/jobs", json=doc, headers=AUTH).status_code == 422
+        again = c.post("/api/v1/jobs", json=doc, headers={**AUTH, **key})  # ...but its replay is not checked
+        assert again.status_code == 202 and again.headers["idempotent-replayed"] == "true"
+        assert again.json()["id"] == first.json()["id"]
+        other = c.post("/api/v1/jobs", json=small_job("different"), headers={**AUTH, **key})
+        assert other.status_code == 409 and first.json()["id"] in other.json()["detail"]
+
+
+def test_compare_echoes_no_ids_of_the_callers_choosing(tmp_path: Path) -> None:
+    with app_client(tmp_path) as c:
+        r = c.get("/compare", params={"ids": "INJECTED-TEXT,00000000-0000-0000-0000-000000000000"})
+        assert r.status_code == 404
+        assert "INJECTED" not in r.text and "00000000-0000" not in r.text and "2 of the requested jobs" in r.text
