@@ -10,6 +10,7 @@ the work itself is done by :mod:`app.services`.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -35,6 +36,10 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 """
 
 
+def _import_solver() -> None:
+    import app.solver.models  # noqa: F401
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The application. ``settings`` defaults to the environment's (``DLCC_*``)."""
     settings = settings or get_settings()
@@ -48,6 +53,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             from app.db.migrate import upgrade
 
             upgrade(url)
+        # CasADi (the pages' presets, gain tables) is imported now, not under the first request:
+        # an extension module's import holds the GIL and would stall every request meanwhile.
+        await asyncio.to_thread(_import_solver)
+        app.state.checker.warm()
         app.state.store = JobStore.from_url(url)
         app.state.queue = JobQueue(settings)
         if not settings.api_token_accepted:

@@ -1,22 +1,28 @@
-"""Job documents are checked off the event loop: in a small thread pool
-(``DLCC_VALIDATION_WORKERS`` threads) with a time cap (``DLCC_VALIDATION_TIMEOUT`` s, queueing
-included), so a slow check (numerical IK of a long tool path) never stalls other requests.
+"""Job documents are checked off the event loop, in other processes: a pool of
+``DLCC_VALIDATION_WORKERS`` processes (spawned, so they share nothing with the server's threads)
+with a time cap of ``DLCC_VALIDATION_TIMEOUT`` s, queueing included. A check holds no lock the
+server needs: not the GIL (a CasADi or NumPy call that keeps it for 250 ms would stall every
+request if the check ran in a thread), not the event loop.
 
 - A check that has not started when the cap passes is withdrawn: :class:`CheckBusy` (503,
   ``Retry-After``). So is a new one while more than ``QUEUE_FACTOR`` x workers are waiting.
 - A check that started but did not finish in time is answered as a field-named problem
-  (``(document)``: "checking this document took longer than ... s"); its thread finishes on its
-  own (the checks' own work caps bound it).
+  (``(document)``: "checking this document took longer than ... s"), and its process is ended
+  (the pool is replaced; checks that shared it are answered :class:`CheckBusy`).
 - A check that crashed is logged with its traceback; the caller sees a reason, never the
   exception's text.
+- Numbers of no physical size are refused first, with their field named
+  (:func:`app.services.numbers.out_of_range`).
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import multiprocessing
 import threading
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from app.schemas import JobDocument
@@ -48,28 +54,52 @@ def public_problems(problems: list[tuple[str, str]]) -> list[tuple[str, str]]:
     return out
 
 
+def check_in_worker(document: Any, settings: Settings) -> validation.CheckedDocument:
+    """One check, run in a pool process: numbers first, then :func:`app.services.validation.check`."""
+    raw = document.model_dump(mode="python") if isinstance(document, JobDocument) else document
+    big = numbers.out_of_range(raw)
+    if big:
+        return validation.CheckedDocument(None, big)
+    try:
+        checked = validation.check(document, settings)
+    except Exception:  # validation promises not to raise; if it does, the caller gets a reason
+        log.exception("document check raised")
+        return validation.CheckedDocument(None, [("(document)", CRASH_REASON)])
+    return validation.CheckedDocument(checked.job, public_problems(checked.problems))
+
+
+def _warm() -> None:
+    """Pool initializer: import the checks' modules before the first document arrives."""
+    import app.solver.problem  # noqa: F401
+    import app.solver.urdf  # noqa: F401
+
+
 class DocumentChecker:
-    """:func:`app.services.validation.check` in a bounded thread pool, with a time cap."""
+    """:func:`check_in_worker` in a bounded process pool, with a time cap (see module)."""
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.timeout = settings.validation_timeout
         self.limit = settings.validation_workers * QUEUE_FACTOR
-        self.pool = ThreadPoolExecutor(settings.validation_workers, thread_name_prefix="dlcc-check")
         self._pending = 0
         self._lock = threading.Lock()
+        self._pool: ProcessPoolExecutor | None = None
 
-    def _run(self, document: Any) -> validation.CheckedDocument:
-        raw = document.model_dump(mode="python") if isinstance(document, JobDocument) else document
-        big = numbers.out_of_range(raw)
-        if big:
-            return validation.CheckedDocument(None, big)
-        try:
-            checked = validation.check(document, self.settings)
-        except Exception:  # validation promises not to raise; if it does, the caller gets a reason
-            log.exception("document check raised")
-            return validation.CheckedDocument(None, [("(document)", CRASH_REASON)])
-        return validation.CheckedDocument(checked.job, public_problems(checked.problems))
+    def _executor(self) -> ProcessPoolExecutor:
+        with self._lock:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    self.settings.validation_workers,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_warm,
+                )
+            return self._pool
+
+    def warm(self) -> None:
+        """Start the pool's processes now (their imports take seconds), without waiting."""
+        pool = self._executor()
+        for _ in range(self.settings.validation_workers):
+            pool.submit(int)
 
     async def check(self, document: Any) -> validation.CheckedDocument:
         """Check ``document``; raises :class:`CheckBusy` when the pool is saturated."""
@@ -77,28 +107,45 @@ class DocumentChecker:
             if self._pending >= self.limit:
                 raise CheckBusy(f"{self._pending} documents are being checked; retry in a few seconds")
             self._pending += 1
-        started = threading.Event()
-
-        def run() -> validation.CheckedDocument:
-            started.set()
-            return self._run(document)
-
-        future: Future[validation.CheckedDocument] = self.pool.submit(run)
+        pool = self._executor()
+        try:
+            future: Future[validation.CheckedDocument] = pool.submit(check_in_worker, document, self.settings)
+        except BrokenProcessPool:
+            self._done(None)
+            self._replace(pool)
+            raise CheckBusy("the document checker restarted; retry in a few seconds") from None
         future.add_done_callback(self._done)
         try:
-            return await asyncio.wait_for(asyncio.wrap_future(future), self.timeout)
+            return await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(future)), self.timeout)
         except TimeoutError:
-            if not started.is_set() and future.cancel():
+            if future.cancel():  # still queued: never started
                 raise CheckBusy("the service is busy checking other documents; retry in a few seconds") from None
-            log.warning("a document check took longer than %g s; answered as refused", self.timeout)
+            log.warning("a document check took longer than %g s: its process is ended", self.timeout)
+            self._replace(pool)
             return validation.CheckedDocument(
                 None,
                 [("(document)", f"checking this document took longer than {self.timeout:g} s; make it smaller")],
             )
+        except BrokenProcessPool:
+            raise CheckBusy("the document checker restarted; retry in a few seconds") from None
 
-    def _done(self, _future: Future[validation.CheckedDocument]) -> None:
+    def _replace(self, pool: ProcessPoolExecutor) -> None:
+        """End ``pool``'s processes (a check over its time cap) and start afresh on next use."""
+        with self._lock:
+            if self._pool is pool:
+                self._pool = None
+        for process in list((pool._processes or {}).values()):  # the executor offers no kill
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    def _done(self, _future: Future[validation.CheckedDocument] | None) -> None:
         with self._lock:
             self._pending -= 1
 
     def close(self) -> None:
-        self.pool.shutdown(wait=False, cancel_futures=True)
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            for process in list((pool._processes or {}).values()):
+                process.kill()
+            pool.shutdown(wait=True, cancel_futures=True)
