@@ -1,11 +1,13 @@
 """Job documents are checked off the event loop, in other processes: a pool of
 ``DLCC_VALIDATION_WORKERS`` processes (spawned, so they share nothing with the server's threads)
-with a time cap of ``DLCC_VALIDATION_TIMEOUT`` s, queueing included. A check holds no lock the
-server needs: not the GIL (a CasADi or NumPy call that keeps it for 250 ms would stall every
-request if the check ran in a thread), not the event loop.
+with a time cap of ``DLCC_VALIDATION_TIMEOUT`` s. A check holds no lock the server needs: not
+the GIL (a CasADi or NumPy call that keeps it for 250 ms would stall every request if the check
+ran in a thread), not the event loop.
 
-- A check that has not started when the cap passes is withdrawn: :class:`CheckBusy` (503,
-  ``Retry-After``). So is a new one while more than ``QUEUE_FACTOR`` x workers are waiting.
+- A check is handed to the pool only when a process is free (so the cap times the check, not
+  its wait); one that waited ``DLCC_VALIDATION_TIMEOUT`` s for a free process is withdrawn:
+  :class:`CheckBusy` (503, ``Retry-After``). So is a new one while more than ``QUEUE_FACTOR`` x
+  workers are waiting.
 - A check that started but did not finish in time is answered as a field-named problem
   (``(document)``: "checking this document took longer than ... s"), and its process is ended
   (the pool is replaced; checks that shared it are answered :class:`CheckBusy`).
@@ -20,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing
+import os
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -68,8 +71,12 @@ def check_in_worker(document: Any, settings: Settings) -> validation.CheckedDocu
     return validation.CheckedDocument(checked.job, public_problems(checked.problems))
 
 
+CHECK_NICE = 10  # checks yield the CPU to the server's own requests
+
+
 def _warm() -> None:
-    """Pool initializer: import the checks' modules before the first document arrives."""
+    """Pool initializer: lower the process's priority, import the checks' modules."""
+    os.nice(CHECK_NICE)
     import app.solver.problem  # noqa: F401
     import app.solver.urdf  # noqa: F401
 
@@ -84,6 +91,7 @@ class DocumentChecker:
         self._pending = 0
         self._lock = threading.Lock()
         self._pool: ProcessPoolExecutor | None = None
+        self._free: asyncio.Semaphore | None = None  # processes free for a check (event loop side)
 
     def _executor(self) -> ProcessPoolExecutor:
         with self._lock:
@@ -107,19 +115,27 @@ class DocumentChecker:
             if self._pending >= self.limit:
                 raise CheckBusy(f"{self._pending} documents are being checked; retry in a few seconds")
             self._pending += 1
+        try:
+            if self._free is None:
+                self._free = asyncio.Semaphore(self.settings.validation_workers)
+            try:
+                await asyncio.wait_for(self._free.acquire(), self.timeout)
+            except TimeoutError:
+                raise CheckBusy("the service is busy checking other documents; retry in a few seconds") from None
+            try:
+                return await self._run(document)
+            finally:
+                self._free.release()
+        finally:
+            with self._lock:
+                self._pending -= 1
+
+    async def _run(self, document: Any) -> validation.CheckedDocument:
         pool = self._executor()
         try:
             future: Future[validation.CheckedDocument] = pool.submit(check_in_worker, document, self.settings)
-        except BrokenProcessPool:
-            self._done(None)
-            self._replace(pool)
-            raise CheckBusy("the document checker restarted; retry in a few seconds") from None
-        future.add_done_callback(self._done)
-        try:
             return await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(future)), self.timeout)
         except TimeoutError:
-            if future.cancel():  # still queued: never started
-                raise CheckBusy("the service is busy checking other documents; retry in a few seconds") from None
             log.warning("a document check took longer than %g s: its process is ended", self.timeout)
             self._replace(pool)
             return validation.CheckedDocument(
@@ -127,6 +143,7 @@ class DocumentChecker:
                 [("(document)", f"checking this document took longer than {self.timeout:g} s; make it smaller")],
             )
         except BrokenProcessPool:
+            self._replace(pool)
             raise CheckBusy("the document checker restarted; retry in a few seconds") from None
 
     def _replace(self, pool: ProcessPoolExecutor) -> None:
@@ -137,10 +154,6 @@ class DocumentChecker:
         for process in list((pool._processes or {}).values()):  # the executor offers no kill
             process.kill()
         pool.shutdown(wait=False, cancel_futures=True)
-
-    def _done(self, _future: Future[validation.CheckedDocument] | None) -> None:
-        with self._lock:
-            self._pending -= 1
 
     def close(self) -> None:
         with self._lock:

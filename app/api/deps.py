@@ -11,6 +11,7 @@ writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`); reads are ope
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 from typing import Annotated
 from urllib.parse import urlsplit
@@ -69,10 +70,15 @@ def _failures(request: Request) -> AuthFailures:
     return request.app.state.auth_failures
 
 
-def refuse_if_throttled(request: Request) -> None:
-    """429 (with ``Retry-After``) for a client address past its budget of 401s."""
+THROTTLED_DELAY_S = 1.0  # a throttled client waits this long for its 429: a guessing loop slows down
+
+
+async def refuse_if_throttled(request: Request) -> None:
+    """429 (with ``Retry-After``) for a client address past its budget of 401s, after
+    :data:`THROTTLED_DELAY_S` (an idle wait on the event loop: it costs the server nothing)."""
     wait = _failures(request).retry_after(client_address(request))
     if wait:
+        await asyncio.sleep(THROTTLED_DELAY_S)
         raise HTTPException(
             status_code=status.HTTP_429_TOO_MANY_REQUESTS,
             detail=f"too many requests with a wrong token; retry in {wait} s",
@@ -86,9 +92,9 @@ def unauthorized(request: Request, detail: str, headers: dict[str, str] | None =
     return HTTPException(status_code=status.HTTP_401_UNAUTHORIZED, detail=detail, headers=headers)
 
 
-def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -> None:
+async def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -> None:
     settings: Settings = request.app.state.settings
-    refuse_if_throttled(request)
+    await refuse_if_throttled(request)
     if not token_matches(settings, None if creds is None else creds.credentials):
         detail = "missing or invalid bearer token (Authorization: Bearer <DLCC_API_TOKEN>)"
         if not settings.api_token_accepted:
@@ -96,16 +102,20 @@ def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -> None
         raise unauthorized(request, detail, {"WWW-Authenticate": "Bearer"})
 
 
-def require_token(request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+async def require_token(
+    request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> None:
     """Every write needs ``Authorization: Bearer <DLCC_API_TOKEN>``."""
-    _check(request, creds)
+    await _check(request, creds)
 
 
-def read_access(request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+async def read_access(
+    request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+) -> None:
     """Reads are open unless ``DLCC_PROTECT_READS`` is set."""
     settings: Settings = request.app.state.settings
     if settings.protect_reads:
-        _check(request, creds)
+        await _check(request, creds)
 
 
 class PageAuth:
@@ -129,7 +139,7 @@ class PageAuth:
         if (self.script and request.headers.get("x-dlcc-page") != "1") or not same_origin(request):
             words = "cross-site request refused" if self.script else "cross-site form submission refused"
             raise HTTPException(status_code=status.HTTP_403_FORBIDDEN, detail=words)
-        refuse_if_throttled(request)
+        await refuse_if_throttled(request)
         if self.script:
             if not settings.development and not token_matches(settings, request.headers.get("x-dlcc-token")):
                 raise unauthorized(request, TOKEN_REFUSED)

@@ -167,11 +167,11 @@ async def submit(
     raw_form = await request.form()
     form = {k: str(v) for k, v in raw_form.items() if isinstance(v, str)}
     values = {k: v for k, v in form.items() if k not in ("token", "csrf")}  # never echo the token back
-    if not token_ok:  # no listing either when reads need the token
+    if not token_ok:  # the form and its one error; no job listing (reads may need the token)
         values.setdefault("document", "")
         errors = {"token": [TOKEN_REFUSED]}
         return await run_in_threadpool(
-            _index, request, store, settings, values, errors, status_code=422, show_jobs=not settings.protect_reads
+            _index, request, store, settings, values, errors, status_code=422, show_jobs=False
         )
     read = (
         forms.document_from_json(form.get("document", ""), settings.max_json_depth)

@@ -1,0 +1,123 @@
+"""The service under attack (issue 13, "Done when"): ``/health`` p99 < 50 ms and a normal job
+still finishes while
+
+- 4 clients send the slowest document that passes the limits (a 12-joint URDF arm with 200
+  tool-space waypoints: seconds of numerical IK to check) to ``POST /submit`` without a token
+  (each with a valid page session and CSRF token: only the token is missing), from their own
+  loopback address 127.0.0.2 (so the per-address 401 budget throttles them, not the others), and
+- 4 more send it to ``POST /api/v1/jobs`` with the token (every one is checked in full).
+
+Real processes on loopback (an API and one worker on a temporary SQLite directory), bounded
+loops (``--seconds``). The normal job is submitted as the attack starts (so it is not queued
+behind the attack's 12-joint solves); the attack's jobs are cancelled at the end.
+
+    python bench/service_attack.py [--seconds 30] [--waypoints 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import threading
+import time
+from collections import Counter
+
+import httpx
+from _service import AUTH, fmt_ms, median, percentile, quick_job, temp_service
+
+from bench._attack_docs import slow_document
+
+CSRF = re.compile(r'name="dlcc-csrf" content="([0-9a-f]+)"')
+
+
+TOKENLESS_ADDRESS = "127.0.0.2"  # the tokenless clients' own (loopback) address
+
+
+def form_attacker(base: str, body: str, end: float, codes: Counter[str]) -> None:
+    transport = httpx.HTTPTransport(local_address=TOKENLESS_ADDRESS)
+    with httpx.Client(base_url=base, timeout=60, transport=transport) as c:
+        csrf = CSRF.search(c.get("/").text).group(1)  # type: ignore[union-attr]
+        while time.monotonic() < end:
+            r = c.post("/submit", data={"csrf": csrf, "mode": "json", "document": body, "token": ""})
+            codes[f"/submit {r.status_code}"] += 1
+
+
+def api_attacker(base: str, doc: dict, end: float, codes: Counter[str], ids: list[str], took: list[float]) -> None:
+    with httpx.Client(base_url=base, timeout=120) as c:
+        while time.monotonic() < end:
+            t0 = time.perf_counter()
+            r = c.post("/api/v1/jobs", json=doc, headers=AUTH)
+            codes[f"/api/v1/jobs {r.status_code}"] += 1
+            if r.status_code == 202:
+                ids.append(r.json()["id"])
+                took.append(time.perf_counter() - t0)
+
+
+def prober(base: str, end: float, latencies: list[float], failures: Counter[str]) -> None:
+    with httpx.Client(base_url=base, timeout=10) as c:
+        while time.monotonic() < end:
+            t0 = time.perf_counter()
+            r = c.get("/health")
+            latencies.append(time.perf_counter() - t0)
+            if r.status_code != 200:
+                failures[str(r.status_code)] += 1
+            time.sleep(0.02)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--waypoints", type=int, default=200)
+    ap.add_argument(
+        "--auth-failures-per-minute",
+        type=int,
+        default=20,
+        help="DLCC_AUTH_FAILURES_PER_MINUTE (the service default; 1000000 = no 401 budget)",
+    )
+    args = ap.parse_args()
+    doc = slow_document(waypoints=args.waypoints, name="attack")
+    svc = temp_service(auth_failures_per_minute=args.auth_failures_per_minute)
+    svc.start_api()
+    svc.start_worker(concurrency=1)
+    codes: Counter[str] = Counter()
+    failures: Counter[str] = Counter()
+    latencies: list[float] = []
+    attack_ids: list[str] = []
+    took: list[float] = []
+    try:
+        with svc.client() as api:
+            end = time.monotonic() + args.seconds
+            normal = svc.submit(api, quick_job("normal job under attack"))
+            t_normal = time.perf_counter()
+            threads = [
+                threading.Thread(target=form_attacker, args=(svc.base, json.dumps(doc), end, codes)) for _ in range(4)
+            ]
+            threads += [
+                threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
+                for _ in range(4)
+            ]
+            threads.append(threading.Thread(target=prober, args=(svc.base, end, latencies, failures)))
+            for t in threads:
+                t.start()
+            done = svc.wait_status(api, normal["id"], {"succeeded", "failed", "infeasible"}, timeout=args.seconds + 120)
+            normal_s = time.perf_counter() - t_normal
+            for t in threads:
+                t.join()
+            for job_id in attack_ids:
+                api.post(f"/jobs/{job_id}/cancel", headers=AUTH)
+        print(f"attack for {args.seconds:g} s: " + ", ".join(f"{k}: {v}" for k, v in sorted(codes.items())))
+        print(
+            f"/health: {len(latencies)} probes, median {fmt_ms(median(latencies))}, "
+            f"p99 {fmt_ms(percentile(latencies, 99))}, max {fmt_ms(max(latencies))}, non-200: {dict(failures)}"
+        )
+        print(f"accepted attack documents: {len(took)}, each answered in median {median(took):.1f} s (full check)")
+        print(f"normal job: {done['status']} in {normal_s:.1f} s, solved while the attack ran")
+        ok = percentile(latencies, 99) < 0.050 and done["status"] == "succeeded" and not failures
+        print("PASS" if ok else "FAIL", "(target: /health p99 < 50 ms, the normal job succeeds)")
+    finally:
+        svc.stop()
+
+
+if __name__ == "__main__":
+    main()
