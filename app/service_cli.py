@@ -126,6 +126,7 @@ def serve(
     settings = _settings()
     try:
         settings.check_secrets()
+        settings.check_bind(host)
     except RuntimeError as exc:
         typer.echo(f"dlcc serve: {exc}", err=True)
         raise typer.Exit(2) from exc

@@ -1,12 +1,17 @@
 # dlcc scaled out: one API, two workers, Redis (queue) and PostgreSQL (jobs table).
-#   DLCC_API_TOKEN=$(openssl rand -hex 24) docker compose -f docker/compose.yaml up --build
-# The API refuses to start without a real DLCC_API_TOKEN (production mode).
+#   docker compose -f docker/compose.yaml up --build
+#   docker compose -f docker/compose.yaml exec api cat /data/api-token    # the API token
+# With DLCC_API_TOKEN unset (here, or in docker/.env) the API generates one (32 random bytes) on
+# first start into /data/api-token (DLCC_API_TOKEN_FILE, in the data volume). A weak token
+# (under 32 random bytes' worth) stops start-up. Other host names: DLCC_ALLOWED_HOSTS.
 # (No top-level `name:`: the project is named after this folder, which also keeps the file
 # valid for the older `docker-compose` 1.29, used here to validate it.)
 
 x-dlcc-env: &dlcc-env
   DLCC_ENV: ${DLCC_ENV:-production}
   DLCC_API_TOKEN: ${DLCC_API_TOKEN:-}
+  DLCC_API_TOKEN_FILE: /data/api-token
+  DLCC_ALLOWED_HOSTS: ${DLCC_ALLOWED_HOSTS:-localhost,127.0.0.1,::1,[::1]}
   DLCC_DATABASE_URL: postgresql+psycopg://dlcc:${POSTGRES_PASSWORD:-dlcc}@postgres:5432/dlcc
   DLCC_QUEUE_URL: redis://redis:6379/0
   DLCC_QUEUE_NAME: dlcc

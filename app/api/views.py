@@ -17,9 +17,7 @@ class JobSummary(BaseModel):
     """The headline numbers of a finished job (null until then)."""
 
     dlcc_kg: float | None = Field(None, description="Capacity of the controller as verified (kg).")
-    open_loop_dlcc_kg: float | None = Field(
-        None, description="Open-loop optimal capacity: the upper bound (kg)."
-    )
+    open_loop_dlcc_kg: float | None = Field(None, description="Open-loop optimal capacity: the upper bound (kg).")
     verified: bool | None = Field(None, description="Whether the independent simulation passed.")
     solve_seconds: float | None = Field(None, description="Time inside the solver pipeline (s).")
 
@@ -112,3 +110,40 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     for c in codes:
         out[c] = {"description": text[c], "model": ValidationErrorBody if c == 422 else ErrorBody}
     return out
+
+
+PAGE_TEXT = {
+    200: "The page.",
+    303: "Submitted: the job's page (Location).",
+    400: "Malformed request, or a Host this service does not answer for.",
+    401: "Missing or invalid token.",
+    403: "Cross-site request, or a missing or stale page (CSRF) token.",
+    404: "No such job.",
+    409: "Not possible in the job's or device's current state.",
+    413: "Request body too large.",
+    422: "The form comes back with the reasons next to the fields.",
+    429: "Too many requests with a wrong token from this address (see Retry-After).",
+    502: "The device answered wrongly, or the port cannot be used.",
+    503: "Busy checking other documents (see Retry-After).",
+    504: "No answer from the device.",
+}
+
+
+def page_responses(*codes: int, media: str = "text/html") -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` of a browser route: pages answer HTML (a form re-rendered with its
+    errors, a "not found" page) or JSON (refusals raised before the page: auth, CSRF, limits)."""
+    kinds = ("text/html", "application/json") if media == "text/html" else (media,)
+    content = {kind: {"schema": {"type": "string"} if kind == "text/html" else {}} for kind in kinds}
+    return {c: {"description": PAGE_TEXT[c], "content": content} for c in codes}
+
+
+def form_body(fields: dict[str, str]) -> dict[str, Any]:
+    """``openapi_extra`` declaring a url-encoded form body with string ``fields`` (name -> description)."""
+    props = {name: {"type": "string", "description": text} for name, text in fields.items()}
+    schema = {"type": "object", "properties": props, "additionalProperties": {"type": "string"}}
+    return {"requestBody": {"required": True, "content": {"application/x-www-form-urlencoded": {"schema": schema}}}}
+
+
+def json_body(model: type[BaseModel]) -> dict[str, Any]:
+    """``openapi_extra`` declaring a JSON body shaped like ``model`` (read by the route itself)."""
+    return {"requestBody": {"required": True, "content": {"application/json": {"schema": model.model_json_schema()}}}}

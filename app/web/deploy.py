@@ -29,12 +29,14 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import PageScriptAuth, ReadAuth, SettingsDep, StoreDep
 from app.api.errors import validation_response
+from app.api.views import json_body, page_responses
 from app.schemas import format_validation_errors
 from app.schemas.gateway import DEFAULT_BAUDRATE, DeployRequest, GatewayTarget, RunRequest
 from app.services import deploy as deploy_service
 from app.services import devices
 
-router = APIRouter(tags=["web"], include_in_schema=False)
+router = APIRouter(tags=["web"])
+SCRIPT = page_responses(200, 400, 401, 403, 404, 409, 413, 422, 429, 502, 504, media="application/json")
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
 Baud = Annotated[int, Query(ge=1200, le=20_000_000)]
 DeviceId = Annotated[int, Query(ge=0, le=252)]
@@ -71,7 +73,7 @@ async def _post(request: Request, model: type[Body], call: Callable[[Body], Any]
     return _answer(await run_in_threadpool(call, body))
 
 
-@router.get("/jobs/{job_id}/deploy/ports")
+@router.get("/jobs/{job_id}/deploy/ports", responses=SCRIPT)
 def deploy_ports(
     job_id: JobId,
     settings: SettingsDep,
@@ -83,19 +85,19 @@ def deploy_ports(
     return _answer(devices.ports(settings, baudrate, device_id, probe))
 
 
-@router.post("/jobs/{job_id}/deploy")
+@router.post("/jobs/{job_id}/deploy", responses=SCRIPT, openapi_extra=json_body(DeployRequest))
 async def deploy(
     request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep, _auth: PageScriptAuth
 ) -> Response:
     return await _post(request, DeployRequest, lambda body: deploy_service.deploy(store, settings, job_id, body))
 
 
-@router.get("/jobs/{job_id}/deploy/history", dependencies=[ReadAuth])
+@router.get("/jobs/{job_id}/deploy/history", dependencies=[ReadAuth], responses=SCRIPT)
 def deploy_history(job_id: JobId, store: StoreDep) -> Response:
     return _answer(deploy_service.history(store, job_id))
 
 
-@router.post("/jobs/{job_id}/deploy/run")
+@router.post("/jobs/{job_id}/deploy/run", responses=SCRIPT, openapi_extra=json_body(RunRequest))
 async def deploy_run(
     request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep, _auth: PageScriptAuth
 ) -> Response:
@@ -105,12 +107,12 @@ async def deploy_run(
     )
 
 
-@router.post("/jobs/{job_id}/deploy/stop")
+@router.post("/jobs/{job_id}/deploy/stop", responses=SCRIPT, openapi_extra=json_body(GatewayTarget))
 async def deploy_stop(request: Request, job_id: JobId, settings: SettingsDep, _auth: PageScriptAuth) -> Response:
     return await _post(request, GatewayTarget, lambda body: devices.stop(settings, body))
 
 
-@router.get("/jobs/{job_id}/deploy/telemetry")
+@router.get("/jobs/{job_id}/deploy/telemetry", responses=SCRIPT)
 def deploy_telemetry(
     job_id: JobId,
     settings: SettingsDep,

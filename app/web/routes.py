@@ -31,7 +31,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.api.security import page_csrf, set_session_cookie
-from app.api.views import API_PREFIX, job_view, responses
+from app.api.views import API_PREFIX, form_body, job_view, page_responses, responses
 from app.db.models import Job
 from app.db.repo import JobStore
 from app.services import deploy as deploy_service
@@ -60,7 +60,7 @@ templates.env.globals.update(
     API=API_PREFIX,
 )
 
-router = APIRouter(tags=["web"], include_in_schema=False)
+router = APIRouter(tags=["web"])
 router.include_router(deploy.router)
 plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
@@ -138,7 +138,7 @@ def _index(
     )
 
 
-@router.get("/", response_class=HTMLResponse, dependencies=[ReadAuth])
+@router.get("/", response_class=HTMLResponse, dependencies=[ReadAuth], responses=page_responses(401, 429))
 def index(
     request: Request,
     store: StoreDep,
@@ -155,7 +155,20 @@ def index(
     return _index(request, store, settings, values, offset=offset)
 
 
-@router.post("/submit", response_class=HTMLResponse)
+@router.post(
+    "/submit",
+    response_class=HTMLResponse,
+    status_code=303,
+    responses=page_responses(200, 400, 403, 413, 422, 429, 503),
+    openapi_extra=form_body(
+        {
+            "csrf": "The page's CSRF token.",
+            "token": "DLCC_API_TOKEN (outside development mode).",
+            "mode": "guided or json.",
+            "document": "The job document (JSON), in json mode.",
+        }
+    ),
+)
 async def submit(
     request: Request, store: StoreDep, queue: QueueDep, settings: SettingsDep, token_ok: PageFormAuth
 ) -> Response:
@@ -194,7 +207,9 @@ async def submit(
     return RedirectResponse(f"/jobs/{job.id}", status_code=303)
 
 
-@router.get("/jobs/{job_id}", response_class=HTMLResponse, dependencies=[ReadAuth])
+@router.get(
+    "/jobs/{job_id}", response_class=HTMLResponse, dependencies=[ReadAuth], responses=page_responses(401, 404, 429)
+)
 def job_page(request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
     """One job: live progress, then summary, plots, animation, downloads, deploy to arm."""
     job = jobs.get(store, job_id, full=True)
@@ -213,7 +228,7 @@ def job_page(request: Request, job_id: JobId, store: StoreDep, settings: Setting
     return page(request, "job.html", ctx)
 
 
-@router.get("/compare", response_class=HTMLResponse, dependencies=[ReadAuth])
+@router.get("/compare", response_class=HTMLResponse, dependencies=[ReadAuth], responses=page_responses(401, 404, 429))
 def compare(
     request: Request,
     store: StoreDep,

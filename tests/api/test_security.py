@@ -4,7 +4,10 @@ in-process application and must be refused with the documented status, before an
 from __future__ import annotations
 
 import json
+import os
 import secrets
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -14,7 +17,7 @@ from fastapi.testclient import TestClient
 from app.api import create_app
 from app.settings import DEFAULT_API_TOKEN, Settings, token_strength_problem
 from bench._attack_docs import slow_document
-from tests.api.harness import AUTH, TOKEN, quick_job
+from tests.api.harness import AUTH, REPO, TOKEN, quick_job
 from tests.api.security_app import app_client, page_csrf, settings_for, submit_form
 
 
@@ -178,3 +181,17 @@ def test_an_empty_token_with_a_token_file_gets_a_strong_generated_token(tmp_path
     again = Settings(env="production", api_token="", api_token_file=path, data_dir=tmp_path)
     again.check_secrets()
     assert again.api_token == token  # kept across restarts
+
+
+def test_dlcc_serve_refuses_development_mode_on_a_public_address(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DLCC_")}
+    env.update({"DLCC_ENV": "development", "DLCC_DATA_DIR": str(tmp_path)})
+    r = subprocess.run(
+        [sys.executable, "-m", "app.service_cli", "serve", "--host", "0.0.0.0", "--port", "1", "--workers", "0"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "loopback" in r.stderr
