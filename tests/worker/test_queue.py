@@ -28,7 +28,7 @@ def test_settings_refuse_default_token_outside_development(tmp_path: Path) -> No
         Settings(env="production").check_secrets()
     with pytest.raises(RuntimeError, match="missing"):
         Settings(env="production", api_token="").check_secrets()
-    Settings(env="production", api_token="s3cret-token").check_secrets()
+    Settings(env="production", api_token="s3cret-token-Kq3vZ8pW1xYb7N2mR5tL0cJ9hF4dG6sA").check_secrets()  # item 16
     assert Settings(serial_allowlist="/dev/ttyUSB0, /dev/ttyACM0").serial_allowlist == [
         "/dev/ttyUSB0",
         "/dev/ttyACM0",
