@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -92,10 +93,12 @@ def test_openapi_fuzzing_finds_no_server_errors(fuzz_service: Service) -> None:
                 response = case.call(base_url=fuzz_service.base, headers=headers, cookies=cookies, timeout=30)
                 case.validate_response(response, checks=checks)
 
+            started = time.perf_counter()
             try:
                 run()
             except Unsatisfiable:  # nothing to negate (no parameters, e.g. /health)
                 assert mode == GenerationMode.NEGATIVE, op.label
+            print(f"{op.label} {mode.value}: {time.perf_counter() - started:.1f} s", flush=True)
     assert len(counted) >= MIN_CASES or EXAMPLES < 50, f"only {len(counted)} cases"
     print(f"schemathesis: {len(counted)} cases over {len(ops)} operations")
     assert "Traceback" not in fuzz_service.log("api.log")
