@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import re
 import threading
 import time
@@ -54,7 +55,10 @@ def api_attacker(base: str, doc: dict, end: float, codes: Counter[str], ids: lis
                 took.append(time.perf_counter() - t0)
 
 
-def prober(base: str, end: float, latencies: list[float], failures: Counter[str]) -> None:
+def prober(base: str, end: float, out: multiprocessing.Queue) -> None:
+    """``/health`` every 20 ms from its own process (the attackers' threads do not share its GIL)."""
+    latencies: list[float] = []
+    failures: Counter[str] = Counter()
     with httpx.Client(base_url=base, timeout=10) as c:
         while time.monotonic() < end:
             t0 = time.perf_counter()
@@ -63,6 +67,7 @@ def prober(base: str, end: float, latencies: list[float], failures: Counter[str]
             if r.status_code != 200:
                 failures[str(r.status_code)] += 1
             time.sleep(0.02)
+    out.put((latencies, dict(failures)))
 
 
 def main() -> None:
@@ -97,13 +102,19 @@ def main() -> None:
                 threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
                 for _ in range(4)
             ]
-            threads.append(threading.Thread(target=prober, args=(svc.base, end, latencies, failures)))
+            results: multiprocessing.Queue = multiprocessing.Queue()
+            probe = multiprocessing.get_context("fork").Process(target=prober, args=(svc.base, end, results))
+            probe.start()
             for t in threads:
                 t.start()
             done = svc.wait_status(api, normal["id"], {"succeeded", "failed", "infeasible"}, timeout=args.seconds + 120)
             normal_s = time.perf_counter() - t_normal
             for t in threads:
                 t.join()
+            got, lost = results.get(timeout=60)
+            latencies.extend(got)
+            failures.update(lost)
+            probe.join(timeout=10)
             for job_id in attack_ids:
                 api.post(f"/jobs/{job_id}/cancel", headers=AUTH)
         print(f"attack for {args.seconds:g} s: " + ", ".join(f"{k}: {v}" for k, v in sorted(codes.items())))
