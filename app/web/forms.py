@@ -366,10 +366,8 @@ def json_depth(value: Any) -> int:
     while stack:
         item, depth = stack.pop()
         deepest = max(deepest, depth)
-        if isinstance(item, dict):
-            stack.extend((v, depth + 1) for v in item.values())
-        elif isinstance(item, list):
-            stack.extend((v, depth + 1) for v in item)
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else ()
+        stack.extend((v, depth + 1) for v in children)
     return deepest
 
 
@@ -385,13 +383,14 @@ def document_from_json(text: str, max_depth: int = 64) -> FormResult:
     except json.JSONDecodeError as exc:
         out.add("document", f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}")
         return out
-    except RecursionError:
-        out.add("document", f"not accepted: JSON nested deeper than {max_depth} levels")
-        return out
     except ValueError:  # int() refuses integer literals over sys.get_int_max_str_digits() digits
         out.add("document", f"not accepted: an integer longer than {sys.get_int_max_str_digits()} digits")
         return out
-    if json_depth(doc) > max_depth:
+    except RecursionError:
+        depth = max_depth + 1
+    else:
+        depth = json_depth(doc)
+    if depth > max_depth:
         out.add("document", f"not accepted: JSON nested deeper than {max_depth} levels")
         return out
     if not isinstance(doc, dict):
