@@ -10,14 +10,17 @@ the work itself is done by :mod:`app.services`.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from app.api.checking import DocumentChecker
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimit
+from app.api.security import AuthFailures, HttpGuard, session_secret
 from app.api.views import API_PREFIX
 from app.db.engine import is_sqlite
 from app.db.repo import JobStore
@@ -33,6 +36,10 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 """
 
 
+def _import_solver() -> None:
+    import app.solver.models  # noqa: F401
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The application. ``settings`` defaults to the environment's (``DLCC_*``)."""
     settings = settings or get_settings()
@@ -46,13 +53,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             from app.db.migrate import upgrade
 
             upgrade(url)
+        # CasADi (the pages' presets, gain tables) is imported now, not under the first request:
+        # an extension module's import holds the GIL and would stall every request meanwhile.
+        await asyncio.to_thread(_import_solver)
+        app.state.checker.warm()
         app.state.store = JobStore.from_url(url)
         app.state.queue = JobQueue(settings)
-        if settings.development and settings.api_token == "dev-token":
-            log.warning("development mode with the default API token 'dev-token'")
+        if not settings.api_token_accepted:
+            log.warning("development mode without DLCC_API_TOKEN: the JSON API refuses every write")
         try:
             yield
         finally:
+            app.state.checker.close()
             app.state.store.dispose()
 
     app = FastAPI(
@@ -61,12 +73,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         openapi_url=f"{API_PREFIX}/openapi.json",
-        docs_url=f"{API_PREFIX}/docs",
+        docs_url=None,
         redoc_url=None,
     )
     app.state.settings = settings
+    app.state.checker = DocumentChecker(settings)
+    app.state.auth_failures = AuthFailures(settings.auth_failures_per_minute)
+    app.state.session_secret = session_secret(settings)
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(HttpGuard, settings=settings)
 
     # Imported here: the routers import app.api.deps, which imports this package first.
     from app.api import gateway, jobs, robots, system
@@ -74,9 +90,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(system.router, prefix=API_PREFIX)
+    app.include_router(system.root_router)
     app.include_router(gateway.router, prefix=API_PREFIX)
     app.include_router(robots.router, prefix=API_PREFIX)
     app.include_router(web.router)
     app.include_router(web.plots_router)
+    app.add_api_route(
+        f"{API_PREFIX}/docs", lambda: system.docs_page(f"{API_PREFIX}/openapi.json"), include_in_schema=False
+    )
+    app.mount(system.SWAGGER_STATIC, system.swagger_static(), name="swagger")
     app.mount("/static", web.static_files(), name="static")
     return app
