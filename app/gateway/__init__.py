@@ -23,12 +23,8 @@ from app.gateway.client import (
     VerificationError,
     WrongDofError,
     WrongModelError,
-    deploy,
-    probe,
-    run,
-    stop,
-    telemetry,
 )
+from app.gateway.operations import deploy, probe, run, stop, telemetry
 
 __all__ = [
     "ArmRefusedError",

@@ -25,10 +25,12 @@ from app.gateway import protocol as p
 from app.gateway.errors import (
     ArmRefusedError,
     DeviceError,
+    DeviceRunningError,
     GatewayError,
     LayoutMismatchError,
     NoAnswerError,
     PortError,
+    SlotMismatchError,
     TableTooLargeError,
     UploadTimeoutError,
     VerificationError,
@@ -53,12 +55,6 @@ __all__ = [
     "VerificationError",
     "WrongDofError",
     "WrongModelError",
-    "deploy",
-    "flag_list",
-    "probe",
-    "run",
-    "stop",
-    "telemetry",
 ]
 
 
@@ -66,14 +62,6 @@ __all__ = [
 #: never uses a length a late answer to an earlier barrier may still carry, nor one the client
 #: otherwise reads.
 SYNC_LENGTHS = (2, 5, 6, 7, 8, 9, 10, 11, 12)
-
-
-class DeviceRunningError(GatewayError):
-    """The device is running a controller: an upload would halt the arm mid-motion."""
-
-
-class SlotMismatchError(GatewayError):
-    """The controller in the device's slot is not the one the caller meant to run."""
 
 
 @dataclass
@@ -335,7 +323,7 @@ class GatewayClient:
         return {
             "state": ct.STATE_NAMES.get(state, str(state)),
             "state_code": state,
-            "flags": flag_list(flags),
+            "flags": ct.flag_names(flags),
             "flags_code": flags,
             "last_command": ct.COMMAND_NAMES.get(last_cmd, ""),
             "last_result": last_res,
@@ -350,7 +338,7 @@ class GatewayClient:
             cls = ArmRefusedError if cmd == ct.CMD_ARM else DeviceError
             raise cls(
                 f"device refused {ct.COMMAND_NAMES[cmd]}: {p.describe_error(exc.error)}"
-                + (f" ({', '.join(flag_list(flags))})" if flags else ""),
+                + (f" ({', '.join(ct.flag_names(flags))})" if flags else ""),
                 exc.error,
                 flags,
             ) from exc
@@ -396,7 +384,7 @@ class GatewayClient:
             "worst_tracking_error": worst,
             "worst_torque_violation": viol,
             "state": ct.STATE_NAMES.get(state, str(state)),
-            "flags": flag_list(flags),
+            "flags": ct.flag_names(flags),
         }
 
     def wait_run(self, timeout: float = 60.0, poll_s: float = 0.05) -> dict[str, Any]:
@@ -427,102 +415,3 @@ class GatewayClient:
         from app.gateway.upload import upload
 
         return upload(self, table, arm=arm, deadline_s=deadline_s, chunk_bytes=chunk_bytes, min_chunk=min_chunk)
-
-
-def flag_list(flags: int) -> list[str]:
-    return ct.flag_names(flags)
-
-
-# ---------------------------------------------------------------------- API-level functions
-def deploy(
-    table: dict[str, Any],
-    port: str,
-    baudrate: int = 1_000_000,
-    device_id: int = 1,
-    *,
-    arm: bool = True,
-    timeout: float = 0.1,
-    retries: int = 8,
-    deadline_s: float = 120.0,
-    halt_running: bool = False,
-) -> dict[str, Any]:
-    """Open ``port``, upload the gain-table document, verify by CRC-32, arm; close the port.
-
-    A device that is running a controller is left alone (:class:`DeviceRunningError`) unless
-    ``halt_running``, which sends STOP first. Returns the :meth:`GatewayClient.upload` report plus ``port``,
-    ``baudrate``, ``device_id``. Raises :class:`GatewayError` subclasses (see module) on failure."""
-    with GatewayClient(port, baudrate, device_id, timeout=timeout, retries=retries) as client:
-        client.info()
-        if client.status()["state"] == "running":
-            if not halt_running:
-                raise DeviceRunningError(
-                    f"device {device_id} on {port} is running a controller; an upload would halt the arm"
-                )
-            client.stop()
-        report = client.upload(table, arm=arm, deadline_s=deadline_s)
-    return {**report, "port": port, "baudrate": baudrate, "device_id": device_id}
-
-
-def probe(
-    port: str, baudrate: int = 1_000_000, device_id: int = 1, *, timeout: float = 0.05, retries: int = 1
-) -> dict[str, Any] | None:
-    """What answers a PING at ``device_id`` on ``port``: ``{"model_number", "firmware_version",
-    "is_gateway", ...info}`` or None if nothing answers (or the port cannot be opened)."""
-    try:
-        with GatewayClient(port, baudrate, device_id, timeout=timeout, retries=retries) as client:
-            model, fw = client.ping()
-            out: dict[str, Any] = {
-                "model_number": model,
-                "firmware_version": fw,
-                "is_gateway": model == ct.MODEL_NUMBER,
-            }
-            if out["is_gateway"]:
-                try:
-                    out.update(client.info().as_dict())
-                    out.update(client.status())
-                except GatewayError as exc:
-                    out["error"] = str(exc)
-            return out
-    except GatewayError:
-        return None
-
-
-def run(
-    port: str,
-    baudrate: int = 1_000_000,
-    device_id: int = 1,
-    *,
-    realtime: bool | None = None,
-    timeout: float = 0.1,
-    expected_crc: int | None = None,
-) -> dict[str, Any]:
-    """Start the armed controller; returns the status dict. With ``expected_crc`` the slot's
-    CRC-32 (as the device computed it) must equal it first, else :class:`SlotMismatchError`."""
-    with GatewayClient(port, baudrate, device_id, timeout=timeout) as client:
-        client.info()
-        if expected_crc is not None:
-            device_crc = client.read_u32(ct.ADDR_SLOT_CRC_COMPUTED)
-            if device_crc != expected_crc:
-                raise SlotMismatchError(
-                    f"the slot of device {device_id} on {port} holds controller CRC-32 {device_crc:08x}, "
-                    f"not this job's {expected_crc:08x}; deploy this job first"
-                )
-        client.run(realtime=realtime)
-        return client.status()
-
-
-def stop(port: str, baudrate: int = 1_000_000, device_id: int = 1, *, timeout: float = 0.1) -> dict[str, Any]:
-    """Halt a run; returns the status dict."""
-    with GatewayClient(port, baudrate, device_id, timeout=timeout) as client:
-        client.info()
-        client.stop()
-        return client.status()
-
-
-def telemetry(
-    port: str, baudrate: int = 1_000_000, device_id: int = 1, *, timeout: float = 0.1
-) -> dict[str, Any]:
-    """Current telemetry dict (see :meth:`GatewayClient.telemetry`)."""
-    with GatewayClient(port, baudrate, device_id, timeout=timeout) as client:
-        client.info()
-        return client.telemetry()

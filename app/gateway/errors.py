@@ -51,3 +51,11 @@ class ArmRefusedError(DeviceError):
 
 class UploadTimeoutError(NoAnswerError):
     """The upload did not finish within its deadline."""
+
+
+class DeviceRunningError(GatewayError):
+    """The device is running a controller: an upload would halt the arm mid-motion."""
+
+
+class SlotMismatchError(GatewayError):
+    """The controller in the device's slot is not the one the caller meant to run."""

@@ -21,9 +21,8 @@ from app.gateway.client import (
     TableTooLargeError,
     WrongDofError,
     WrongModelError,
-    deploy,
-    probe,
 )
+from app.gateway.operations import deploy, probe
 from app.gateway.virtual import VirtualGateway
 from app.solver.gains import GainTable
 from app.solver.models import arm_from_spec
