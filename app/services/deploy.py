@@ -15,11 +15,10 @@ import logging
 import time
 from typing import Any
 
-from app import gateway
 from app.db.deployments import list_deployments, prune_deployments, record_deployment
 from app.db.models import Deployment, Job
 from app.db.repo import JobStore
-from app.gateway import control_table
+from app.gateway import control_table, operations
 from app.gateway.ports import LOCK_WAIT_S, port_allowed
 from app.schemas.gateway import DeploymentList, DeploymentOutcome, DeploymentView, DeployRequest, DeployResult
 from app.services import devices, jobs
@@ -106,7 +105,7 @@ def _upload(settings: Settings, table: dict[str, Any], request: DeployRequest) -
     """The upload; a running arm is halted only when forced with a reason (the row records both)."""
     halt_running = request.force and bool((request.reason or "").strip())
     with devices.session(settings, request.port, LOCK_WAIT_S):
-        return gateway.deploy(
+        return operations.deploy(
             table,
             request.port,
             request.baudrate,

@@ -18,6 +18,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from app import gateway
+from app.gateway import operations
 from app.gateway.ports import LOCK_WAIT_S, PortBusy, expand_allowlist, matching_patterns, port_allowed, port_lock
 from app.schemas.gateway import GatewayTarget, PortList, PortView, RunRequest
 from app.services.errors import DeployRefused, GatewayFailure
@@ -95,17 +96,17 @@ def _call(
 def run(settings: Settings, target: RunRequest, expected_crc: int | None = None) -> dict[str, Any]:
     """Command RUN (the device re-checks the slot's CRC); returns the device status. With
     ``expected_crc`` a slot holding another controller is refused (409) before RUN is sent."""
-    return _call(settings, target, gateway.run, realtime=target.realtime, expected_crc=expected_crc)
+    return _call(settings, target, operations.run, realtime=target.realtime, expected_crc=expected_crc)
 
 
 def stop(settings: Settings, target: GatewayTarget) -> dict[str, Any]:
     """Command STOP; returns the device status."""
-    return _call(settings, target, gateway.stop)
+    return _call(settings, target, operations.stop)
 
 
 def telemetry(settings: Settings, target: GatewayTarget) -> dict[str, Any]:
     """Current telemetry (see :meth:`app.gateway.GatewayClient.telemetry` for units)."""
-    return _call(settings, target, gateway.telemetry)
+    return _call(settings, target, operations.telemetry)
 
 
 def _probe(settings: Settings, port: str, baudrate: int, device_id: int) -> tuple[bool, dict[str, Any] | None]:
@@ -113,7 +114,8 @@ def _probe(settings: Settings, port: str, baudrate: int, device_id: int) -> tupl
     try:
         with port_lock(settings, port, wait_s=PROBE_LOCK_WAIT_S):
             try:
-                return False, gateway.probe(port, baudrate, device_id, timeout=PROBE_TIMEOUT_S, retries=PROBE_RETRIES)
+                answer = operations.probe(port, baudrate, device_id, timeout=PROBE_TIMEOUT_S, retries=PROBE_RETRIES)
+                return False, answer
             except Exception:  # a listing never fails on one port
                 log.exception("probe of %s failed", port)
                 return False, None

@@ -20,7 +20,7 @@ def _describe(value: int | float) -> str:
 
 def out_of_range(document: Any) -> list[tuple[str, str]]:
     """``[(dotted field path, reason)]`` for every number in ``document`` (a parsed JSON value)
-    that is not finite or whose magnitude exceeds :data:`MAX_MAGNITUDE`."""
+    whose magnitude exceeds :data:`MAX_MAGNITUDE` (non-finite numbers are left to the schema)."""
     problems: list[tuple[str, str]] = []
     stack: list[tuple[str, Any]] = [("", document)]
     while stack:
@@ -33,8 +33,8 @@ def out_of_range(document: Any) -> list[tuple[str, str]]:
             continue
         elif isinstance(value, int) and abs(value) <= MAX_MAGNITUDE:
             continue
-        elif isinstance(value, float) and math.isfinite(value) and abs(value) <= MAX_MAGNITUDE:
-            continue
+        elif isinstance(value, float) and (not math.isfinite(value) or abs(value) <= MAX_MAGNITUDE):
+            continue  # nan and inf: the schema names them ("Input should be a finite number")
         else:
             problems.append(
                 (path or "(document)", f"{_describe(value)} is out of range (|x| <= {MAX_MAGNITUDE:g} accepted)")

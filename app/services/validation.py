@@ -107,6 +107,9 @@ def _joint_count(job: JobDocument) -> int:
     return PRESET_JOINTS
 
 
+URDF_LINKS_PER_JOINT = 4  # <link> elements a URDF may declare per allowed moving link
+
+
 def _robot_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
     robot = job.robot
     most = settings.max_links
@@ -121,8 +124,11 @@ def _robot_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]
             links = count_links(robot.urdf)
         except SpecError:
             return []  # the model check names the defect
-        if links > most:
-            return [("robot.urdf", f"the URDF declares {links} links; this service accepts at most {most}")]
+        if len(robot.joints) > most:
+            return [("robot.joints", f"{len(robot.joints)} moving joints; this service accepts at most {most}")]
+        if links > URDF_LINKS_PER_JOINT * most:  # fixed frames (base, flange, tool) are links too
+            most_links = URDF_LINKS_PER_JOINT * most
+            return [("robot.urdf", f"the URDF declares {links} links; this service accepts at most {most_links}")]
     return []
 
 

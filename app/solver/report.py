@@ -222,6 +222,19 @@ def intervals(t: np.ndarray, active: np.ndarray, name: str, joint: int) -> list[
 
 
 # ---------------------------------------------------------------------------- series
+ARM_FRAMES = 6  # instants at which the series carries the arm's joint positions (3-D drawing)
+
+
+def arm_frames(problem: Problem, t: np.ndarray, q: np.ndarray) -> dict[str, Any]:
+    """The arm's joint and tool positions (m, base frame) at ``ARM_FRAMES`` instants of the run, so
+    pages draw a spatial arm without building its model (the worker has it already)."""
+    picks = np.unique(np.linspace(0, len(t) - 1, ARM_FRAMES).round().astype(int))
+    return {
+        "time": [float(t[i]) for i in picks],
+        "points": [np.asarray(problem.arm.link_points(q[i]), dtype=float).tolist() for i in picks],
+    }
+
+
 def series(problem: Problem, sim: Simulation, table: GainTable) -> dict[str, Any]:
     """About 400 samples of the verification simulation (always with its last point): states,
     desired states, the table's reference (error-coordinate and open-loop tables), torques and
@@ -252,6 +265,7 @@ def series(problem: Problem, sim: Simulation, table: GainTable) -> dict[str, Any
         "tool_xy_d": tool_d[:, :2].tolist(),
         "tool_xyz": tool.tolist() if spatial else None,
         "tool_xyz_d": tool_d.tolist() if spatial else None,
+        "arm_frames": arm_frames(problem, t, x[:, :n]) if spatial else None,
         "units": {"time": "s", "q": "rad", "qdot": "rad/s", "torque": "N m", "tool_xy": "m", "tool_xyz": "m"},
     }
 

@@ -54,7 +54,7 @@ from app.solver.tracking import (
 from app.solver.transcription import Transcription
 
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
-PROFILE_GROWTH = 1.0  # measured excess x this = time-local margin growth (attempts repeat until it fits)
+PROFILE_GROWTH = 1.25  # measured excess x this = time-local margin growth (1.0 converged too slowly)
 
 
 def robust_bound_kg(

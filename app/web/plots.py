@@ -319,18 +319,17 @@ def _draw_arm_3d(fig: Figure, result: dict[str, Any]) -> None:
     """A spatial (urdf or library) arm in two orthographic views of the base frame: top (x-y)
     and side (x-z), drawn at six instants, with the simulated and desired tool paths (m)."""
     s = _series(result)
-    tool, tool_d, q = _arr(s, "tool_xyz"), _arr(s, "tool_xyz_d"), _arr(s, "q")
-    arm = _arm(result)
-    if tool is None or q is None or arm is None:
+    tool, tool_d = _arr(s, "tool_xyz"), _arr(s, "tool_xyz_d")
+    arm = s.get("arm_frames") or {}
+    if tool is None or not arm.get("points"):
         raise PlotUnavailable("this job has no spatial arm")
-    t = np.asarray(s["time"], dtype=float)
-    picks = np.unique(np.linspace(0, len(t) - 1, 6).round().astype(int))
-    frames = [np.asarray(arm.link_points(q[i]), dtype=float) for i in picks]
+    times = [float(v) for v in arm["time"]]
+    frames = [np.asarray(pts, dtype=float) for pts in arm["points"]]  # drawn by the worker's model
     views = (((0, 1), "top view (x-y)"), ((0, 2), "side view (x-z)"))
     for ax, ((a, b), name) in zip(fig.subplots(1, 2), views, strict=True):
         for j, pts in enumerate(frames):
             shade = 0.25 + 0.75 * j / max(1, len(frames) - 1)
-            label = "arm (t = " + ", ".join(f"{t[k]:.2g}" for k in picks) + " s)" if j == 0 else None
+            label = "arm (t = " + ", ".join(f"{v:.2g}" for v in times) + " s)" if j == 0 else None
             ax.plot(pts[:, a], pts[:, b], "-o", color=(0.2, 0.2, 0.2, shade), lw=2.5, ms=4, zorder=3, label=label)
         if tool_d is not None:
             ax.plot(tool_d[:, a], tool_d[:, b], "--", color="C1", lw=2, label="desired tool path")
@@ -427,7 +426,7 @@ def available(result: dict[str, Any] | None) -> list[str]:
         "series": bool((result.get("series") or {}).get("time")),
         "gains": bool((result.get("gains") or {}).get("coefficients")),
         "verification": (result.get("verification") or {}).get("max_tracking_error") is not None,
-        "spatial": bool((result.get("series") or {}).get("tool_xyz")),
+        "spatial": bool(((result.get("series") or {}).get("arm_frames") or {}).get("points")),
         "robust": bool((result.get("robust") or {}).get("scenarios")),
     }
     return [name for name, spec in PLOTS.items() if have[spec.needs]]

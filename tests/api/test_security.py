@@ -26,7 +26,7 @@ def test_submit_without_token_is_answered_before_the_document_is_checked(tmp_pat
     """A 12-joint arm with 200 tool-space waypoints takes seconds to check (numerical IK);
     without the token the form is refused in well under that, and names only the token."""
     slow = json.dumps(slow_document(waypoints=200))
-    with app_client(tmp_path) as c:
+    with app_client(tmp_path, max_ik_work=100_000_000) as c:  # above the default IK cap: slow to check
         csrf = page_csrf(c)
         t0 = time.perf_counter()
         r = submit_form(c, {"mode": "json", "document": slow, "token": "wrong"}, csrf=csrf)

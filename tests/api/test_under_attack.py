@@ -18,7 +18,9 @@ from tests.api.harness import AUTH, Service
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
-    svc = Service(tmp_path_factory.mktemp("attack"), max_body_bytes=500_000, validation_workers=1)
+    # the IK cap raised above the default so that the attack document is slow to check
+    limits = {"max_body_bytes": 500_000, "validation_workers": 1, "max_ik_work": 100_000_000}
+    svc = Service(tmp_path_factory.mktemp("attack"), **limits)
     svc.start_api()
     yield svc
     svc.stop()

@@ -89,9 +89,15 @@ def test_max_links_applies_to_presets_and_urdf(limits: Settings) -> None:
     one_link = Settings(data_dir=limits.data_dir, max_links=1)
     assert "at most 1" in fields(preset, one_link)["robot.name"]
     urdf = __import__("json").loads((EXAMPLES / "ur5.json").read_text())
-    links = (urdf["robot"]["urdf"]).count("<link ")
-    got = fields(urdf, Settings(data_dir=limits.data_dir, max_links=links - 1))
-    assert got["robot.urdf"] == f"the URDF declares {links} links; this service accepts at most {links - 1}"
+    got = fields(urdf, Settings(data_dir=limits.data_dir, max_links=5))
+    assert got["robot.joints"] == "6 moving joints; this service accepts at most 5"
+    # fixed frames count too, up to 4 <link>s per allowed moving link
+    urdf["robot"]["urdf"] = urdf["robot"]["urdf"].replace(
+        "</robot>", "".join(f'<link name="frame{i}"/>' for i in range(30)) + "</robot>"
+    )
+    links = urdf["robot"]["urdf"].count("<link ")
+    got = fields(urdf, Settings(data_dir=limits.data_dir, max_links=6))
+    assert got["robot.urdf"] == f"the URDF declares {links} links; this service accepts at most 24"
 
 
 def test_time_limit_attempts_and_parameters_have_service_limits(limits: Settings) -> None:

@@ -123,7 +123,7 @@ def test_the_tube_plot_renders_only_for_a_robust_result(robust, continuous) -> N
 @pytest.fixture(scope="module")
 def pages(tmp_path_factory: pytest.TempPathFactory, robust, continuous) -> Iterator[tuple[TestClient, dict[str, str]]]:
     app = create_app(Settings(env="development", data_dir=tmp_path_factory.mktemp("pages"), max_elements=500))
-    with TestClient(app) as client:
+    with TestClient(app, base_url="http://localhost") as client:  # an allowed Host (DLCC_ALLOWED_HOSTS)
         store = app.state.store
         ids = {}
         for name, (job, result) in {"robust": robust, "continuous": continuous}.items():

@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import io
 
-from tests.api.harness import Service, small_job
+from tests.api.harness import AUTH, Service, small_job
 
 
 def test_submit_solve_fetch_result_and_gains(service_factory) -> None:
@@ -37,7 +37,7 @@ def test_submit_solve_fetch_result_and_gains(service_factory) -> None:
 
         assert (
             c.post(
-                f"/jobs/{job['id']}/cancel", headers={"Authorization": "Bearer test-token-0123456789"}
+                f"/jobs/{job['id']}/cancel", headers=AUTH
             ).status_code
             == 409
         )
