@@ -241,6 +241,7 @@ def verify_scenarios(
             viscous_friction=s.viscous_friction,
             x0_offset=s.initial_offset(problem.dof),
             torque_tolerance=torque_tolerance,
+            spectral_radius=False,  # the nominal table's radius is the figure; each would cost a run
         )
         series = {"error_series": error_series(sim, problem), "violation_series": violation_series(sim, problem)}
         out.append({"case": s.name, "payload_kg": rated * s.payload_factor, **checks, **series})

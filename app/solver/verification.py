@@ -108,12 +108,14 @@ def verify_table(
     hold: str | None = None,
     delay: int | None = None,
     rate_hz: float | None = None,
+    spectral_radius: bool = True,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
     ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
     ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
-    continuous diagnostic (its output grid and solve_ivp tolerance)."""
+    continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
+    skips the sampled-loop spectral radius (reported as None, not part of ``passed``)."""
     table = GainTable.from_document(gains_doc)
     hold = hold or table.hold
     delay = table.delay if delay is None else int(delay)
@@ -135,7 +137,9 @@ def verify_table(
     limit = torque_tolerance * max(a.joint_stall_torque for a in actuators)
     fig = figures(sim, reference, tolerance, limit)
     x_lin = None if np.any(table.x_ref) else _ticks_of(sim, table)
-    if x_lin is not None and len(x_lin) != len(table.time):
+    if not spectral_radius:
+        radius = None  # not asked for (scenario runs: the nominal table's radius is the figure)
+    elif x_lin is not None and len(x_lin) != len(table.time):
         radius = float("inf")  # stopped early: no motion to linearise along
     else:
         radius = float(np.max(table_spectral_radii(table, plant, payload, rate_hz=rate, hold=hold, delay=delay,
@@ -147,7 +151,7 @@ def verify_table(
         if hold == "zoh"
         else f"continuous-time law (diagnostic), scipy solve_ivp RK45 rtol {rtol:g} on the independent plant"
     )
-    fig["passed"] = bool(fig["passed"] and radius < 1.0)
+    fig["passed"] = bool(fig["passed"] and (radius is None or radius < 1.0))
     return fig, sim
 
 
