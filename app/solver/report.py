@@ -298,8 +298,9 @@ def robust_summary(
         "worst_torque_violation": (checks or {}).get("worst_max_torque_violation"),
         "worst_spectral_radius": (checks or {}).get("worst_max_spectral_radius"),
         "torque_sensitivity": [float(v) for v in sensitivity],
-        "design": "nominal design loop with torque margins grown by the worst-case torque change over the corners "
-        "(N m, torque_sensitivity) and the tolerance margin by initial_angle; every scenario verified as deployed",
+        "design": "one motion whose inverse dynamics stay inside the envelope for every vertex of the mass box (also "
+        "over a held tick), tolerance margin grown by initial_angle, torque margins grown where a run left the "
+        "envelope; every scenario verified as deployed (torque_sensitivity: worst-case torque change, N m)",
     }
     if records is not None:
         out["attempts"] = [a.model_dump(mode="json") for a in records]

@@ -74,7 +74,9 @@ def robust_bound_kg(
 
 
 class RobustDesign(TrackingDesign):
-    """The design loop for the set: margins from the torque sensitivity, every scenario verified."""
+    """The design loop for the set: the multi-scenario NLP (mass-box vertices inside the
+    envelope), time-local torque margins grown where a run left the envelope, every scenario
+    verified as deployed. ``sensitivity`` (N m per joint) is reported, not used by the design."""
 
     progress_start, progress_share = ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE
     grow_by_measurement = True
