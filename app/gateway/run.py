@@ -35,7 +35,7 @@ from app.gateway.envelope import envelope_violation
 from app.gateway.law import SlotController
 from app.gateway.slot import Slot
 from app.solver.plants import Plant
-from app.solver.sampled import SUBSTEPS  # RK4 steps per controller tick: the solver's rule
+from app.solver.sampled import SUBSTEPS, rk4_hold  # the solver's hold rule: RK4 steps per tick, integrator
 
 __all__ = ["SUBSTEPS", "RunResult", "SampledRun", "Tick", "rk4_hold"]
 DIVERGED_STATE = 1e6  # rad or rad/s: the simulated arm is declared diverged beyond this
@@ -67,26 +67,6 @@ class RunResult:
     wall_s: float = 0.0
     completed: bool = False
     diverged: bool = False
-
-
-def rk4_hold(plant: Plant, payload_kg: float, x: np.ndarray, tau: np.ndarray, h: float, steps: int) -> np.ndarray:
-    """States (steps, 2n) after each of ``steps`` classical RK4 steps of ``h`` seconds from ``x``
-    with the joint torque ``tau`` held."""
-    n = plant.dof
-    fd = plant.forward_dynamics
-
-    def f(s: np.ndarray) -> np.ndarray:
-        return np.concatenate([s[n:], fd(s[:n], s[n:], tau, payload_kg)])
-
-    out = np.empty((steps, 2 * n))
-    for i in range(steps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        out[i] = x
-    return out
 
 
 class SampledRun:

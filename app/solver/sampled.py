@@ -88,8 +88,9 @@ def _too_far(table: GainTable, guide: np.ndarray | None, t: float, x: np.ndarray
     return float(np.max(np.abs(x[: table.dof] - guide[k]))) > far
 
 
-def _rk4_hold(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray, h: float, steps: int) -> np.ndarray:
-    """States after each of ``steps`` RK4 steps of size ``h`` with the torque ``u`` held, (steps, 2n)."""
+def rk4_hold(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray, h: float, steps: int) -> np.ndarray:
+    """States after each of ``steps`` RK4 steps of size ``h`` (s) with the torque ``u`` (N m) held,
+    (steps, 2n). The gateway's device model integrates its hold with this too."""
     n = plant.dof
     fd = plant.forward_dynamics
 
@@ -144,7 +145,7 @@ def simulate_zoh(
             pending = computed
         t_next = min((k + 1) / rate, duration)
         i0 = k * substeps
-        X[i0 + 1 : i0 + substeps + 1] = _rk4_hold(plant, plant_payload, x, u, (t_next - tk) / substeps, substeps)
+        X[i0 + 1 : i0 + substeps + 1] = rk4_hold(plant, plant_payload, x, u, (t_next - tk) / substeps, substeps)
         t[i0 + 1 : i0 + substeps + 1] = tk + (t_next - tk) * np.arange(1, substeps + 1) / substeps
         U_start[i0 : i0 + substeps] = u
         U_end[i0 + 1 : i0 + substeps + 1] = u
