@@ -31,19 +31,26 @@ if TYPE_CHECKING:
     from app.solver.transcription import Transcription
 
 
-def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
-    """Value and time-derivative maps (node columns -> hold points) and the point count."""
+def element_point_maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
+    """Value and time-derivative maps from the node columns to the points ``taus`` (in [0, 1])
+    of every element, and the point count (element-major)."""
     N, K1, ncol, h = tr.N, tr.K1, tr.ncol, tr.grid.h
     col = tr.grid.colloc
-    taus = np.unique(np.concatenate([[0.0], col.between_nodes(1), col.tau[1:]]))
     L, dL = col.basis_at(taus), col.basis_derivative_at(taus) / h
     nh = len(taus)
     W, dW = sps.lil_matrix((N * nh, ncol)), sps.lil_matrix((N * nh, ncol))
     for i in range(N):
         W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
         dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
-    tr.hold_times = ((np.arange(N)[:, None] + taus[None, :]) * h).ravel()  # s, point times
     return W.tocsr(), dW.tocsr(), N * nh
+
+
+def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
+    """The maps of :func:`element_point_maps` at the hold points; sets ``tr.hold_times`` (s)."""
+    col = tr.grid.colloc
+    taus = np.unique(np.concatenate([[0.0], col.between_nodes(1), col.tau[1:]]))
+    tr.hold_times = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()  # s, point times
+    return element_point_maps(tr, taus)
 
 
 def _envelope_pair(tr: Transcription, tau: ca.SX, qd: ca.SX, qdd: ca.SX, hold: float) -> ca.SX:

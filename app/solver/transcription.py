@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
-from app.solver.held_envelope import held_envelope_groups
+from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -236,20 +236,11 @@ class Transcription:
         """Where the envelope and the tolerance are checked between nodes: ``CHECKS_PER_INTERVAL``
         points per gap (open-loop also at tau = 0, where the element's own acceleration is an
         extrapolation). Sets ``mid_times`` (s)."""
-        N, K1, ncol, h = self.N, self.K1, self.ncol, self.grid.h
-        col = self.grid.colloc
-        inner = col.between_nodes(CHECKS_PER_INTERVAL)
+        N, h = self.N, self.grid.h
+        inner = self.grid.colloc.between_nodes(CHECKS_PER_INTERVAL)
         mids = np.concatenate([[0.0], inner]) if self.family == "open-loop" else inner
         self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
-        nm = len(mids)
-        Lm = col.basis_at(mids)  # (nm, K1)
-        dLm = col.basis_derivative_at(mids) / h
-        W = sps.lil_matrix((N * nm, ncol))
-        dW = sps.lil_matrix((N * nm, ncol))
-        for i in range(N):
-            W[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = Lm
-            dW[i * nm : (i + 1) * nm, i * K1 : (i + 1) * K1] = dLm
-        return _BetweenNodes(W.tocsr(), dW.tocsr(), N * nm)
+        return _BetweenNodes(*element_point_maps(self, mids))
 
     def _envelope_groups(self, sym: _Symbols, between: _BetweenNodes) -> list:
         """The torque envelope, scaled by the stall torque, at every distinct node (Radau:
