@@ -15,7 +15,7 @@ import numpy as np
 
 from app.schemas import HjbTrackingController
 from app.solver.basis import quadratic_basis
-from app.solver.gains import GainTable
+from app.solver.gains import GainTable, as_stored
 from app.solver.plants import Plant, independent_plant
 from app.solver.problem import Problem
 from app.solver.riccati import (
@@ -122,7 +122,7 @@ def _common(problem: Problem, payload: float, rate_hz: float, controller: str) -
     if problem.reference.kind == "point-to-point":
         q_d = np.tile(problem.reference.x_goal[: problem.dof], (len(t), 1))
     return {
-        "q_d": q_d,
+        "q_d": as_stored(q_d),
         "tolerance": float(problem.tolerance),
         "tracking": "final" if problem.reference.kind == "point-to-point" else "path",
         "dof": problem.dof,
@@ -205,12 +205,12 @@ def _error_table(
     return GainTable(
         coordinates="error",
         sign=-1.0,
-        R=R.copy(),
+        R=as_stored(R),
         basis=basis,
         time=t,
-        coefficients=C,
-        u_ff=u_ff,
-        x_ref=x_ref,
+        coefficients=as_stored(C),
+        u_ff=as_stored(u_ff),
+        x_ref=as_stored(x_ref),
         **_common(problem, design.payload, spec.rate_hz, "hjb-tracking"),
     )
 
@@ -231,12 +231,12 @@ def open_loop_table(problem: Problem, design: NlpResult, rate_hz: float) -> Gain
     table = GainTable(
         coordinates="state",
         sign=1.0,
-        R=np.diag(problem.R),
+        R=as_stored(np.diag(problem.R)),
         basis=basis,
         time=t,
         coefficients=np.zeros((len(t), len(basis))),
-        u_ff=feedforward(problem, design, t),
-        x_ref=problem.grid.interpolate(design.X, t),
+        u_ff=as_stored(feedforward(problem, design, t)),
+        x_ref=as_stored(problem.grid.interpolate(design.X, t)),
         **_common(problem, design.payload, rate_hz, "open-loop"),
     )
     hold, delay = _sampling(problem)
@@ -257,10 +257,10 @@ def galerkin_table(problem: Problem, tr: Transcription, result: NlpResult, rate_
     return GainTable(
         coordinates="state",
         sign=GALERKIN_SIGN,
-        R=np.diag(problem.R),
+        R=as_stored(np.diag(problem.R)),
         basis=full,
         time=t,
-        coefficients=C,
+        coefficients=as_stored(C),
         u_ff=np.zeros((len(t), n)),
         x_ref=np.zeros((len(t), 2 * n)),
         **_common(problem, result.payload, rate_hz, "hjb-galerkin"),

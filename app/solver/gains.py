@@ -30,6 +30,23 @@ import numpy as np
 from app.solver.basis import monomial_name, reaches_torque, velocity_gradient_matrix
 
 
+def as_stored(a: np.ndarray) -> np.ndarray:
+    """``a`` rounded to the float32 values the gateway's controller slot stores (float64 dtype).
+
+    The device keeps the table's rows (coefficients, ``u_ff``, ``x_ref``, ``q_d``) and ``R`` as
+    float32 (slot format 2, ``app/gateway/slot.py``) and runs its law in double on them. Rather
+    than widen the wire format to float64 (twice the slot and the upload, a protocol change, for
+    figures that already agree to ~1e-5), the solver exports those arrays already rounded: the
+    table it verifies is, value for value, the one the device holds, so the verification is of
+    the controller as deployed and the device's figures equal the job's
+    (``tests/gateway/test_as_deployed.py``: within 1e-6 relative on the seed 2R arm and the
+    PUMA 560; what is left is the float32 rounding of the slot's scalars, payload rating and
+    link and actuator parameters, ~1e-7 relative). Point-to-point start and goal angles are
+    rounded the same way (:func:`app.solver.trajectories.build_reference`). Rounding is
+    idempotent: a table read back from a slot is a fixed point."""
+    return np.asarray(a, dtype=float).astype(np.float32).astype(float)
+
+
 @dataclass
 class GainTable:
     """Numeric form of the exported controller; see the module docstring for the law."""

@@ -28,6 +28,7 @@ from app.schemas import (
 )
 from app.solver.errors import SpecError
 from app.solver.expressions import parse_expression
+from app.solver.gains import as_stored
 from app.solver.robots import PlanarArm
 
 
@@ -139,6 +140,9 @@ def build_reference(spec, arm: PlanarArm) -> Reference:
 
             qs = solve_ik(arm, spec.start, spec.start_rpy, spec.branch, f"{field}.start")
             qg = solve_ik(arm, spec.goal, spec.goal_rpy, qs, f"{field}.goal")
+        # start and goal angles as the controller slot stores them (float32; the tool point moves
+        # by < 1e-6 mm): the goal the verification measures against is the device's, to the bit
+        qs, qg = as_stored(qs), as_stored(qg)
         s = t / spec.duration
         blend = 10 * s**3 - 15 * s**4 + 6 * s**5
         q = ca.DM(qs) + ca.DM(qg - qs) * blend

@@ -9,9 +9,10 @@ deployed, sampled with the torque held):
 * run on the table the device holds (its float32 rows, ``slot_to_document``) with the desired
   motion the table states (start ``x_ref(t0)``, ``q_d`` rows interpolated linearly, the goal its
   last ``q_d`` row), the device's figures must equal the verification's within 1e-6 relative;
-* against the job's own figures (computed on the float64 document) the difference is the float32
-  rounding of the rows (printed; PUMA 560 about 2e-5 relative), bounded here by 1e-4 (the
-  violation: by the envelope allowance);
+* against the job's own figures: the solver exports its rows already rounded to the float32
+  values the slot stores (``app.solver.gains.as_stored``), so the job verified the table the
+  device holds and the device's figures equal the job's within 1e-6 relative too (the slot's
+  float32 scalars, payload rating and link parameters, are all that differs);
 * the device flags the envelope exactly when the verification's violation exceeds the solver's
   allowance, so a verified table is never flagged.
 """
@@ -97,11 +98,12 @@ def test_deployed_table_figures_equal_the_solvers(solved: tuple[str, dict[str, A
     assert err > 0 and rel <= 1e-6
     assert tel["worst_tracking_error"] == pytest.approx(err, rel=1e-6)  # the f32 register
     assert run.worst_torque_violation == pytest.approx(viol, rel=1e-6, abs=1e-9)
-    # against the job's float64 figures: the float32 rounding of the deployed rows; a violation is
-    # a small difference of large torques, so its rounding is bounded by the envelope allowance
+    # against the job's own figures: the job verified the rows the slot stores (float32 values)
     allowance = envelope_limit(actuators_from_spec(gains["actuators"]))
-    assert rel_job <= 1e-4
-    assert abs(run.worst_torque_violation - float(job_fig["max_torque_violation"])) <= allowance
+    assert held["coefficients"] == gains["coefficients"] and held["u_ff"] == gains["u_ff"]
+    assert held["x_ref"] == gains["x_ref"] and held["R"] == gains["R"]
+    assert rel_job <= 1e-6
+    assert run.worst_torque_violation == pytest.approx(float(job_fig["max_torque_violation"]), rel=1e-6, abs=1e-9)
 
     # one envelope rule: the device flags exactly what the solver does not allow
     slot = ct.decode_slot(data)
