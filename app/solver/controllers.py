@@ -23,10 +23,11 @@ from app.solver.riccati import (
     coefficients_from_P,
     feedback_weights,
     frozen_riccati,
+    linearised_model,
     solve_riccati,
     terminal_weight,
 )
-from app.solver.sampled import linearised_plant, table_gains, table_spectral_radii, transitions
+from app.solver.sampled import table_gains, table_spectral_radii, transitions
 from app.solver.transcription import GALERKIN_SIGN, NlpResult, Transcription
 
 # Every joint's loop (position and velocity) is capped at this fraction of the controller rate
@@ -163,7 +164,7 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     plant = independent_plant(problem.robot_document())
     inertia = smallest_inertia(plant, design.payload, x_ref)
     Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
-    A, B = linearised_plant(plant, design.payload, x_ref, u_ff)
+    A, B = linearised_model(problem.arm, design.payload, x_ref, u_ff)
     omega = BANDWIDTH_FRACTION * spec.rate_hz
     R = cap_poles(A[:: max(1, len(t) // CAP_SAMPLES)], B[:: max(1, len(t) // CAP_SAMPLES)], Q, R, omega)
     design_kind = "riccati-sweep"

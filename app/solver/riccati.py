@@ -148,6 +148,18 @@ def linearisation(arm: PlanarArm) -> ca.Function:
     return ca.Function("AB", [x, u, m], [ca.jacobian(f, x), ca.jacobian(f, u)])
 
 
+def linearised_model(arm: PlanarArm, payload: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the NLP model's ``xdot = (qdot, D^-1 (u - C - G))`` at every row of ``x`` (T, 2n)
+    and ``u`` (T, n): A (T, 2n, 2n), B (T, 2n, n), exact derivatives in one mapped call (the
+    feedback design's linearisation; the verification linearises its independent plant)."""
+    T, dim = x.shape
+    n = dim // 2
+    A, B = linearisation(arm).map(T)(x.T, u.T, payload)
+    A = np.asarray(A).reshape(dim, T, dim).transpose(1, 0, 2)
+    B = np.asarray(B).reshape(dim, T, n).transpose(1, 0, 2)
+    return A, B
+
+
 def terminal_weight(
     arm: PlanarArm, payload: float, x_f: np.ndarray, u_f: np.ndarray, Q: np.ndarray, R: np.ndarray
 ) -> np.ndarray:
