@@ -311,13 +311,13 @@ class HjbTrackingController(_SampledController):
     type: Literal["hjb-tracking"] = "hjb-tracking"
     feedback: FeedbackWeights = Field(default_factory=FeedbackWeights)
     torque_margin: NonNegative = Field(
-        0.001, lt=0.5, description="Fraction of the torque envelope kept free for feedback."
+        0.002, lt=0.5, description="Fraction of the torque envelope kept free for feedback."
     )
     tolerance_margin: NonNegative = Field(
-        0.005, lt=0.9, description="Fraction of the tracking tolerance kept free for feedback."
+        0.01, lt=0.9, description="Fraction of the tracking tolerance kept free for feedback."
     )
     payload_backoff: NonNegative = Field(
-        0.001, lt=0.5, description="Design payload = (1 - backoff) x capacity of the margin-shrunk problem."
+        0.002, lt=0.5, description="Design payload = (1 - backoff) x capacity of the margin-shrunk problem."
     )
     max_attempts: StrictInt = Field(4, ge=1, le=10, description="Design attempts, backing off the payload each time.")
 

@@ -32,7 +32,7 @@ from app.schemas import (
     JobDocument,
     OpenLoopController,
 )
-from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus
+from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus, RobustnessCase
 from app.solver import report
 from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
@@ -97,15 +97,17 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if fixed and spec.payload.mass > m_open_loop * (1 + 1e-6):
         return _infeasible(problem, run, open_loop, spec.payload.mass, bound_kg=m_open_loop)
 
+    uncertainty = uncertainty_of(spec.uncertainty)
     if isinstance(controller, HjbTrackingController):
-        out = _tracking(problem, run, open_loop, bound, fixed)
+        # with an uncertainty set the robust controller usually replaces the nominal one: its
+        # perturbed-plant report waits until that is known (_robust)
+        out = _tracking(problem, run, open_loop, bound, fixed, with_robustness=uncertainty.empty)
     elif isinstance(controller, OpenLoopController):
         out = _open_loop(problem, run, open_loop, bound, fixed)
     elif isinstance(controller, HjbGalerkinController):
         out = _galerkin(problem, run, bound, fixed)
     else:  # pragma: no cover
         raise ValueError(controller)
-    uncertainty = uncertainty_of(spec.uncertainty)
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
@@ -171,8 +173,11 @@ def _bisect(
     return best
 
 
-def _tracking(problem: Problem, run: Run, open_loop: Transcription, bound: NlpResult, fixed: bool) -> ResultDocument:
-    """``hjb-tracking``: the design loop; the result is its final attempt."""
+def _tracking(
+    problem: Problem, run: Run, open_loop: Transcription, bound: NlpResult, fixed: bool, with_robustness: bool = True
+) -> ResultDocument:
+    """``hjb-tracking``: the design loop; the result is its final attempt (its perturbed-plant
+    report only ``with_robustness``)."""
     loop = TrackingDesign(problem, run, open_loop, bound, fixed)
     final = loop.run_attempts()
     if final is None:
@@ -187,7 +192,7 @@ def _tracking(problem: Problem, run: Run, open_loop: Transcription, bound: NlpRe
         if fixed:
             out.infeasibility = _diagnose(problem, open_loop, run.spec.payload.mass, run)
         return out
-    out = _controller_result(problem, run, final.table, final.checks, final.design.payload, bound)
+    out = _controller_result(problem, run, final.table, final.checks, final.design.payload, bound, with_robustness)
     out.attempts = report.attempts(loop.records)
     out.solve_seconds = final.solve_seconds
     return out
@@ -264,12 +269,17 @@ def _robust(
     if not isinstance(controller, HjbTrackingController):
         nominal.notes.append("uncertainty: only the hjb-tracking family is designed for the set; robust bound only")
         return nominal
+    if nominal.verification is None:  # the nominal design produced no controller
+        return nominal
     loop = RobustDesign(problem, run, bound, fixed, u, hold_seconds(controller))
     final = loop.run_attempts()
     records = report.attempts(report.slim_robust_records(loop.records))
     if final is None or not final.passed:
         robust.update(report.robust_summary(final.checks if final else None, loop.sensitivity, records))
         nominal.notes.append("no robust design attempt verified on every scenario; the nominal controller is kept")
+        cases = run.robustness(problem, nominal.gains or {})
+        nominal.verification.robustness = [RobustnessCase.model_validate(c) for c in cases]
+        nominal.verify_seconds = run.verify_seconds
         return nominal
     out = _controller_result(problem, run, final.table, final.checks["nominal_checks"], final.design.payload, bound,
                              with_robustness=False)  # fmt: skip

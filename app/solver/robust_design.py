@@ -55,6 +55,10 @@ from app.solver.transcription import Transcription
 
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
 PROFILE_GROWTH = 1.25  # measured excess x this = time-local margin growth (1.0 converged too slowly)
+# Starting margins of the robust design when the job leaves them unset: the corner constraints
+# already hold the torque the feedback needs, and the time-local profile grows where a run left the
+# envelope; larger uniform starts (the nominal defaults) slowed that growth down on point-to-point.
+ROBUST_START = {"torque_margin": 0.001, "tolerance_margin": 0.005, "payload_backoff": 0.001}
 
 
 def robust_bound_kg(
@@ -87,6 +91,7 @@ class RobustDesign(TrackingDesign):
         corners = mass_corners(u)
         multi = Transcription(problem, "open-loop", run.spec.time_limit, hold_seconds=hold_seconds, corners=corners)
         super().__init__(problem, run, multi, bound, fixed)
+        self._start_margins()
         self.uncertainty = u
         self.cases = scenarios(u, problem.dof)
         n = problem.dof
@@ -98,6 +103,16 @@ class RobustDesign(TrackingDesign):
             MAX_TOLERANCE_MARGIN, self.tolerance_margins + u.initial_angle / problem.tolerance
         )
         self.profile = MarginProfile()
+
+    def _start_margins(self) -> None:
+        """Margins the job left unset start from ``ROBUST_START`` (also the feedforward's room in
+        :func:`tracking_table`, which reads the controller's ``torque_margin``); those it set are kept."""
+        unset = {k: v for k, v in ROBUST_START.items() if k not in self.controller.model_fields_set}
+        self.controller = self.controller.model_copy(update=unset)
+        n = self.problem.dof
+        self.torque_margins = np.full(n, self.controller.torque_margin)
+        self.tolerance_margins = np.full(n, self.controller.tolerance_margin)
+        self.payload_backoff = self.controller.payload_backoff
 
     def staged(self, settings: StageSettings) -> StageSettings:
         """Every design stage keeps the corner plants inside the envelope too, with the
