@@ -85,6 +85,9 @@ class Settings(BaseSettings):
         1800.0, gt=0, description="Longest IPOPT wall-time limit per solve (time_limit, s)."
     )
     max_solves: int = Field(40, ge=1, description="Most NLP solves a job may plan (attempts x stages).")
+    max_study_points: int = Field(
+        400, ge=1, description="Most points (jobs) one study may expand into (product of its axes' lengths)."
+    )
     max_parameters: int = Field(64, ge=0, description="Most named trajectory parameters.")
     job_memory_limit: int = Field(
         2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."

@@ -85,10 +85,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(HttpGuard, settings=settings)
 
     # Imported here: the routers import app.api.deps, which imports this package first.
-    from app.api import gateway, jobs, robots, system
+    from app.api import gateway, jobs, robots, studies, system
     from app.web import routes as web
 
     app.include_router(jobs.router, prefix=API_PREFIX)
+    app.include_router(studies.router, prefix=API_PREFIX)
     app.include_router(system.router, prefix=API_PREFIX)
     app.include_router(system.root_router)
     app.include_router(gateway.router, prefix=API_PREFIX)

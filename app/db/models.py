@@ -1,5 +1,7 @@
 """SQLAlchemy models. The ``jobs`` row carries the document, the result and the live state; a
-``deployments`` row records one attempt to push a job's controller to an arm gateway.
+``deployments`` row records one attempt to push a job's controller to an arm gateway; a
+``studies`` row is a parameter study, whose ``study_points`` rows link each point (its axis
+values) to the ordinary job that computes it.
 
 :class:`JobStatus` and :class:`DeploymentOutcome` are the public enums of :mod:`app.schemas`,
 re-exported here for the storage code."""
@@ -34,6 +36,8 @@ __all__ = [
     "DeploymentOutcome",
     "Job",
     "JobStatus",
+    "Study",
+    "StudyPoint",
     "UTCDateTime",
     "utcnow",
 ]
@@ -139,3 +143,31 @@ class Deployment(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (Index("ix_deployments_job_created", "job_id", "created_at"),)
+
+
+class Study(Base):
+    """A parameter study: a base job document and its axes (``spec`` = the request body without
+    the name); its progress and table are read from the jobs of its points."""
+
+    __tablename__ = "studies"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), default="")
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)  # {"base": {...}, "axes": [...]}
+    total: Mapped[int] = mapped_column(Integer)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    __table_args__ = (Index("ix_studies_created", "created_at"),)
+
+
+class StudyPoint(Base):
+    """One point of a study: its axis values (``{path: value}``) and the job computing it."""
+
+    __tablename__ = "study_points"
+
+    study_id: Mapped[str] = mapped_column(String(36), ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True)
+    index: Mapped[int] = mapped_column(Integer, primary_key=True)
+    values: Mapped[dict[str, Any]] = mapped_column(JSON)
+    job_id: Mapped[str] = mapped_column(String(36), ForeignKey("jobs.id", ondelete="CASCADE"), unique=True)

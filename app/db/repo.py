@@ -43,6 +43,29 @@ def result_summary(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k not in LARGE_PARTS}
 
 
+def new_job(document: dict[str, Any], name: str = "", idempotency_key: str | None = None,
+            digest: str | None = None) -> Job:
+    """A queued job row (not yet added to a session): what :meth:`JobStore.create` inserts, and
+    what a study inserts per point in its own transaction (:mod:`app.db.studies`)."""
+    now = utcnow()
+    return Job(
+        id=str(uuid.uuid4()),
+        name=name.replace("\x00", "")[:200],
+        status=JobStatus.queued,
+        document=jsonable(document),
+        idempotency_key=idempotency_key,
+        body_hash=digest if digest is not None else body_hash(document),
+        created_at=now,
+        updated_at=now,
+        progress=0.0,
+        stage="queued",
+        iteration=0,
+        message="",
+        attempts=0,
+        cancel_requested=False,
+    )
+
+
 class IdempotencyConflict(Exception):
     """The Idempotency-Key was used before with a different body."""
 
@@ -107,23 +130,7 @@ class JobStore:
             existing = self._by_key(idempotency_key)
             if existing is not None:
                 return self._replay(existing, digest), False
-        now = utcnow()
-        job = Job(
-            id=str(uuid.uuid4()),
-            name=name.replace("\x00", "")[:200],
-            status=JobStatus.queued,
-            document=jsonable(document),
-            idempotency_key=idempotency_key,
-            body_hash=digest,
-            created_at=now,
-            updated_at=now,
-            progress=0.0,
-            stage="queued",
-            iteration=0,
-            message="",
-            attempts=0,
-            cancel_requested=False,
-        )
+        job = new_job(document, name, idempotency_key, digest)
         try:
             with self.write.begin() as s:
                 s.add(job)
