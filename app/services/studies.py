@@ -260,11 +260,15 @@ TABLE_FIGURES = ("job_id", "status", "dlcc_kg", "open_loop_dlcc_kg", "verified")
 
 def table_csv(view: StudyView) -> str:
     """The table as CSV: ``index``, one column per axis path, then :data:`TABLE_FIGURES` (kg)."""
+    return points_csv([a.path for a in view.axes], view.points)
+
+
+def points_csv(paths: list[str], points: list[StudyPointView]) -> str:
+    """:func:`table_csv` of any list of points (``dlcc study --out``)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    paths = [a.path for a in view.axes]
     writer.writerow(["index", *paths, *TABLE_FIGURES])
-    for p in view.points:
+    for p in points:
         cells = [_cell(p.values.get(path)) for path in paths]
         figures = [p.job_id, p.status.value, _cell(p.dlcc_kg), _cell(p.open_loop_dlcc_kg), _cell(p.verified)]
         writer.writerow([p.index, *cells, *figures])
