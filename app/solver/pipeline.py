@@ -33,7 +33,7 @@ from app.schemas import (
     OpenLoopController,
 )
 from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus
-from app.solver import report
+from app.solver import cache, report
 from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
 from app.solver.errors import Cancelled
@@ -87,7 +87,7 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     controller = spec.controller
     fixed = isinstance(spec.payload, FixedPayload)
     max_mass = spec.payload.mass if fixed else spec.payload.max_mass
-    open_loop = Transcription(problem, "open-loop", spec.time_limit, hold_seconds=hold_seconds(controller))
+    open_loop = cache.transcription(problem, "open-loop", spec.time_limit, hold_seconds(controller))
     static = static_dlcc(problem)
 
     bound = _maximize(open_loop, run, StageSettings.maximize(max_mass if not fixed else 1e5), "bound", 0.0, 0.35)
@@ -213,7 +213,7 @@ def _galerkin(problem: Problem, run: Run, bound: NlpResult, fixed: bool) -> Resu
     """``hjb-galerkin``: Algorithm 1 from the open-loop warm start (states, and coefficients
     fitted to its torques by least squares, minimum norm)."""
     spec = run.spec
-    galerkin = Transcription(problem, "hjb-galerkin", spec.time_limit)
+    galerkin = cache.transcription(problem, "hjb-galerkin", spec.time_limit)
     initial = {"w": galerkin.initial_guess(bound.payload, torque=bound.U, states=bound.X)}
     if fixed:
         settings = StageSettings.min_effort(spec.payload.mass, initial=initial)
