@@ -1,0 +1,124 @@
+"""Study wall time: the duration study of the seed harmonic example (examples/seed-harmonic.json,
+``trajectory.duration`` from 0.4 to 3 s) through the service with 1, 2 and 4 worker processes,
+locally with ``dlcc study --workers 1``, and against the same points as independent
+``dlcc solve`` runs one after the other (one worker). Target: study on one worker <= 0.6x the
+independent runs.
+
+    python bench/study.py [--points 40] [--coarse] [--workers 1,2,4]
+
+``--coarse``: 10 elements, a 200 Hz controller and no robustness runs (the test suite's case),
+for a quick look. Wall times depend on the machine's other load: the load average is printed
+before and after, and every ratio is taken within one run of this script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _service import AUTH, temp_service
+
+REPO = Path(__file__).resolve().parents[1]
+TERMINAL = {"finished", "cancelled"}
+
+
+def study_body(points: int, coarse: bool) -> dict:
+    base = json.loads((REPO / "examples" / "seed-harmonic.json").read_text())
+    if coarse:
+        base["discretization"] = {"elements": 10, "degree": 3, "scheme": "radau"}
+        base["controller"] = {"type": "hjb-tracking", "rate_hz": 200.0}
+        base["verification"] = {"robustness": False}
+    axes = [{"path": "trajectory.duration", "start": 0.4, "stop": 3.0, "num": points}]
+    return {"name": "bench: seed harmonic vs duration", "base": base, "axes": axes}
+
+
+def through_service(body: dict, workers: int) -> tuple[float, dict]:
+    """Wall time from the submit to the study finished, and the study."""
+    svc = temp_service()
+    svc.start_api()
+    for _ in range(workers):
+        svc.start_worker()
+    try:
+        with svc.client() as c:
+            time.sleep(2.0)  # let the workers start their loops
+            t0 = time.perf_counter()
+            r = c.post("/studies", json=body, headers=AUTH)
+            r.raise_for_status()
+            study_id = r.json()["id"]
+            while True:
+                study = c.get(f"/studies/{study_id}").json()
+                if study["status"] in TERMINAL:
+                    return time.perf_counter() - t0, study
+                time.sleep(0.25)
+    finally:
+        svc.stop()
+
+
+def _dlcc(*args: str) -> list[str]:
+    return [sys.executable, "-c", "import sys; from app.cli import main; sys.argv[0] = 'dlcc'; main()", *args]
+
+
+def independent(body: dict, tmp: Path) -> tuple[float, list[float | None]]:
+    """The study's points as separate ``dlcc solve --json`` runs, one after the other."""
+    sys.path.insert(0, str(REPO))
+    from app.schemas.study import StudyRequest
+    from app.services.studies import expand
+    from app.settings import Settings
+
+    points = expand(StudyRequest.model_validate(body), Settings(data_dir=tmp))
+    caps = []
+    t0 = time.perf_counter()
+    for i, p in enumerate(points):
+        path = tmp / f"point-{i}.json"
+        path.write_text(json.dumps(p.document))
+        out = subprocess.run(_dlcc("solve", str(path), "--json"), cwd=REPO, capture_output=True, text=True)
+        caps.append(json.loads(out.stdout).get("dlcc_kg") if out.returncode == 0 else None)
+    return time.perf_counter() - t0, caps
+
+
+def local_study(body: dict, tmp: Path, workers: int) -> float:
+    path = tmp / "study.json"
+    path.write_text(json.dumps(body))
+    t0 = time.perf_counter()
+    subprocess.run(_dlcc("study", str(path), "--workers", str(workers), "--json"), cwd=REPO, check=True,
+                   capture_output=True)  # fmt: skip
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=40)
+    ap.add_argument("--coarse", action="store_true")
+    ap.add_argument("--workers", default="1,2,4")
+    args = ap.parse_args()
+    body = study_body(args.points, args.coarse)
+    tmp = Path(tempfile.mkdtemp(prefix="dlcc-bench-study-"))
+    print(f"{os.cpu_count()} CPUs, load average before: {os.getloadavg()[0]:.2f}")
+    variant = "coarse" if args.coarse else "as in examples/"
+    print(f"{args.points} points of the seed harmonic duration study ({variant})")
+    service = {}
+    for w in [int(x) for x in args.workers.split(",")]:
+        service[w], study = through_service(body, w)
+        counts = {k: v for k, v in study["counts"].items() if v}
+        print(f"  service, {w} worker process(es): {service[w]:7.1f} s  {counts}")
+    local = local_study(body, tmp, 1)
+    print(f"  dlcc study --workers 1:          {local:7.1f} s")
+    alone, caps = independent(body, tmp)
+    print(f"  {args.points} independent dlcc solve runs: {alone:7.1f} s")
+    if 1 in service:
+        print(f"  ratio service study (1 worker) / independent runs = {service[1] / alone:.2f} (target <= 0.60)")
+    print(f"  ratio dlcc study --workers 1 / independent runs     = {local / alone:.2f}")
+    for w in sorted(service):
+        if w != 1 and 1 in service:
+            print(f"  speed-up with {w} workers: {service[1] / service[w]:.2f}x")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
