@@ -63,6 +63,6 @@ async def study_plot(study_id: StudyId, store: StoreDep) -> Response:
     base = studies.get(study_store, study_id).spec.get("base", {})
     try:
         png = await run_in_threadpool(study_plots.render, view, base)
-    except ValueError as exc:
+    except study_plots.NoPlot as exc:
         raise HTTPException(status_code=409, detail=str(exc)) from exc
     return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})

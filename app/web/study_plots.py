@@ -37,6 +37,15 @@ _LOCK = threading.Lock()
 CACHE_ENTRIES = 32
 
 
+class NoPlot(Exception):
+    """The study's axes are not numeric: there is nothing to draw."""
+
+
+def _title(view: StudyView, what: str) -> str:
+    """A title with the study's name as plain text (a ``$`` would start matplotlib's mathtext)."""
+    return f"{view.name or 'study'}: {what}".replace("$", r"\$")
+
+
 def kind(view: StudyView, base: dict[str, Any]) -> str | None:
     """Which plot the study gets: ``curve``, ``map``, ``grid`` or None (non-numeric axes)."""
     paths = tuple(a.path for a in view.axes)
@@ -52,10 +61,10 @@ def kind(view: StudyView, base: dict[str, Any]) -> str | None:
 
 
 def render(view: StudyView, base: dict[str, Any]) -> bytes:
-    """The study's plot as PNG. Raises ``ValueError`` when the study has none (:func:`kind`)."""
+    """The study's plot as PNG. Raises :class:`NoPlot` when the study has none (:func:`kind`)."""
     which = kind(view, base)
     if which is None:
-        raise ValueError("this study's axes are not numeric: no plot")
+        raise NoPlot("this study's axes are not numeric: no plot")
     state = json.dumps([view.id, [(p.status, p.dlcc_kg, p.open_loop_dlcc_kg) for p in view.points]])
     with _LOCK:
         if state in _CACHE:
@@ -106,7 +115,7 @@ def _curve(fig: Figure, view: StudyView, _base: dict[str, Any]) -> None:
         ax.plot(x[f["pending"]], np.zeros(int(f["pending"].sum())), "|", color="0.6", ms=10, label="pending")
     ax.set_xlabel(path)
     ax.set_ylabel("payload (kg)")
-    ax.set_title(f"{view.name or 'study'}: capacity vs {path}")
+    ax.set_title(_title(view, f"capacity vs {path}"))
     ax.set_ylim(bottom=-0.05 * max(1.0, float(np.nanmax(np.append(f["bound"], 0.0)))))
     ax.legend(loc="best")
 
@@ -130,7 +139,7 @@ def _map(fig: Figure, view: StudyView, base: dict[str, Any]) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("goal x (m)")
     ax.set_ylabel("goal y (m)")
-    ax.set_title(f"{view.name or 'study'}: capacity over the workspace")
+    ax.set_title(_title(view, "capacity over the workspace"))
     ax.legend(loc="upper left", fontsize=8)
 
 
@@ -168,4 +177,4 @@ def _grid(fig: Figure, view: StudyView, _base: dict[str, Any]) -> None:
         ax.legend(loc="best")
     ax.set_xlabel(paths[0])
     ax.set_ylabel(paths[1])
-    ax.set_title(f"{view.name or 'study'}: capacity over {paths[0]} x {paths[1]}")
+    ax.set_title(_title(view, f"capacity over {paths[0]} x {paths[1]}"))

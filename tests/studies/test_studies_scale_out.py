@@ -12,7 +12,7 @@ import pytest
 from tests.api.harness import Service
 from tests.studies.cases import duration_study, submit, wait_finished
 
-pytestmark = [pytest.mark.slow, pytest.mark.services]
+pytestmark = [pytest.mark.slow, pytest.mark.services, pytest.mark.timeout(2400)]
 
 
 def test_forty_point_study_over_four_workers_on_redis_and_postgres(

@@ -15,10 +15,10 @@ from tests.api.harness import Service
 from tests.studies.cases import duration_study, goal_grid_study, submit, wait_finished
 from tests.web.conftest import ConsoleLog
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(1800)]
 
 
-def _plot_loaded(page: Any) -> tuple[int, int]:
+def _plot_loaded(page: Any) -> list[int]:
     page.wait_for_function("document.getElementById('study-plot').complete", timeout=30_000)
     return page.evaluate("[document.getElementById('study-plot').naturalWidth, "
                          "document.getElementById('study-plot').naturalHeight]")  # fmt: skip
@@ -38,7 +38,7 @@ def test_study_pages_show_progress_then_the_curve_and_the_map(
     page.wait_for_function("document.getElementById('s-status').textContent === 'finished'", timeout=900_000)
     assert int(page.inner_text("#s-done")) == 9 > first_done  # updated in place by the page's polling
     assert page.get_attribute("#study-plot", "src").endswith("done=9")  # redrawn with every point
-    assert _plot_loaded(page) == (800, 560)
+    assert _plot_loaded(page) == [800, 560]
     finished = api.get(f"/studies/{grid['id']}").json()
     cells = page.locator("#study-table tbody tr td.st").all_inner_texts()
     assert cells == [p["status"] for p in finished["points"]]
@@ -47,7 +47,7 @@ def test_study_pages_show_progress_then_the_curve_and_the_map(
     wait_finished(api, curve["id"], timeout=900)
     page.goto(f"/studies/{curve['id']}")
     assert page.get_attribute("#study-plot", "data-kind") == "curve"
-    assert _plot_loaded(page) == (800, 480)
+    assert _plot_loaded(page) == [800, 480]
     page.screenshot(path=str(tmp_path / "study-curve.png"), full_page=True)
     first = page.locator("#study-table tbody tr a").first
     job_id = curve["points"][0]["job_id"]
