@@ -21,6 +21,7 @@ from app.api.views import API_PREFIX, page_responses, responses
 from app.db.studies import StudyStore
 from app.services import studies
 from app.web import study_plots
+from app.web.routes import page
 
 router = APIRouter(tags=["web"])
 plot_router = APIRouter(prefix=f"{API_PREFIX}/studies", tags=["studies"])
@@ -35,8 +36,6 @@ StudyId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
 )
 def study_page(request: Request, study_id: StudyId, store: StoreDep) -> HTMLResponse:
     """One study: progress, its curve or map, and its table."""
-    from app.web.routes import page
-
     study_store = StudyStore(store)
     view = studies.view(study_store, study_id)
     base = studies.get(study_store, study_id).spec.get("base", {})
