@@ -37,6 +37,7 @@ def test_study_pages_show_progress_then_the_curve_and_the_map(
     assert page.locator("#study-table tbody tr").count() == 9
     page.wait_for_function("document.getElementById('s-status').textContent === 'finished'", timeout=900_000)
     assert int(page.inner_text("#s-done")) == 9 > first_done  # updated in place by the page's polling
+    assert page.inner_text("#s-badge") == "finished"
     assert page.get_attribute("#study-plot", "src").endswith("done=9")  # redrawn with every point
     assert _plot_loaded(page) == [800, 560]
     finished = api.get(f"/studies/{grid['id']}").json()

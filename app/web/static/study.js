@@ -12,6 +12,8 @@
   document.querySelectorAll("#study-table tbody tr").forEach(function (tr) { rows[tr.dataset.jobId] = tr; });
   var render = function (s) {
     $("s-status").textContent = s.status;
+    var badge = document.querySelector("#s-badge .badge");
+    if (badge) { badge.textContent = s.status; badge.className = "badge status-" + s.status; }
     $("s-done").textContent = String(s.done);
     $("s-bar").value = s.done;
     ["running", "succeeded", "infeasible", "failed"].forEach(function (k) {
