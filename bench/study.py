@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -26,6 +27,13 @@ from _service import AUTH, temp_service
 
 REPO = Path(__file__).resolve().parents[1]
 TERMINAL = {"finished", "cancelled"}
+
+
+def children_cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes and their reaped descendants:
+    the API, the workers and their solver children, the ``dlcc`` processes and their pools."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def study_body(points: int, coarse: bool) -> dict:
@@ -102,15 +110,24 @@ def main() -> None:
     print(f"{os.cpu_count()} CPUs, load average before: {os.getloadavg()[0]:.2f}")
     variant = "coarse" if args.coarse else "as in examples/"
     print(f"{args.points} points of the seed harmonic duration study ({variant})")
-    service = {}
+    service, cpu = {}, {}
     for w in [int(x) for x in args.workers.split(",")]:
+        c0 = children_cpu()
         service[w], study = through_service(body, w)
+        cpu[f"service{w}"] = children_cpu() - c0
         counts = {k: v for k, v in study["counts"].items() if v}
-        print(f"  service, {w} worker process(es): {service[w]:7.1f} s  {counts}")
+        print(f"  service, {w} worker process(es): {service[w]:7.1f} s wall, {cpu[f'service{w}']:6.1f} s CPU  {counts}")
+    c0 = children_cpu()
     local = local_study(body, tmp, 1)
-    print(f"  dlcc study --workers 1:          {local:7.1f} s")
+    cpu["local"] = children_cpu() - c0
+    print(f"  dlcc study --workers 1:          {local:7.1f} s wall, {cpu['local']:6.1f} s CPU")
+    c0 = children_cpu()
     alone, caps = independent(body, tmp)
-    print(f"  {args.points} independent dlcc solve runs: {alone:7.1f} s")
+    cpu["alone"] = children_cpu() - c0
+    print(f"  {args.points} independent dlcc solve runs: {alone:7.1f} s wall, {cpu['alone']:6.1f} s CPU")
+    if "service1" in cpu:
+        print(f"  CPU ratio service study (1 worker) / independent runs = {cpu['service1'] / cpu['alone']:.2f}")
+    print(f"  CPU ratio dlcc study --workers 1 / independent runs     = {cpu['local'] / cpu['alone']:.2f}")
     if 1 in service:
         print(f"  ratio service study (1 worker) / independent runs = {service[1] / alone:.2f} (target <= 0.60)")
     print(f"  ratio dlcc study --workers 1 / independent runs     = {local / alone:.2f}")
