@@ -5,10 +5,11 @@ Thin adapters over :mod:`app.services.jobs`; its domain errors become responses 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
@@ -101,9 +102,18 @@ def get_job(job_id: JobId, store: StoreDep) -> Response:
     response_model=ResultDocument,
     summary="Full result document",
 )
-def get_result(job_id: JobId, store: StoreDep) -> JSONResponse:
-    """The result document of a finished job (README, "The result document"), as stored."""
-    return JSONResponse(jobs.result(store, job_id))
+def get_result(job_id: JobId, store: StoreDep) -> Response:
+    """The result document of a finished job (README, "The result document"), as stored: its
+    JSON text is sent in chunks as read from the database, never parsed per request."""
+    return StreamingResponse(_chunks(jobs.result_text(store, job_id)), media_type="application/json")
+
+
+CHUNK = 1 << 20  # characters per piece of a streamed result document
+
+
+def _chunks(text: str) -> Iterator[bytes]:
+    for i in range(0, len(text), CHUNK):
+        yield text[i : i + CHUNK].encode()
 
 
 @router.get(

@@ -81,6 +81,8 @@ class Job(Base):
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     # the result without its large parts (series, gains): what pages and listings read
     result_summary: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
+    # a few facts about those parts (app.db.summary.result_parts): which plots and downloads exist
+    result_parts: Mapped[dict[str, Any] | None] = mapped_column(JSON(none_as_null=True), nullable=True)
 
     dlcc_kg: Mapped[float | None] = mapped_column(Float, nullable=True)
     open_loop_dlcc_kg: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -15,15 +15,16 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
 
-from pydantic import ValidationError
-from sqlalchemy import Engine, case, func, select, text, update
+from sqlalchemy import Engine, Text, case, cast, func, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, defer, sessionmaker
 
 from app.db.engine import immediate, make_engine, make_sessionmaker
 from app.db.jsonsafe import jsonable
 from app.db.models import Job, JobStatus, utcnow
-from app.schemas.result import ResultDocument
+from app.db.summary import LARGE_PARTS, result_parts, result_summary, summarize
+
+__all__ = ["LARGE_PARTS", "Claim", "IdempotencyConflict", "JobStore", "result_parts", "result_summary", "summarize"]
 
 SOLVE_SECONDS_BUCKETS = (1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
 
@@ -34,13 +35,7 @@ def body_hash(document: Any) -> str:
     return hashlib.sha256(raw.encode()).hexdigest()
 
 
-_LIGHT = (defer(Job.document), defer(Job.result), defer(Job.result_summary))
-LARGE_PARTS = ("series", "gains")  # result keys kept out of result_summary
-
-
-def result_summary(result: dict[str, Any]) -> dict[str, Any]:
-    """The result document without its large parts (:data:`LARGE_PARTS`)."""
-    return {k: v for k, v in result.items() if k not in LARGE_PARTS}
+_LIGHT = (defer(Job.document), defer(Job.result), defer(Job.result_summary), defer(Job.result_parts))
 
 
 class IdempotencyConflict(Exception):
@@ -157,12 +152,18 @@ class JobStore:
                 return s.get(Job, job_id)
             return s.scalars(select(Job).options(*_LIGHT).where(Job.id == job_id)).first()
 
-    def get_summary(self, job_id: str) -> Job | None:
-        """One job with its result summary loaded (``result_summary``), the document and the
-        full result left unloaded: what a job page needs."""
+    def get_summary(self, job_id: str, *, document: bool = False) -> Job | None:
+        """One job with its result summary (``result_summary``, ``result_parts``) loaded, the
+        full result left unloaded (and the job document too, unless ``document``): what a job
+        page needs."""
         with self.session() as s:
-            opts = (defer(Job.document), defer(Job.result))
+            opts = (defer(Job.result),) if document else (defer(Job.document), defer(Job.result))
             return s.scalars(select(Job).options(*opts).where(Job.id == job_id)).first()
+
+    def result_text(self, job_id: str) -> str | None:
+        """The stored result document as its JSON text, not parsed (for downloads), or None."""
+        with self.session() as s:
+            return s.scalar(select(cast(Job.result, Text)).where(Job.id == job_id, Job.result.is_not(None)))
 
     def result_part(self, job_id: str, part: str) -> Any:
         """One large part of a job's result (``series`` or ``gains``), read alone by the database
@@ -308,6 +309,7 @@ class JobStore:
             result = jsonable(result)
             values["result"] = result
             values["result_summary"] = result_summary(result)
+            values["result_parts"] = result_parts(result)
             values.update(summarize(result))
         with self.write.begin() as s:
             # take the row first (a heartbeat): the sweeper cannot requeue it while the large
@@ -451,39 +453,6 @@ class JobStore:
             int(total),
             float(ssum),
         )
-
-
-def summarize(result: dict[str, Any]) -> dict[str, Any]:
-    """Summary columns of a result document.
-
-    ``verified`` is :attr:`ResultDocument.verified` (null when the document carries no
-    verification, or is not a well-formed result document)."""
-    bounds = result.get("bounds") or {}
-    out: dict[str, Any] = {
-        "dlcc_kg": _num(result.get("dlcc_kg")),
-        "open_loop_dlcc_kg": _num(bounds.get("open_loop_dlcc_kg")),
-        "verified": _verified(result),
-        "solve_seconds": _num(result.get("solve_seconds")),
-    }
-    if result.get("message"):
-        out["message"] = str(result["message"])[:2000]
-    return out
-
-
-def _verified(result: dict[str, Any]) -> bool | None:
-    if not isinstance(result.get("verification"), dict):
-        return None
-    try:
-        return ResultDocument.from_json(result).verified
-    except ValidationError:
-        return None
-
-
-def _num(v: Any) -> float | None:
-    try:
-        return None if v is None else float(v)
-    except (TypeError, ValueError):
-        return None
 
 
 def parse_time(value: datetime | None) -> str | None:

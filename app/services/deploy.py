@@ -22,7 +22,7 @@ from app.gateway import control_table, operations
 from app.gateway.ports import LOCK_WAIT_S, port_allowed
 from app.schemas.gateway import DeploymentList, DeploymentOutcome, DeploymentView, DeployRequest, DeployResult
 from app.services import devices, jobs
-from app.services.errors import DeployRefused, GatewayFailure
+from app.services.errors import DeployRefused, GatewayFailure, NotFound
 from app.settings import Settings
 
 log = logging.getLogger("dlcc.services.deploy")
@@ -34,14 +34,14 @@ HISTORY_LIMIT = 50
 HISTORY_KEEP = 200  # attempts kept per job; older ones are deleted as new ones are recorded
 
 
-def gate(job: Job, request: DeployRequest) -> tuple[dict[str, Any], bool]:
-    """The job's gain table and whether its controller is verified; raises :class:`DeployRefused`
-    (409: nothing to deploy, unverified without ``force``, a table the gateway cannot hold; 422:
-    ``force`` without a reason)."""
-    result = job.result
+def gate(job: Job, table: Any, request: DeployRequest) -> tuple[dict[str, Any], bool]:
+    """The job's gain table (``table``, its result's ``gains`` part, read alone) and whether its
+    controller is verified; raises :class:`DeployRefused` (409: nothing to deploy, unverified
+    without ``force``, a table the gateway cannot hold; 422: ``force`` without a reason).
+    ``job`` is read with its result summary (:meth:`JobStore.get_summary`)."""
+    result = job.result_summary
     if not isinstance(result, dict):
         raise DeployRefused(409, f"job is {job.status}; it has no result to deploy")
-    table = result.get("gains")
     if not isinstance(table, dict) or not table:
         raise DeployRefused(409, f"job {job.status} without a gain table; nothing to deploy")
     verified = jobs.verified(job)
@@ -65,8 +65,8 @@ def gate(job: Job, request: DeployRequest) -> tuple[dict[str, Any], bool]:
 def slot_crc(store: JobStore, job_id: str) -> int:
     """CRC-32 of the slot image of the job's gain table: what a device armed with it holds.
     Raises :class:`~app.services.errors.NotFound`, or :class:`DeployRefused` (409) without one."""
-    job = jobs.get(store, job_id, full=True)
-    table = (job.result or {}).get("gains") if isinstance(job.result, dict) else None
+    job = jobs.get(store, job_id)
+    table = store.result_part(job_id, "gains")
     if not isinstance(table, dict) or not table:
         raise DeployRefused(409, f"job {job.status} without a gain table; nothing of it can be running")
     try:
@@ -128,11 +128,13 @@ def deploy(store: JobStore, settings: Settings, job_id: str, request: DeployRequ
         if job is not None:
             _record(store, job, request, None, outcome=refusal.outcome, status_code=403, error=refusal.reason)
         raise refusal
-    job = jobs.get(store, job_id, full=True)
+    job = store.get_summary(job_id)
+    if job is None:
+        raise NotFound(f"no job {job_id}")
     job_verified: bool | None = None
     t0 = time.monotonic()
     try:
-        table, job_verified = gate(job, request)
+        table, job_verified = gate(job, store.result_part(job_id, "gains"), request)
         report = _upload(settings, table, request)
     except DeployRefused as refusal:
         verified = jobs.verified(job) if job_verified is None else job_verified

@@ -7,6 +7,7 @@ commit.
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass
 from typing import Any
@@ -107,14 +108,41 @@ def cancel(store: JobStore, job_id: str) -> Job:
     return store.request_cancel(job_id) or job
 
 
+def _finished(store: JobStore, job_id: str) -> Job:
+    """The job (its result summary, not its result); :class:`NotFound`, or :class:`Conflict`
+    while there is no result."""
+    job = store.get_summary(job_id)
+    if job is None:
+        raise NotFound(f"no job {job_id}")
+    if job.result_summary is None:
+        if job.status in TERMINAL_STATUSES:
+            raise Conflict(f"job {job.status} without a result: {public_error(job.error) or ''}".strip())
+        raise Conflict(f"job is {job.status}; no result yet")
+    return job
+
+
+def result_text(store: JobStore, job_id: str) -> str:
+    """The stored result document as JSON text (as written by the worker, never parsed here);
+    a message carrying exception text is replaced by its reason (then the document is parsed).
+
+    Raises :class:`NotFound`, or :class:`Conflict` while there is no result."""
+    job = _finished(store, job_id)
+    message = job.result_summary.get("message") if isinstance(job.result_summary, dict) else None
+    if isinstance(message, str) and public_error(message) != message:
+        return json.dumps(result(store, job_id), allow_nan=False)
+    text = store.result_text(job_id)
+    if text is None:  # the result went away in between (never, today): answer as if not there
+        raise Conflict(f"job is {job.status}; no result yet")
+    return text
+
+
 def result(store: JobStore, job_id: str) -> dict[str, Any]:
-    """The stored result document (its JSON as written by the worker).
+    """The stored result document, parsed (with a message carrying exception text replaced).
 
     Raises :class:`NotFound`, or :class:`Conflict` while there is no result."""
     job = get(store, job_id, full=True)
     if job.result is None:
-        if job.status in TERMINAL_STATUSES:
-            raise Conflict(f"job {job.status} without a result: {public_error(job.error) or ''}".strip())
+        _finished(store, job_id)
         raise Conflict(f"job is {job.status}; no result yet")
     message = job.result.get("message") if isinstance(job.result, dict) else None
     if isinstance(message, str) and public_error(message) != message:
@@ -123,8 +151,10 @@ def result(store: JobStore, job_id: str) -> dict[str, Any]:
 
 
 def gains(store: JobStore, job_id: str) -> dict[str, Any]:
-    """The gain-table document of a finished job. Raises :class:`NotFound` or :class:`Conflict`."""
-    table = result(store, job_id).get("gains")
+    """The gain-table document of a finished job, read alone (not the rest of the result).
+    Raises :class:`NotFound` or :class:`Conflict`."""
+    _finished(store, job_id)
+    table = store.result_part(job_id, "gains")
     if not table:
         raise Conflict("this job has no gain table")
     return table
@@ -138,11 +168,13 @@ def gains_csv(store: JobStore, job_id: str) -> str:
 
 
 def result_document(job: Job) -> ResultDocument | None:
-    """The job's result as a :class:`ResultDocument`, or None (no result, or not a well-formed one)."""
-    if not isinstance(job.result, dict):
+    """The job's result summary (its result without ``series`` and ``gains``) as a
+    :class:`ResultDocument`, or None (no result, or not a well-formed one). ``job`` is one read
+    by :meth:`JobStore.get_summary` (or in full)."""
+    if not isinstance(job.result_summary, dict):
         return None
     try:
-        return ResultDocument.from_json(job.result)
+        return ResultDocument.from_json(job.result_summary)
     except ValidationError:
         log.warning("job %s has a result that is not a well-formed result document", job.id)
         return None

@@ -103,7 +103,9 @@ async def deploy_run(
 ) -> Response:
     """RUN, refused (409) unless the device's slot holds this job's controller (CRC-32)."""
     return await _post(
-        request, RunRequest, lambda body: devices.run(settings, body, deploy_service.slot_crc(store, job_id))
+        request,
+        RunRequest,
+        lambda body: devices.run(settings, body, deploy_service.slot_crc(store, job_id), "this job's"),
     )
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from app.db.summary import result_parts
 from app.web.plot_tube import draw_tube, tube_data
 
 RENDERS: dict[str, int] = {}  # renders per plot name in this process (tests, diagnostics)
@@ -418,15 +419,18 @@ def pixel_size(name: str) -> tuple[int, int]:
     return round(w * DPI), round(h * DPI)
 
 
-def available(result: dict[str, Any] | None) -> list[str]:
-    """Names of the plots this result can draw, in page order."""
+def available(result: dict[str, Any] | None, parts: dict[str, Any] | None = None) -> list[str]:
+    """Names of the plots this result can draw, in page order. With ``parts`` (the row's
+    ``result_parts``), ``result`` may be the result summary: nothing large is read."""
     if not result:
         return []
+    parts = result_parts(result) if parts is None else parts
+    series = parts.get("series") or {}
     have = {
-        "series": bool((result.get("series") or {}).get("time")),
-        "gains": bool((result.get("gains") or {}).get("coefficients")),
+        "series": int(series.get("samples") or 0) > 0,
+        "gains": bool((parts.get("gains") or {}).get("coefficients")),
         "verification": (result.get("verification") or {}).get("max_tracking_error") is not None,
-        "spatial": bool(((result.get("series") or {}).get("arm_frames") or {}).get("points")),
+        "spatial": bool(series.get("spatial")),
         "robust": bool((result.get("robust") or {}).get("scenarios")),
     }
     return [name for name, spec in PLOTS.items() if have[spec.needs]]

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
-from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
@@ -33,10 +33,10 @@ from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, Settin
 from app.api.security import page_csrf, set_session_cookie
 from app.api.views import API_PREFIX, form_body, job_view, page_responses, responses
 from app.db.models import Job
-from app.db.repo import JobStore
+from app.db.repo import LARGE_PARTS, JobStore
 from app.services import deploy as deploy_service
 from app.services import jobs
-from app.services.errors import Conflict
+from app.services.errors import Conflict, NotFound
 from app.web import as_deployed, deploy, explain, forms, plots
 
 log = logging.getLogger("dlcc.web")
@@ -74,26 +74,24 @@ def static_files() -> StaticFiles:
 
 
 def _job_context(job: Job) -> dict[str, Any]:
-    result = job.result or None
+    """What the job and compare pages show, from the job's summary columns, its result summary
+    and ``result_parts`` (read by :meth:`JobStore.get_summary`): never ``series`` or ``gains``.
+    The planar animation fetches its series from :func:`animation` after the page loads."""
+    result = job.result_summary or None
+    parts = job.result_parts or {}
     view = job_view(job)
-    names = plots.available(result)
+    series, gains = parts.get("series") or {}, parts.get("gains") or {}
     anim = None
-    if result and result.get("series") and "links" in ((result.get("gains") or {}).get("robot") or {}):  # planar
-        s = result["series"]
-        anim = {
-            "time": s["time"],
-            "q": s["q"],
-            "tool_xy": s.get("tool_xy"),
-            "tool_xy_d": s.get("tool_xy_d"),
-            "lengths": [lk["length"] for lk in result["gains"]["robot"]["links"]],
-        }
+    if result and series.get("samples") and series.get("planar") and gains.get("link_lengths"):
+        anim = {"src": f"/jobs/{job.id}/animation.json", "samples": int(series["samples"])}
     binding = explain.binding_words((result or {}).get("binding") or []) if result else []
     return {
         "job": view,
         "doc": job.document or {},
         "result": result,
+        "parts": {"series": parts.get("series"), "gains": parts.get("gains")},
         "verdict": explain.verdict(str(job.status), result, job.error),
-        "plot_names": names,
+        "plot_names": plots.available(result, parts),
         "animation": anim,
         "binding": binding,
         "terminal": str(job.status) in explain.TERMINAL,
@@ -216,12 +214,12 @@ async def submit(
 )
 def job_page(request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
     """One job: live progress, then summary, plots, animation, downloads, deploy to arm."""
-    job = jobs.get(store, job_id, full=True)
+    job = _summary(store, job_id)
     ctx = _job_context(job)
     result = jobs.result_document(job)
     verification = result.verification if result is not None else None
     ctx["deploy"] = {
-        "has_gains": bool(result is not None and result.gains),
+        "has_gains": bool(ctx["parts"]["gains"]),
         "verified": result is not None and result.verified,
         "figure": verification.max_tracking_error if verification is not None else None,
         "tolerance": verification.tolerance if verification is not None else None,
@@ -243,7 +241,7 @@ def compare(
     jobs = []
     missing = 0
     for i in dict.fromkeys(wanted):
-        job = store.get(i, full=True) if JOB_ID.fullmatch(i) else None
+        job = store.get_summary(i, document=True) if JOB_ID.fullmatch(i) else None
         if job is None:
             missing += 1  # counted, never echoed: the page shows no text of the caller's choosing
         else:
@@ -279,11 +277,12 @@ def get_plot(
         raise HTTPException(status_code=404, detail=f"no plot '{name}'; plots: {', '.join(plots.PLOTS)}")
     path = plots.cache_path(settings.data_dir, job_id, name, fmt)
     if not path.exists():
-        job = jobs.get(store, job_id, full=True)
-        if job.result is None:
+        job = jobs.get(store, job_id)
+        result = _plot_data(store, job)
+        if result is None:
             raise Conflict(f"job is {job.status}; no result to plot yet")
         try:
-            path = plots.cached_plot(settings.data_dir, job_id, job.result, name, fmt)
+            path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt)
         except plots.PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
     cache = "private, max-age=86400" if settings.protect_reads else "public, max-age=86400"
@@ -293,3 +292,34 @@ def get_plot(
         headers={"Cache-Control": cache},
         filename=None,
     )
+
+
+def _plot_data(store: JobStore, job: Job) -> dict[str, Any] | None:
+    """What a plot is drawn from: the result summary and its two large parts, each read alone."""
+    row = store.get_summary(job.id)
+    if row is None or row.result_summary is None:
+        return None
+    return {**row.result_summary, **{part: store.result_part(job.id, part) for part in LARGE_PARTS}}
+
+
+def _summary(store: JobStore, job_id: str) -> Job:
+    """The job for its page: document and result summary, not the result. Raises NotFound."""
+    job = store.get_summary(job_id, document=True)
+    if job is None:
+        raise NotFound(f"no job {job_id}")
+    return job
+
+
+@router.get("/jobs/{job_id}/animation.json", dependencies=[ReadAuth], responses=page_responses(401, 404, 409, 429))
+def animation(job_id: JobId, store: StoreDep) -> JSONResponse:
+    """The planar arm's animation data: time (s), joint angles ``q`` (rad, one row per sample),
+    simulated and desired tool positions (m) and link lengths (m); read from the series alone."""
+    job = store.get_summary(job_id)
+    if job is None:
+        raise NotFound(f"no job {job_id}")
+    lengths = ((job.result_parts or {}).get("gains") or {}).get("link_lengths")
+    series = store.result_part(job_id, "series") if lengths else None
+    if not isinstance(series, dict) or not series.get("time") or not series.get("q"):
+        raise Conflict("this job has no planar arm to animate")
+    keys = ("time", "q", "tool_xy", "tool_xy_d")
+    return JSONResponse({**{k: series.get(k) for k in keys}, "lengths": lengths})

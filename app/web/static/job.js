@@ -1,5 +1,6 @@
 // Job page: live progress (polls GET /api/v1/jobs/{id}, no reload until the job ends) and the
-// arm animation (canvas driven by the result's series: play, pause, time slider, speed).
+// arm animation (canvas driven by the result's series, fetched from /jobs/{id}/animation.json:
+// play, pause, time slider, speed).
 (function () {
   "use strict";
 
@@ -64,7 +65,16 @@
   var dataEl = document.getElementById("anim-data");
   var canvas = document.getElementById("arm-canvas");
   if (!dataEl || !canvas) return;
-  var d = JSON.parse(dataEl.textContent);
+  // the series is fetched on its own (the page itself never carries it)
+  fetch(dataEl.dataset.src, { credentials: "same-origin", headers: { Accept: "application/json" } })
+    .then(function (r) { if (!r.ok) throw new Error("HTTP " + r.status); return r.json(); })
+    .then(animate)
+    .catch(function (err) {
+      var t = document.getElementById("anim-time");
+      if (t) t.textContent = "animation unavailable (" + err.message + ")";
+    });
+
+  function animate(d) {
   var ctx = canvas.getContext("2d");
   var slider = document.getElementById("anim-slider");
   var out = document.getElementById("anim-time");
@@ -148,5 +158,8 @@
   slider.addEventListener("input", function () {
     stop(); var i = parseInt(slider.value, 10); tNow = d.time[i]; draw(i);
   });
+  slider.max = String(N - 1);
+  play.disabled = false;
   draw(0);
+  }
 })();
