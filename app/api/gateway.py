@@ -24,6 +24,7 @@ from app.schemas.gateway import (
     DeployRequest,
     DeployResult,
     GatewayErrorBody,
+    GatewayRunRequest,
     GatewayTarget,
     PortList,
     RunRequest,
@@ -115,12 +116,19 @@ _STATUS_DOC = "Device status: state, flags, last_command, last_result (plus port
     "/gateway/run",
     response_model=dict[str, Any],
     dependencies=[WriteAuth],
-    responses=_responses(400, 401, 403, 409, 413, 422, 502, 504),
+    responses=_responses(400, 401, 403, 404, 409, 413, 422, 502, 504),
     summary="Start the armed controller",
-    description="Command RUN on the gateway (it re-checks the slot's CRC). " + _STATUS_DOC,
+    description="Command RUN on the gateway (it re-checks the slot's CRC). With `expected_crc`, or `job_id` "
+    "(the CRC-32 of that job's gain table, as deployed), RUN is sent only if the armed slot holds that "
+    "controller: else 409 naming the armed CRC-32 and the expected one, and nothing is sent. Without either, "
+    "whatever slot is armed runs (as before). " + _STATUS_DOC,
 )
-def gateway_run(body: Annotated[RunRequest, Body()], settings: SettingsDep) -> Any:
-    return devices.run(settings, body)
+def gateway_run(body: Annotated[GatewayRunRequest, Body()], settings: SettingsDep, store: StoreDep) -> Any:
+    expected, whose = body.expected_crc, ""
+    if body.job_id is not None:
+        expected, whose = deploy.slot_crc(store, body.job_id), f"job {body.job_id}'s"
+    target = RunRequest.model_validate(body.model_dump(include=set(RunRequest.model_fields)))
+    return devices.run(settings, target, expected, whose)
 
 
 @router.post(

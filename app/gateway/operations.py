@@ -76,17 +76,20 @@ def run(
     realtime: bool | None = None,
     timeout: float = 0.1,
     expected_crc: int | None = None,
+    expected_what: str = "",
 ) -> dict[str, Any]:
     """Start the armed controller; returns the status dict. With ``expected_crc`` the slot's
-    CRC-32 (as the device computed it) must equal it first, else :class:`SlotMismatchError`."""
+    CRC-32 (as the device computed it) must equal it first, else :class:`SlotMismatchError`
+    (RUN is not sent); ``expected_what`` names whose CRC it is in that error (``"job X's"``)."""
     with GatewayClient(port, baudrate, device_id, timeout=timeout) as client:
         client.info()
         if expected_crc is not None:
             device_crc = client.read_u32(ct.ADDR_SLOT_CRC_COMPUTED)
             if device_crc != expected_crc:
+                whose = f" ({expected_what} gain table)" if expected_what else ""
                 raise SlotMismatchError(
-                    f"the slot of device {device_id} on {port} holds controller CRC-32 {device_crc:08x}, "
-                    f"not this job's {expected_crc:08x}; deploy this job first"
+                    f"the armed slot of device {device_id} on {port} holds controller CRC-32 {device_crc:08x}, "
+                    f"expected {expected_crc:08x}{whose}; RUN was not sent: deploy that controller first"
                 )
         client.run(realtime=realtime)
         return client.status()

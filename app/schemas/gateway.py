@@ -10,7 +10,7 @@ import enum
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 DEFAULT_BAUDRATE = 1_000_000
 
@@ -55,6 +55,30 @@ class RunRequest(GatewayTarget):
     realtime: bool | None = Field(
         None, description="Pace the run to wall-clock time (register 53); null leaves it unchanged."
     )
+
+
+class GatewayRunRequest(RunRequest):
+    """``POST /gateway/run``: optionally only if the armed slot holds a given controller."""
+
+    expected_crc: int | None = Field(
+        None,
+        ge=0,
+        le=0xFFFFFFFF,
+        description="RUN only if the armed slot's CRC-32 (as the device computed it) is this one; else 409, "
+        "nothing sent. The CRC of a deployment is `crc32` in its result and history.",
+    )
+    job_id: str | None = Field(
+        None,
+        pattern=r"^[0-9A-Za-z-]{1,64}$",
+        description="RUN only if the armed slot holds this job's gain table (its CRC-32); else 409, nothing "
+        "sent. At most one of `expected_crc` and `job_id`; without either the slot is run as armed.",
+    )
+
+    @model_validator(mode="after")
+    def _one_expectation(self) -> GatewayRunRequest:
+        if self.expected_crc is not None and self.job_id is not None:
+            raise ValueError("give expected_crc or job_id, not both")
+        return self
 
 
 class DeployResult(BaseModel):

@@ -93,10 +93,20 @@ def _call(
     return {**out, "port": target.port, "baudrate": target.baudrate, "device_id": target.device_id}
 
 
-def run(settings: Settings, target: RunRequest, expected_crc: int | None = None) -> dict[str, Any]:
+def run(
+    settings: Settings, target: RunRequest, expected_crc: int | None = None, expected_what: str = ""
+) -> dict[str, Any]:
     """Command RUN (the device re-checks the slot's CRC); returns the device status. With
-    ``expected_crc`` a slot holding another controller is refused (409) before RUN is sent."""
-    return _call(settings, target, operations.run, realtime=target.realtime, expected_crc=expected_crc)
+    ``expected_crc`` a slot holding another controller is refused (409, naming the armed CRC-32
+    and the expected one, ``expected_what``'s) before RUN is sent."""
+    return _call(
+        settings,
+        target,
+        operations.run,
+        realtime=target.realtime,
+        expected_crc=expected_crc,
+        expected_what=expected_what,
+    )
 
 
 def stop(settings: Settings, target: GatewayTarget) -> dict[str, Any]:

@@ -104,7 +104,11 @@ def test_the_pages_run_refuses_a_slot_holding_another_jobs_controller(
         headers = {"X-DLCC-Page": "1", "X-DLCC-Token": TOKEN, "X-DLCC-CSRF": page_csrf(c)}
         body = {"port": gateway.port, "device_id": 1}
         wrong = c.post(f"/jobs/{other.id}/deploy/run", json=body, headers=headers)
-        assert wrong.status_code == 409 and "deploy this job first" in wrong.json()["detail"]
+        detail = wrong.json()["detail"]
+        armed_crc = ct.crc32(ct.encode_slot(make_gain_table(duration=0.2)))
+        other_crc = ct.crc32(ct.encode_slot(make_gain_table(duration=0.3)))
+        assert wrong.status_code == 409 and f"holds controller CRC-32 {armed_crc:08x}" in detail
+        assert f"expected {other_crc:08x} (this job's gain table)" in detail
         assert gateway.device.state == ct.STATE_ARMED  # RUN was never sent
         right = c.post(f"/jobs/{armed.id}/deploy/run", json=body, headers=headers)
         assert right.status_code == 200, right.text
@@ -153,3 +157,49 @@ def test_the_api_lists_ports_without_probing(settings: Settings, gateway: Virtua
         probed = c.get("/api/v1/gateway/ports", params={"probe": "true"}, headers=auth).json()
         assert probed["ports"][0]["answer"]["dof"] == 2
     assert GatewayTarget(port=gateway.port).port == gateway.port
+
+
+def test_the_apis_run_checks_the_armed_crc_when_asked_and_runs_as_armed_without(
+    store: JobStore, settings: Settings, gateway: VirtualGateway
+) -> None:
+    """``POST /api/v1/gateway/run`` with ``expected_crc`` or ``job_id``: RUN only if the armed
+    slot holds that controller (409 naming both CRCs, nothing sent, otherwise); without either
+    the armed slot runs, as before. Oracle: the virtual device's state and its slot bytes."""
+    armed = finished_job(store, "succeeded", _result(make_gain_table(duration=0.2)))
+    other = finished_job(store, "succeeded", _result(make_gain_table(duration=0.3)))
+    deploy.deploy(store, settings, armed.id, DeployRequest(port=gateway.port))
+    armed_crc = ct.crc32(bytes(gateway.device._slot))  # what the device holds
+    assert armed_crc == ct.crc32(ct.encode_slot(make_gain_table(duration=0.2)))
+    other_crc = ct.crc32(ct.encode_slot(make_gain_table(duration=0.3)))
+    auth = {"Authorization": f"Bearer {TOKEN}"}
+    target = {"port": gateway.port, "device_id": 1}
+    with app_client(settings.data_dir, serial_allowlist=[gateway.port]) as c:
+        for extra, expected in (({"expected_crc": other_crc}, other_crc), ({"job_id": other.id}, other_crc)):
+            r = c.post("/api/v1/gateway/run", json={**target, **extra}, headers=auth)
+            assert r.status_code == 409, r.text
+            assert f"holds controller CRC-32 {armed_crc:08x}, expected {expected:08x}" in r.json()["detail"]
+            assert gateway.device.state == ct.STATE_ARMED  # RUN was never sent
+        assert other.id in c.post("/api/v1/gateway/run", json={**target, "job_id": other.id}, headers=auth).text
+        both = c.post("/api/v1/gateway/run", json={**target, "expected_crc": 1, "job_id": armed.id}, headers=auth)
+        assert both.status_code == 422 and "not both" in both.text
+        out_of_range = c.post("/api/v1/gateway/run", json={**target, "expected_crc": 1 << 32}, headers=auth)
+        assert out_of_range.status_code == 422 and "expected_crc" in out_of_range.text
+        missing = c.post("/api/v1/gateway/run", json={**target, "job_id": "no-such-job"}, headers=auth)
+        assert missing.status_code == 404
+        assert gateway.device.state == ct.STATE_ARMED
+        right = c.post("/api/v1/gateway/run", json={**target, "job_id": armed.id}, headers=auth)
+        assert right.status_code == 200, right.text
+        _wait_until_not_running(gateway)
+        by_crc = c.post("/api/v1/gateway/run", json={**target, "expected_crc": armed_crc}, headers=auth)
+        assert by_crc.status_code == 200, by_crc.text
+        _wait_until_not_running(gateway)
+        plain = c.post("/api/v1/gateway/run", json=target, headers=auth)  # the field is optional
+        assert plain.status_code == 200, plain.text
+
+
+def _wait_until_not_running(gateway: VirtualGateway) -> None:
+    """Until the device's run (0.2 s of table) has ended, so that the next RUN is accepted."""
+    deadline = time.monotonic() + 10
+    while gateway.device.state == ct.STATE_RUNNING:
+        assert time.monotonic() < deadline, "the device kept running"
+        time.sleep(0.05)
