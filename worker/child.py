@@ -11,7 +11,10 @@ the process, and either way the job fails with that reason.
   :class:`app.schemas.ResultDocument` (so what the store keeps is a well-formed document)
 - ``{"type": "error", "kind": "spec" | "memory" | <exception name>, "field", "message"}``
 
-The supervisor owns cancellation and the time limit: it kills this process.
+The supervisor owns cancellation and the time limit: it kills this process. Once it has sent
+its final message the process ends at once (:func:`exit_now`, no interpreter finalization), and a
+child that still lingers is killed by the supervisor after a short grace
+(:data:`worker.supervisor.EXIT_GRACE_S`).
 """
 
 from __future__ import annotations
@@ -81,7 +84,13 @@ def _lower_priority() -> None:
         pass
 
 
-MEMORY_MARKERS = ("MemoryError", "bad_alloc", "failed to map segment", "Cannot allocate memory")
+MEMORY_MARKERS = (
+    "MemoryError",
+    "bad_alloc",
+    "failed to map segment",
+    "Cannot allocate memory",
+    "Memory allocation still failed",  # OpenBLAS, before it exits(1)
+)
 
 
 def is_memory_failure(text: str) -> bool:
@@ -148,5 +157,18 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def exit_now(code: int) -> None:
+    """End the process without the interpreter's finalization (everything was sent and
+    flushed). Under an address-space limit that an allocation has already hit, finalization can
+    spin for minutes (the cyclic garbage collector retrying as frees and allocations fail);
+    nothing in it matters to a one-shot child."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed or broken stream: nothing left to keep
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    exit_now(main(sys.argv[1:]))

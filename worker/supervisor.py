@@ -10,6 +10,7 @@ until it is stored (:mod:`worker.final_write`). Each child runs under the addres
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import os
@@ -32,6 +33,8 @@ from worker.procutil import child_preexec
 log = logging.getLogger("dlcc.worker")
 
 RESULT_STATUSES = {s.value for s in JobStatus} - {JobStatus.queued.value, JobStatus.running.value}
+STDERR_LINES = 40  # last lines of a child's stderr kept for the failure reason
+EXIT_GRACE_S = 5.0  # s a child may take to exit after its final message before it is killed
 
 
 class Attempt:
@@ -44,6 +47,8 @@ class Attempt:
         self.stop_now = stop_now
         self.messages: queue.Queue[dict[str, Any] | None] = queue.Queue()
         self.proc: subprocess.Popen[bytes] | None = None
+        self.stderr_tail: collections.deque[str] = collections.deque(maxlen=STDERR_LINES)
+        self.started_solver = False  # the child got through its imports ("ready")
         self.beats = Backoff(f"job {claim.job_id}: heartbeat", log, maximum=settings.heartbeat_backoff_max)
         self._beat_delay = settings.heartbeat_interval  # s until the next try after a failed heartbeat
 
@@ -54,12 +59,15 @@ class Attempt:
             [sys.executable, "-m", "worker.child", str(write_fd), str(self.settings.job_memory_limit)],
             stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             pass_fds=(write_fd,),
             preexec_fn=partial(child_preexec, os.getpid()),  # needed for PDEATHSIG
             close_fds=True,
         )
         os.close(write_fd)
         threading.Thread(target=self._read, args=(read_fd,), daemon=True, name="child-reader").start()
+        self._stderr_reader = threading.Thread(target=self._read_stderr, daemon=True, name="child-stderr")
+        self._stderr_reader.start()
         assert self.proc.stdin is not None
         try:
             self.proc.stdin.write(json.dumps(self.claim.document).encode())
@@ -75,6 +83,17 @@ class Attempt:
                 except json.JSONDecodeError:
                     log.warning("job %s: unreadable message from solver child", self.claim.job_id)
         self.messages.put(None)
+
+    def _read_stderr(self) -> None:
+        """Pass the child's stderr on to ours, keeping its last lines: a native library that
+        gives up on an allocation says so there, then exits without a message."""
+        assert self.proc is not None and self.proc.stderr is not None
+        for raw in self.proc.stderr:
+            self.stderr_tail.append(raw.decode("utf-8", "replace"))
+            try:
+                sys.stderr.write(self.stderr_tail[-1])
+            except Exception:  # our own stderr gone: keep reading, or the child would block
+                pass
 
     def _kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -96,6 +115,7 @@ class Attempt:
         next_beat = started
         progress: dict[str, Any] | None = None
         outcome: dict[str, Any] | None = None
+        last_word_at: float | None = None  # when the child sent its final message or closed its pipe
         eof = False
         try:
             while True:
@@ -107,11 +127,19 @@ class Attempt:
                     eof = True
                 elif msg.get("type") == "progress":
                     progress = msg
+                elif msg.get("type") == "ready":
+                    self.started_solver = True
                 elif msg.get("type") in ("result", "error"):
                     outcome = msg
-                if eof and (self.proc.poll() is not None or self._wait_exit(1.0)):
+                if (msg is None or outcome is msg) and last_word_at is None:
+                    last_word_at = time.monotonic()
+                if eof and (self.proc.poll() is not None or self._wait_exit(0.2)):
                     break
                 now = time.monotonic()
+                if last_word_at is not None and now - last_word_at > EXIT_GRACE_S:  # e.g. stuck at exit
+                    log.warning("job %s: solver child alive %g s after its last word; killed", job, EXIT_GRACE_S)
+                    self._kill()
+                    break
                 if self.stop_now.is_set():
                     return self._stop()
                 if now >= deadline:
@@ -182,10 +210,10 @@ class Attempt:
 
     def _memory_reason(self) -> str:
         limit = self.settings.job_memory_limit
-        return (
-            f"memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = {limit / 2**30:.3g} GiB): ask for fewer elements, "
-            "a lower controller.rate_hz or a shorter duration"
-        )
+        head = f"memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = {limit / 2**30:.3g} GiB)"
+        if not self.started_solver:  # not even the numerical libraries could be loaded
+            return f"{head}: the solver could not start under it; raise DLCC_JOB_MEMORY_LIMIT"
+        return f"{head}: ask for fewer elements, a lower controller.rate_hz or a shorter duration"
 
     def _conclude(self, outcome: dict[str, Any] | None, returncode: int | None) -> str:
         if outcome is not None and outcome.get("type") == "result":
@@ -214,7 +242,10 @@ class Attempt:
             self._finish(JobStatus.failed, None, error)
             return JobStatus.failed.value
         error = f"solver process exited with code {returncode} and no result"
-        if self.settings.job_memory_limit and returncode is not None and returncode < 0:
+        self._stderr_reader.join(timeout=2.0)  # its last lines may still be in the pipe
+        if self.settings.job_memory_limit and is_memory_failure("".join(self.stderr_tail)):
+            error = f"{self._memory_reason()} (the solver process ended with code {returncode})"
+        elif self.settings.job_memory_limit and returncode is not None and returncode < 0:
             error += f"; it may have hit the {self._memory_reason()}"
         self._finish(JobStatus.failed, None, error)
         return JobStatus.failed.value

@@ -8,6 +8,11 @@ import json
 import os
 import subprocess
 import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
 
 from app.schemas import ResultDocument
 from tests.api.harness import REPO, quick_job
@@ -37,3 +42,69 @@ def test_child_writes_a_well_formed_result_document() -> None:
     assert result["status"] == "succeeded" and result["name"] == "child alone"
     assert result["controller"] == result["spec"]["controller"]["type"] == "open-loop"
     assert set(ResultDocument.model_fields) <= set(result)  # every typed field, null or not
+
+
+def _run_child(limit_bytes: int, document: dict, timeout: float = 120) -> tuple[list[dict], float, int]:
+    """A real child under ``limit_bytes``: its messages, the seconds from its last message to its
+    exit, and its exit code."""
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "worker.child", str(write_fd), str(limit_bytes)],
+        cwd=REPO,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        pass_fds=(write_fd,),
+    )
+    os.close(write_fd)
+    assert proc.stdin is not None
+    proc.stdin.write(json.dumps(document).encode())
+    proc.stdin.close()
+    messages, last = [], time.monotonic()
+    with os.fdopen(read_fd, encoding="utf-8") as fh:
+        for line in fh:
+            messages.append(json.loads(line))
+            last = time.monotonic()
+    try:
+        code = proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f"the child did not exit {timeout} s after its last message {messages[-1:]}") from None
+    return messages, time.monotonic() - last, code
+
+
+@pytest.mark.parametrize("mib", [64, 200])
+def test_a_child_over_a_very_low_memory_limit_reports_it_and_exits_at_once(mib: int) -> None:
+    """Under 64-200 MiB the imports themselves fail: the child reports ``memory`` and ends at
+    once. Before, it then spun for minutes in the interpreter's finalization (the garbage
+    collector retrying as allocations failed), and the job waited for its time limit."""
+    messages, linger, code = _run_child(mib << 20, quick_job("very low memory limit"))
+    assert messages and messages[-1]["type"] == "error" and messages[-1]["kind"] == "memory", messages[-1:]
+    assert code in (2, 3) and linger < 3.0, (code, linger)
+
+
+def test_a_job_under_a_very_low_memory_limit_fails_with_that_reason_in_bounded_time(tmp_path: Path) -> None:
+    """The supervisor side, with a real child and a real SQLite store: the job ends failed with
+    the memory reason in seconds, not at its time limit (300 s here)."""
+    from app.db.migrate import upgrade
+    from app.db.repo import JobStore
+    from app.settings import Settings
+    from worker.supervisor import Attempt
+
+    settings = Settings(data_dir=tmp_path, env="test", job_memory_limit=128 << 20, job_time_limit=300)
+    upgrade(settings.resolved_database_url)
+    store = JobStore.from_url(settings.resolved_database_url)
+    try:
+        job, _ = store.create(quick_job("very low memory limit"))
+        claim = store.claim(job.id, "test-worker")
+        assert claim is not None
+        t0 = time.monotonic()
+        outcome = Attempt(store, settings, claim, threading.Event()).run()
+        took = time.monotonic() - t0
+        row = store.get(job.id, full=False)
+    finally:
+        store.dispose()
+    assert outcome == row.status == "failed" and took < 60, (outcome, took)
+    assert "memory limit" in (row.error or ""), row.error
+    assert "DLCC_JOB_MEMORY_LIMIT = 0.125 GiB): the solver could not start under it" in row.error, row.error
