@@ -1,8 +1,9 @@
 """The service under attack (issue 13, "Done when"): ``/health`` p99 < 50 ms and a normal job
 still finishes while
 
-- 4 clients send the slowest document that passes the limits (a 12-joint URDF arm with 200
-  tool-space waypoints: seconds of numerical IK to check) to ``POST /submit`` without a token
+- 4 clients send the slowest document that passes the limits (a 12-joint URDF arm with as many
+  tool-space waypoints as the IK cap accepts, found by :func:`slowest_passing`: the most
+  numerical IK a check may do) to ``POST /submit`` without a token
   (each with a valid page session and CSRF token: only the token is missing), from their own
   loopback address 127.0.0.2 (so the per-address 401 budget throttles them, not the others), and
 - 4 more send it to ``POST /api/v1/jobs`` with the token (every one is checked in full).
@@ -11,7 +12,7 @@ Real processes on loopback (an API and one worker on a temporary SQLite director
 loops (``--seconds``). The normal job is submitted as the attack starts (so it is not queued
 behind the attack's 12-joint solves); the attack's jobs are cancelled at the end.
 
-    python bench/service_attack.py [--seconds 30] [--waypoints 200]
+    python bench/service_attack.py [--seconds 30] [--waypoints N]
 """
 
 from __future__ import annotations
@@ -70,10 +71,23 @@ def prober(base: str, end: float, out: multiprocessing.Queue) -> None:
     out.put((latencies, dict(failures)))
 
 
+def slowest_passing(most: int = 400) -> int:
+    """The most tool waypoints of :func:`slow_document` that the service's checks accept (a
+    refused document is answered in a millisecond: it is no attack on the checker)."""
+    from app.services import validation
+    from app.settings import Settings
+
+    settings = Settings()
+    for waypoints in range(most, 2, -1):
+        if validation.check(slow_document(waypoints=waypoints), settings).ok:
+            return waypoints
+    raise SystemExit("no slow document passes the service's checks")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0)
-    ap.add_argument("--waypoints", type=int, default=200)
+    ap.add_argument("--waypoints", type=int, default=None, help="default: the most that pass (slowest_passing)")
     ap.add_argument(
         "--auth-failures-per-minute",
         type=int,
@@ -81,7 +95,9 @@ def main() -> None:
         help="DLCC_AUTH_FAILURES_PER_MINUTE (the service default; 1000000 = no 401 budget)",
     )
     args = ap.parse_args()
-    doc = slow_document(waypoints=args.waypoints, name="attack")
+    waypoints = args.waypoints or slowest_passing()
+    doc = slow_document(waypoints=waypoints, name="attack")
+    print(f"attack document: 12 joints, {waypoints} tool waypoints")
     svc = temp_service(auth_failures_per_minute=args.auth_failures_per_minute)
     svc.start_api()
     svc.start_worker(concurrency=1)

@@ -11,6 +11,7 @@ the work itself is done by :mod:`app.services`.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -19,6 +20,7 @@ from fastapi import FastAPI
 
 from app.api.checking import DocumentChecker
 from app.api.errors import install_error_handlers
+from app.api.health import HealthMonitor
 from app.api.limits import BodySizeLimit
 from app.api.security import AuthFailures, HttpGuard, session_secret
 from app.api.views import API_PREFIX
@@ -59,11 +61,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.checker.warm()
         app.state.store = JobStore.from_url(url)
         app.state.queue = JobQueue(settings)
+        app.state.health = HealthMonitor(app.state.store, app.state.queue)
+        await asyncio.to_thread(app.state.health.start)
+        # Everything loaded so far lives as long as the process: out of the collector's sight
+        # (gc.freeze), a full collection need not walk CasADi's and the pages' ~170 k objects,
+        # which took ~150 ms on the event loop thread, now and then, under load.
+        gc.collect()
+        gc.freeze()
         if not settings.api_token_accepted:
             log.warning("development mode without DLCC_API_TOKEN: the JSON API refuses every write")
         try:
             yield
         finally:
+            app.state.health.close()
             app.state.checker.close()
             app.state.store.dispose()
 

@@ -98,10 +98,13 @@ async def _on_service_error(_request: Request, exc: ServiceError) -> JSONRespons
 DATABASE_RETRY_AFTER_S = 5
 
 
-async def _on_database_unavailable(_request: Request, exc: Exception) -> JSONResponse:
+async def _on_database_unavailable(request: Request, exc: Exception) -> JSONResponse:
     """The database did not answer (down, restarting, pool exhausted): 503 with Retry-After, so
-    clients retry instead of taking a 500 for a broken request."""
+    clients retry instead of taking a 500 for a broken request; ``/health`` says so at once."""
     logging.getLogger("dlcc.api").warning("database unavailable: %s", type(exc).__name__)
+    health = getattr(request.app.state, "health", None)
+    if health is not None:
+        health.failed("database", exc)
     return JSONResponse(
         {"detail": "the database is unavailable; retry shortly (see /health)"},
         status_code=503,

@@ -15,7 +15,7 @@ import logging
 from collections.abc import Iterator
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
@@ -44,17 +44,10 @@ PROMETHEUS_TYPE = "text/plain; version=0.0.4; charset=utf-8"
     response_model=dict[str, Any],
     responses={503: {"description": "Database or queue unavailable."}},
 )
-def health(store: StoreDep, queue: QueueDep) -> JSONResponse:
-    body: dict[str, Any] = {"status": "ok", "database": "ok", "queue": "ok"}
-    try:
-        store.ping()
-    except Exception as exc:
-        body.update(status="unavailable", database=f"error: {type(exc).__name__}")
-    try:
-        body["queue_depth"] = queue.depth()
-    except Exception as exc:
-        body.update(status="unavailable", queue=f"error: {type(exc).__name__}")
-    return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
+async def health(request: Request) -> JSONResponse:
+    """From memory (:mod:`app.api.health`): no thread pool, no database connection per request."""
+    body, status = request.app.state.health.answer()
+    return JSONResponse(body, status_code=status)
 
 
 class _StoreCollector:
