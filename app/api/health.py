@@ -39,8 +39,10 @@ class _Observation:
 class HealthMonitor:
     """The dependencies' last known state, refreshed by a daemon thread (see module)."""
 
-    def __init__(self, store: JobStore, queue: JobQueue, interval_s: float = INTERVAL_S) -> None:
-        self.store, self.queue, self.interval_s = store, queue, interval_s
+    def __init__(
+        self, store: JobStore, queue: JobQueue, interval_s: float = INTERVAL_S, stale_s: float = STALE_S
+    ) -> None:
+        self.store, self.queue, self.interval_s, self.stale_s = store, queue, interval_s, stale_s
         self._lock = threading.Lock()
         now = time.monotonic()
         self._seen = {name: _Observation(now, "error: not checked yet") for name in ("database", "queue")}
@@ -92,7 +94,7 @@ class HealthMonitor:
         body: dict[str, Any] = {"status": "ok"}
         for name, obs in seen.items():
             error = obs.error
-            if error is None and now - obs.at > STALE_S + self.interval_s:
+            if error is None and now - obs.at > self.stale_s + self.interval_s:
                 error = f"error: no answer for {now - obs.at:.0f} s"
             body[name] = error or "ok"
             if error:

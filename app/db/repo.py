@@ -196,10 +196,10 @@ class JobStore:
 
     def robust_capacities(self, ids: list[str]) -> dict[str, float]:
         """``robust_dlcc_kg`` (kg) of the given jobs' results, where present, in one query that
-        reads that one field of the JSON (not the whole result); ``{id: kg}``."""
+        reads that one field of the result summary (not the result); ``{id: kg}``."""
         if not ids:
             return {}
-        field = Job.result["robust_dlcc_kg"].as_float()
+        field = Job.result_summary["robust_dlcc_kg"].as_float()
         with self.session() as s:
             rows = s.execute(select(Job.id, field).where(Job.id.in_(ids), field.is_not(None))).all()
         return {r[0]: float(r[1]) for r in rows}
