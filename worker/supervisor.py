@@ -33,6 +33,8 @@ from worker.procutil import child_preexec
 log = logging.getLogger("dlcc.worker")
 
 RESULT_STATUSES = {s.value for s in JobStatus} - {JobStatus.queued.value, JobStatus.running.value}
+STALL_S = 15.0  # s without a message from a child at its memory limit before it is taken as stuck
+ALLOC_HEADROOM = 160 * 2**20  # bytes: less address space left than OpenBLAS's 128 MiB buffer + slack
 STDERR_LINES = 40  # last lines of a child's stderr kept for the failure reason
 EXIT_GRACE_S = 5.0  # s a child may take to exit after its final message before it is killed
 
@@ -116,6 +118,7 @@ class Attempt:
         progress: dict[str, Any] | None = None
         outcome: dict[str, Any] | None = None
         last_word_at: float | None = None  # when the child sent its final message or closed its pipe
+        heard_at = started  # when the child last sent anything
         eof = False
         try:
             while True:
@@ -123,6 +126,8 @@ class Attempt:
                     msg = self.messages.get(timeout=0.05)
                 except queue.Empty:
                     msg = {}
+                if msg != {}:
+                    heard_at = time.monotonic()
                 if msg is None:
                     eof = True
                 elif msg.get("type") == "progress":
@@ -147,6 +152,10 @@ class Attempt:
                     limit = self.settings.job_time_limit
                     self._finish(JobStatus.failed, None, f"time limit exceeded ({limit:g} s); solver stopped")
                     return JobStatus.failed.value
+                if now >= next_beat and self._stuck_at_limit(now - heard_at):
+                    self._kill()
+                    self._finish(JobStatus.failed, None, f"{self._memory_reason()} (stuck allocating at the limit)")
+                    return JobStatus.failed.value
                 if now >= next_beat:
                     verdict = self._beat(progress)
                     next_beat = now + (self._beat_delay if self.beats.failing else self.settings.heartbeat_interval)
@@ -161,6 +170,22 @@ class Attempt:
         finally:
             self._kill()
         return self._conclude(outcome, self.proc.returncode)
+
+    def _stuck_at_limit(self, silent_s: float) -> bool:
+        """Whether the child is silent for :data:`STALL_S` s with less than
+        :data:`ALLOC_HEADROOM` of address space left under its limit. A numerical library whose
+        allocation fails there may retry for ever instead of failing (OpenBLAS's buffer
+        allocator, inside MUMPS's factorization, spins on ``mmap``): the child would only end
+        at the time limit."""
+        limit = self.settings.job_memory_limit
+        if not limit or silent_s < STALL_S or self.proc is None:
+            return False
+        try:
+            with open(f"/proc/{self.proc.pid}/status", encoding="ascii") as fh:
+                size = next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmSize:"))
+        except (OSError, StopIteration, ValueError, IndexError):  # not Linux, or already gone
+            return False
+        return limit - size < ALLOC_HEADROOM
 
     def _wait_exit(self, timeout: float) -> bool:
         assert self.proc is not None

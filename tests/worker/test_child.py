@@ -84,15 +84,15 @@ def test_a_child_over_a_very_low_memory_limit_reports_it_and_exits_at_once(mib: 
     assert code in (2, 3) and linger < 3.0, (code, linger)
 
 
-def test_a_job_under_a_very_low_memory_limit_fails_with_that_reason_in_bounded_time(tmp_path: Path) -> None:
-    """The supervisor side, with a real child and a real SQLite store: the job ends failed with
-    the memory reason in seconds, not at its time limit (300 s here)."""
+def _attempt(tmp_path: Path, limit_bytes: int) -> tuple[str, float, str]:
+    """One supervised attempt of a quick job under ``limit_bytes``, with a real child and a real
+    SQLite store: its outcome, its duration (s) and the job's error."""
     from app.db.migrate import upgrade
     from app.db.repo import JobStore
     from app.settings import Settings
     from worker.supervisor import Attempt
 
-    settings = Settings(data_dir=tmp_path, env="test", job_memory_limit=128 << 20, job_time_limit=300)
+    settings = Settings(data_dir=tmp_path, env="test", job_memory_limit=limit_bytes, job_time_limit=300)
     upgrade(settings.resolved_database_url)
     store = JobStore.from_url(settings.resolved_database_url)
     try:
@@ -105,6 +105,27 @@ def test_a_job_under_a_very_low_memory_limit_fails_with_that_reason_in_bounded_t
         row = store.get(job.id, full=False)
     finally:
         store.dispose()
-    assert outcome == row.status == "failed" and took < 60, (outcome, took)
-    assert "memory limit" in (row.error or ""), row.error
-    assert "DLCC_JOB_MEMORY_LIMIT = 0.125 GiB): the solver could not start under it" in row.error, row.error
+    assert outcome == row.status, (outcome, row.status)
+    return outcome, took, row.error or ""
+
+
+def test_a_job_under_a_very_low_memory_limit_fails_with_that_reason_in_bounded_time(tmp_path: Path) -> None:
+    """128 MiB: OpenBLAS gives up on its buffer, says so on stderr and exits 1 without a message;
+    the job fails with the memory reason in seconds, not at its time limit (300 s here)."""
+    outcome, took, error = _attempt(tmp_path, 128 << 20)
+    assert outcome == "failed" and took < 60, (outcome, took, error)
+    assert "DLCC_JOB_MEMORY_LIMIT = 0.125 GiB): the solver could not start under it" in error, error
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mib", [300, 480])
+def test_a_child_stuck_allocating_at_its_limit_is_ended_as_a_memory_failure(tmp_path: Path, mib: int) -> None:
+    """300 MiB (while loading the libraries) and 480 MiB (in IPOPT's first MUMPS factorization):
+    OpenBLAS's buffer allocator spins on ``mmap`` when its 128 MiB buffer does not fit under the
+    limit, and the child went silent until the time limit. The supervisor ends it after
+    ``STALL_S`` s of silence at the limit, as a memory failure."""
+    from worker.supervisor import STALL_S
+
+    outcome, took, error = _attempt(tmp_path, mib << 20)
+    assert outcome == "failed" and took < STALL_S + 45, (outcome, took, error)
+    assert error.startswith("memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = "), error
