@@ -4,6 +4,7 @@ of results stored before it."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -37,6 +38,11 @@ def test_the_summary_leaves_out_series_and_gains_which_are_read_alone(
     assert "result" not in page.__dict__ and "document" not in page.__dict__  # never loaded
     assert store.result_part(job.id, "gains") == RESULT["gains"]
     assert store.result_part(job.id, "series") == RESULT["series"]
+    assert json.loads(store.result_text(job.id)) == RESULT  # the stored text, unparsed by the store
+    assert page.result_parts == {
+        "series": {"samples": 3, "spatial": False, "planar": True},
+        "gains": {"coefficients": False, "coordinates": None, "link_lengths": None},
+    }
     listed, _ = store.list()
     assert "result_summary" not in listed[0].__dict__ and "result" not in listed[0].__dict__
     with pytest.raises(ValueError):
@@ -61,4 +67,5 @@ def test_the_migration_fills_the_summary_of_earlier_results(tmp_path: Path) -> N
     store = JobStore.from_url(url)
     assert store.get_summary("old").result_summary == {"status": "succeeded", "dlcc_kg": 1.25, **{
         "bounds": {"open_loop_dlcc_kg": 1.5}, "message": "ok"}}
+    assert store.get_summary("old").result_parts["series"] == {"samples": 3, "spatial": False, "planar": True}
     store.dispose()
