@@ -11,6 +11,8 @@
   summary, plots, animation and downloads.
 - ``/jobs/{id}/deploy...``: the job page's "Deploy to arm" section, proxied server-side
   (:mod:`app.web.deploy`; the token never reaches the browser).
+- ``GET /jobs/{id}/animation.json``: the planar animation's series, fetched by the job page
+  (pages themselves read result summaries only, never ``series`` or ``gains``).
 - ``GET /compare?ids=a,b``: jobs side by side.
 - ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``: see :mod:`app.web.plots`.
 """
@@ -277,10 +279,7 @@ def get_plot(
         raise HTTPException(status_code=404, detail=f"no plot '{name}'; plots: {', '.join(plots.PLOTS)}")
     path = plots.cache_path(settings.data_dir, job_id, name, fmt)
     if not path.exists():
-        job = jobs.get(store, job_id)
-        result = _plot_data(store, job)
-        if result is None:
-            raise Conflict(f"job is {job.status}; no result to plot yet")
+        result = _plot_data(store, job_id)
         try:
             path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt)
         except plots.PlotUnavailable as exc:
@@ -294,12 +293,15 @@ def get_plot(
     )
 
 
-def _plot_data(store: JobStore, job: Job) -> dict[str, Any] | None:
-    """What a plot is drawn from: the result summary and its two large parts, each read alone."""
-    row = store.get_summary(job.id)
-    if row is None or row.result_summary is None:
-        return None
-    return {**row.result_summary, **{part: store.result_part(job.id, part) for part in LARGE_PARTS}}
+def _plot_data(store: JobStore, job_id: str) -> dict[str, Any]:
+    """What a plot is drawn from: the result summary and its two large parts, each read alone.
+    Raises NotFound, or Conflict while the job has no result."""
+    row = store.get_summary(job_id)
+    if row is None:
+        raise NotFound(f"no job {job_id}")
+    if row.result_summary is None:
+        raise Conflict(f"job is {row.status}; no result to plot yet")
+    return {**row.result_summary, **{part: store.result_part(job_id, part) for part in LARGE_PARTS}}
 
 
 def _summary(store: JobStore, job_id: str) -> Job:
