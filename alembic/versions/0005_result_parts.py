@@ -1,8 +1,8 @@
 """jobs.result_parts: a few facts about the result's large parts (which plots and downloads a
 job page shows), so that pages never read ``series`` or ``gains``; filled for earlier results
 
-Revision ID: 0004_result_parts
-Revises: 0003_result_summary
+Revision ID: 0005_result_parts
+Revises: 0004_studies
 Create Date: 2026-12-17
 """
 from __future__ import annotations
@@ -12,8 +12,8 @@ import sqlalchemy as sa
 from alembic import op
 from app.db.summary import result_parts
 
-revision = "0004_result_parts"
-down_revision = "0003_result_summary"
+revision = "0005_result_parts"
+down_revision = "0004_studies"
 branch_labels = None
 depends_on = None
 
