@@ -1,7 +1,13 @@
 """The ``dlcc`` command: ``solve``, the service commands (``serve``, ``worker``, ``db``) and the
-gateway simulator (``gateway-sim``), each registered by its own module."""
+gateway simulator (``gateway-sim``), each registered by its own module; ``dlcc --version``.
+
+Help is plain text (``rich_markup_mode=None``): typer's rich panels print a ``<bool>`` type on
+every flag, which reads as if the flag took a value."""
 
 from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as package_version
 
 import typer
 
@@ -9,7 +15,36 @@ from app.gateway.cli import register as register_gateway
 from app.service_cli import register as register_service
 from app.solve_cli import register as register_solve
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic load carrying capacity of manipulators.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    help="Dynamic load carrying capacity of manipulators.",
+)
+
+
+def dlcc_version() -> str:
+    """The installed package's version (``pyproject.toml``), or ``unknown`` from a bare checkout."""
+    try:
+        return package_version("dlcc")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"dlcc {dlcc_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Dynamic load carrying capacity of manipulators."""
+
 
 register_solve(app)
 register_service(app)
@@ -18,3 +53,7 @@ register_gateway(app)
 
 def main() -> None:
     app()
+
+
+if __name__ == "__main__":
+    main()

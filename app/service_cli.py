@@ -71,6 +71,9 @@ class Supervisor:
         self.draining = False
         self.stopping = False
         self.started_at: dict[str, float] = {}
+        self.db_url: str | None = None  # where _announce_drain reads the running jobs
+        self.announce = False
+        self.waiting: set[str] = set()
 
     def _cmd(self, name: str) -> list[str]:
         if name == "api":
@@ -97,10 +100,37 @@ class Supervisor:
     def _on_sigint(self, _sig: int, _frame: FrameType | None) -> None:
         if not self.draining:
             self.draining = True
-            typer.echo("dlcc serve: draining (running jobs finish); Ctrl-C again to stop now", err=True)
+            self.announce = True  # said by the run loop: a signal handler does no database reads
             self._signal_all(signal.SIGINT)
         else:
             self._on_sigterm(_sig, _frame)
+
+    def _announce_drain(self) -> None:
+        """Say what the drain waits for: the running jobs (from the database) and the processes."""
+        self.announce = False
+        running = running_jobs(self.db_url) if self.db_url else None
+        if running is None:
+            jobs_words = "the running jobs"
+        elif not running:
+            jobs_words = "no running job"
+        else:
+            jobs_words = f"{len(running)} running job(s) to finish: " + ", ".join(running)
+        alive = [n for n, p in self.children.items() if p.poll() is None]
+        typer.echo(
+            f"dlcc serve: draining: the API stops taking requests; waiting for {jobs_words} "
+            f"({', '.join(alive) or 'no process'} still up). Ctrl-C again to stop now "
+            "(running jobs go back to the queue).",
+            err=True,
+        )
+        self.waiting = set(alive)
+
+    def _report_exits(self) -> None:
+        """While draining: one line per process that has ended, naming the ones still awaited."""
+        ended = {n for n in self.waiting if self.children[n].poll() is not None}
+        if ended:
+            self.waiting -= ended
+            rest = ", ".join(sorted(self.waiting)) or "nothing"
+            typer.echo(f"dlcc serve: {', '.join(sorted(ended))} stopped; still waiting for {rest}", err=True)
 
     def _on_sigterm(self, _sig: int, _frame: FrameType | None) -> None:
         self.draining = self.stopping = True
@@ -129,6 +159,9 @@ class Supervisor:
             time.sleep(0.2)
             alive = [n for n, p in self.children.items() if p.poll() is None]
             if self.draining:
+                if self.announce:
+                    self._announce_drain()
+                self._report_exits()
                 if not alive:
                     return 0
                 if self.stopping:
@@ -150,6 +183,18 @@ class Supervisor:
                     typer.echo(f"dlcc serve: {n} exited with {p.returncode}; restarting", err=True)
                     time.sleep(min(5.0, 0.2 * self.restarts[n]))
                     self._start(n)
+
+
+def running_jobs(db_url: str) -> list[str] | None:
+    """Ids of the jobs running now, or None when the database cannot say."""
+    try:
+        from app.db.repo import JobStore
+
+        items, _total = JobStore.from_url(db_url).list("running", limit=100)
+    except Exception:  # a drain must not fail on a status line
+        log.warning("could not list the running jobs", exc_info=True)
+        return None
+    return [j.id for j in items]
 
 
 def serve(
@@ -175,7 +220,9 @@ def serve(
 
     upgrade(settings.resolved_database_url)
     typer.echo(f"dlcc serve: http://{host}:{port}/api/v1/docs with {workers} worker(s)", err=True)
-    raise typer.Exit(Supervisor(host, port, workers, access_log).run())
+    supervisor = Supervisor(host, port, workers, access_log)
+    supervisor.db_url = settings.resolved_database_url
+    raise typer.Exit(supervisor.run())
 
 
 def worker(

@@ -17,8 +17,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from app.services.numbers import out_of_range
+from app.services.validation import check
 from app.solver.gains import GainTable
-from app.solver.problem import job_errors
 from app.solver.progress import Progress as SolverProgress
 from app.web.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
 
@@ -31,7 +31,7 @@ def _load(path: Path) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise _InputError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise _InputError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
     except RecursionError:
         raise _InputError(f"{path}: JSON nested too deeply") from None
     except ValueError:  # an integer literal over sys.get_int_max_str_digits() digits
@@ -40,13 +40,15 @@ def _load(path: Path) -> Any:
 
 def document_errors(doc: Any) -> list[tuple[str, str]]:
     """Every problem with ``doc`` as ``(field, reason)``: numbers of no physical size first
-    (:func:`app.services.numbers.out_of_range`), then the solver's own checks. A check that
-    crashes is reported as a problem of the document, never as a traceback."""
+    (:func:`app.services.numbers.out_of_range`), then the service's checks without its request
+    limits (:func:`app.services.validation.check`: schema and single-field errors together, then
+    the model). A check that crashes is reported as a problem of the document, never as a
+    traceback."""
     big = out_of_range(doc)
     if big:
         return big
     try:
-        return job_errors(doc)
+        return check(doc, None).problems
     except (OverflowError, ValueError, ArithmeticError, RecursionError) as exc:
         return [("(document)", f"could not be checked: {type(exc).__name__}")]
 

@@ -95,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(robots.router, prefix=API_PREFIX)
     app.include_router(web.router)
     app.include_router(web.plots_router)
+    app.include_router(web.compare_router)
     app.add_api_route(
         f"{API_PREFIX}/docs", lambda: system.docs_page(f"{API_PREFIX}/openapi.json"), include_in_schema=False
     )

@@ -52,14 +52,47 @@ def validation_response(pairs: list[tuple[str, str]], prefix: str = "body") -> J
     return JSONResponse(status_code=422, content=field_errors(pairs, prefix))
 
 
-async def _on_request_validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
+def json_position(body: bytes, position: int) -> tuple[int, int]:
+    """Line and column (both from 1) of character offset ``position`` in ``body``."""
+    head = body[: max(0, position)].decode("utf-8", errors="replace")
+    line = head.count("\n") + 1
+    return line, len(head) - (head.rfind("\n") + 1) + 1
+
+
+async def _invalid_json(request: Request, error: dict[str, Any]) -> tuple[str, str]:
+    """A body that is not JSON: the decoder's reason with its line and column (not the offset)."""
+    loc = tuple(error.get("loc", ()))
+    position = loc[1] if len(loc) > 1 and isinstance(loc[1], int) else 0
+    line, column = json_position(await request.body(), position)
+    reason = str((error.get("ctx") or {}).get("error") or "not valid JSON")
+    return ("body", f"not valid JSON: {reason} at line {line}, column {column}")
+
+
+JOB_SUBMISSION_PATH = "/api/v1/jobs"
+
+
+def _is_job_submission(request: Request) -> bool:
+    return request.method == "POST" and request.url.path.rstrip("/") == JOB_SUBMISSION_PATH
+
+
+async def _on_request_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = list(exc.errors())
     body_errors = [e for e in errors if tuple(e.get("loc", ()))[:1] == ("body",)]
     other = [e for e in errors if e not in body_errors]
     pairs: list[tuple[str, str]] = []
     for e in body_errors:
+        if e.get("type") == "json_invalid":
+            pairs.append(await _invalid_json(request, e))
+            continue
         e = {**e, "loc": tuple(e.get("loc", ()))[1:]}
         pairs.extend(format_validation_errors([e]))
+    if _is_job_submission(request) and isinstance(exc.body, dict) and not other:
+        # a job document the schema refused: the checker names its other problems in the same answer
+        try:
+            checked = await request.app.state.checker.check(exc.body)
+        except ServiceError as busy:
+            return service_error_response(busy)
+        pairs = checked.problems or pairs
     content = field_errors(pairs, "body")
     for e in other:
         loc = [p if isinstance(p, int) else str(p) for p in e.get("loc", ())]

@@ -5,6 +5,8 @@ Thin adapters over :mod:`app.services.jobs`; its domain errors become responses 
 
 from __future__ import annotations
 
+import asyncio
+import time
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
@@ -14,8 +16,10 @@ from starlette.concurrency import run_in_threadpool
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.examples import JOB_EXAMPLES
 from app.api.views import API_PREFIX, JobList, JobView, job_view, responses
+from app.db.models import TERMINAL_STATUSES as TERMINAL
 from app.schemas import JobDocument, JobStatus, ResultDocument
 from app.services import jobs
+from app.services.errors import Conflict
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -94,6 +98,10 @@ def get_job(job_id: JobId, store: StoreDep) -> Response:
     return Response(job_view(jobs.get(store, job_id)).model_dump_json(), media_type="application/json")
 
 
+MAX_WAIT_S = 60.0  # longest ?wait= on the result route: a held request holds a connection
+WAIT_POLL_S = 0.25
+
+
 @router.get(
     "/{job_id}/result",
     dependencies=[ReadAuth],
@@ -101,9 +109,29 @@ def get_job(job_id: JobId, store: StoreDep) -> Response:
     response_model=ResultDocument,
     summary="Full result document",
 )
-def get_result(job_id: JobId, store: StoreDep) -> JSONResponse:
-    """The result document of a finished job (README, "The result document"), as stored."""
-    return JSONResponse(jobs.result(store, job_id))
+async def get_result(
+    job_id: JobId,
+    store: StoreDep,
+    wait: Annotated[
+        float,
+        Query(
+            ge=0,
+            le=MAX_WAIT_S,
+            description=f"Seconds to wait for a queued or running job to end before answering 409 (at most "
+            f"{MAX_WAIT_S:g}; 0 = answer at once).",
+        ),
+    ] = 0.0,
+) -> JSONResponse:
+    """The result document of a finished job (README, "The result document"), as stored. With
+    ``?wait=s`` the answer waits until the job has a result or ``s`` seconds have passed."""
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            return JSONResponse(await run_in_threadpool(jobs.result, store, job_id))
+        except Conflict:
+            if time.monotonic() >= deadline or (await run_in_threadpool(jobs.get, store, job_id)).status in TERMINAL:
+                raise
+        await asyncio.sleep(min(WAIT_POLL_S, max(0.0, deadline - time.monotonic())))
 
 
 @router.get(

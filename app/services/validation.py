@@ -26,6 +26,7 @@ from app.schemas import (
     WaypointsTrajectory,
     format_validation_errors,
 )
+from app.services.local_checks import local_problems, merge
 from app.settings import Settings
 from app.solver.errors import SpecError
 
@@ -50,21 +51,28 @@ class CheckedDocument:
         return self.job is not None and not self.problems
 
 
-def check(document: Any, settings: Settings) -> CheckedDocument:
-    """Check ``document`` (a JSON object, or an already parsed :class:`JobDocument`)."""
+def check(document: Any, settings: Settings | None) -> CheckedDocument:
+    """Check ``document`` (a JSON object, or an already parsed :class:`JobDocument`).
+
+    Every problem at once where they do not depend on each other: the schema's errors together
+    with the single-field checks (:func:`app.services.local_checks.local_problems`), then the
+    service's limits together with them; the whole-model checks (``build_problem``) run on a
+    document without any of those. ``settings=None`` (the CLI): no service limits."""
     if isinstance(document, JobDocument):
         job = document
+        local = local_problems(document.model_dump(mode="json"))
     elif not isinstance(document, dict):
         return CheckedDocument(None, [("(document)", "the job document must be a JSON object")])
     else:
+        local = local_problems(document)
         try:
             job = JobDocument.model_validate(document)
         except ValidationError as exc:
-            return CheckedDocument(None, format_validation_errors(exc.errors()))
+            return CheckedDocument(None, merge(format_validation_errors(exc.errors()), local))
     # The limits first: they are cheap, and they bound the work the model checks may do.
-    limits = check_limits(job, settings)
-    if limits:
-        return CheckedDocument(job, limits)
+    problems = merge(check_limits(job, settings) if settings is not None else [], local)
+    if problems:
+        return CheckedDocument(job, problems)
     # Imported on the first check, not at API start-up: the solver modules load CasADi.
     from app.solver.problem import build_problem
 

@@ -80,7 +80,10 @@ _TRAJECTORY_DEFAULTS = {
 
 @dataclass
 class FormResult:
-    """Outcome of reading a submitted form: a document, or errors keyed by form field."""
+    """Outcome of reading a submitted form: the document read (``None`` when there is none to
+    check, e.g. pasted text that is not JSON) and the errors keyed by form field. A guided form
+    with unreadable fields still gives a document (those values are ``None``), so the document
+    checks report every other problem in the same answer."""
 
     document: dict[str, Any] | None
     errors: dict[str, list[str]] = field(default_factory=dict)
@@ -269,7 +272,7 @@ def _trajectory(r: _Reader, kind: str, n: int, spatial: bool = False) -> dict[st
         for i in range(n):
             j = {}
             for f in HARMONIC_FIELDS:
-                val = r.number(f"{p}.joints.{i}.{f}", required=False)
+                val = r.number(f"{p}.joints.{i}.{f}")  # a cleared field is an error, not a default
                 if val is not None:
                     j[f] = val
             joints.append(j)
@@ -327,7 +330,7 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
             n = max(1, min(n, MAX_JOINTS))
         links = [{f: r.number(f"robot.links.{i}.{f}") for f in LINK_FIELDS} for i in range(n)]
         doc["robot"] = {"type": "planar", "links": links}
-        g = r.number("robot.gravity", required=False)
+        g = r.number("robot.gravity")
         if g is not None:
             doc["robot"]["gravity"] = g
         doc["actuators"] = [
@@ -370,9 +373,19 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
         "scheme": r.text("discretization.scheme") or "radau",
     }
     doc["verification"] = {"robustness": bool(r.text("verification.robustness"))}
-    if not out.errors:
-        out.document = doc
+    out.document = doc  # even with unreadable fields: the checks still name every other problem
     return out
+
+
+def problem_count(errors: Mapping[str, list[str]]) -> int:
+    """Fields to fix: one per form field, and in JSON mode one per document path reported."""
+    count = 0
+    for key, reasons in errors.items():
+        if key == "document":
+            count += len({reason.split(": ", 1)[0] if ": " in reason else reason for reason in reasons})
+        else:
+            count += 1
+    return count
 
 
 def json_depth(value: Any) -> int:

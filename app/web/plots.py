@@ -28,7 +28,7 @@ from matplotlib.figure import Figure
 from app.web.plot_tube import draw_tube, tube_data
 
 RENDERS: dict[str, int] = {}  # renders per plot name in this process (tests, diagnostics)
-VERSION = "v1"  # bump when the drawings change: old cache files are then ignored
+VERSION = "v2"  # bump when the drawings change: old cache files are then ignored
 FORMATS = {"png": "image/png", "svg": "image/svg+xml"}
 _RC = {
     "font.size": 12,
@@ -145,7 +145,9 @@ def _draw_path(fig: Figure, result: dict[str, Any]) -> None:
     ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
 
 
-def _draw_pair(fig: Figure, result: dict[str, Any], key: str, key_d: str, unit: str, what: str) -> None:
+def _draw_pair(
+    fig: Figure, result: dict[str, Any], key: str, key_d: str, unit: str, what: str, plural: str
+) -> None:
     s = _series(result)
     t = np.asarray(s["time"], dtype=float)
     y, y_d = _arr(s, key), _arr(s, key_d)
@@ -163,15 +165,15 @@ def _draw_pair(fig: Figure, result: dict[str, Any], key: str, key_d: str, unit: 
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{what} {k + 1} ({unit})")
         ax.legend(loc="best")
-    fig.suptitle(f"Joint {what}s: simulated closed loop vs desired")
+    fig.suptitle(f"Joint {plural}: simulated closed loop vs desired")
 
 
 def _draw_angles(fig: Figure, result: dict[str, Any]) -> None:
-    _draw_pair(fig, result, "q", "q_d", "rad", "angle")
+    _draw_pair(fig, result, "q", "q_d", "rad", "angle", "angles")
 
 
 def _draw_velocities(fig: Figure, result: dict[str, Any]) -> None:
-    _draw_pair(fig, result, "qdot", "qdot_d", "rad/s", "angular velocity")
+    _draw_pair(fig, result, "qdot", "qdot_d", "rad/s", "angular velocity", "angular velocities")
 
 
 def _draw_error(fig: Figure, result: dict[str, Any]) -> None:

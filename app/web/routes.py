@@ -11,7 +11,8 @@
   summary, plots, animation and downloads.
 - ``/jobs/{id}/deploy...``: the job page's "Deploy to arm" section, proxied server-side
   (:mod:`app.web.deploy`; the token never reaches the browser).
-- ``GET /compare?ids=a,b``: jobs side by side.
+- ``GET /compare?ids=a,b``: the jobs' summaries side by side, their plots overlaid one chart per
+  plot (``GET /api/v1/compare/plots/{name}.png?ids=a,b``, :mod:`app.web.plot_overlay`).
 - ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``: see :mod:`app.web.plots`.
 """
 
@@ -37,7 +38,7 @@ from app.db.repo import JobStore
 from app.services import deploy as deploy_service
 from app.services import jobs
 from app.services.errors import Conflict
-from app.web import as_deployed, deploy, explain, forms, plots
+from app.web import as_deployed, deploy, explain, forms, plot_overlay, plots
 
 log = logging.getLogger("dlcc.web")
 
@@ -52,6 +53,7 @@ templates.env.globals.update(
     plot_size=plots.pixel_size,
     ROBOT_CHOICES=forms.ROBOT_CHOICES,
     field_label=forms.field_label,
+    problem_count=forms.problem_count,
     TRAJECTORY_TYPES=forms.TRAJECTORY_TYPES,
     CONTROLLERS=forms.CONTROLLERS,
     MAX_JOINTS=forms.MAX_JOINTS,
@@ -64,6 +66,7 @@ templates.env.globals.update(as_deployed.TEMPLATE_GLOBALS)
 router = APIRouter(tags=["web"])
 router.include_router(deploy.router)
 plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
+compare_router = APIRouter(prefix=f"{API_PREFIX}/compare", tags=["plots"])
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
 JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 
@@ -201,8 +204,11 @@ async def submit(
     if document is not None:
         checked = await request.app.state.checker.check(document)
         known = forms.known_fields()
+        unreadable = set(read.errors)  # their None values draw schema errors: the read error says it
         for path, reason in checked.problems:
             key = forms.field_for(path, form, known)
+            if key in unreadable:
+                continue
             errors.setdefault(key, []).append(reason if key == path else f"{path}: {reason}")
     if errors or checked is None:
         values.setdefault("document", forms.values_from_document(document)["document"] if document else "")
@@ -238,8 +244,9 @@ def compare(
     store: StoreDep,
     ids: Annotated[list[str] | None, Query(max_length=2000)] = None,
 ) -> HTMLResponse:
-    """Jobs side by side: ``?ids=a,b`` (or ``?ids=a&ids=b`` from the list's checkboxes)."""
-    wanted = [i.strip() for chunk in ids or [] for i in chunk.split(",") if i.strip()][:6]
+    """Jobs compared: ``?ids=a,b`` (or ``?ids=a&ids=b`` from the list's checkboxes). Summaries side
+    by side; path, angles, velocities, error and torques overlaid, one chart each."""
+    wanted = _wanted(ids)
     jobs = []
     missing = 0
     for i in dict.fromkeys(wanted):
@@ -249,15 +256,60 @@ def compare(
         else:
             jobs.append(_job_context(job))
     shared = [n for n in plots.PLOTS if any(n in j["plot_names"] for j in jobs)]
+    overlaid = [n for n in shared if n in plot_overlay.OVERLAYS]
     return page(
         request,
         "compare.html",
-        {"jobs": jobs, "missing": missing, "plot_names": shared},
+        {
+            "jobs": jobs,
+            "missing": missing,
+            "overlay_names": overlaid,
+            "plot_names": [n for n in shared if n not in overlaid],
+            "overlay_ids": ",".join(c["job"].id for c in jobs),
+        },
         status_code=200 if len(jobs) >= 1 else 404,
     )
 
 
+def _wanted(ids: list[str] | None) -> list[str]:
+    """The requested job ids (comma lists or repeated parameters), at most six."""
+    return [i.strip() for chunk in ids or [] for i in chunk.split(",") if i.strip()][: plot_overlay.MAX_JOBS]
+
+
 # ---------------------------------------------------------------------------- plots
+@compare_router.get(
+    "/plots/{filename}",
+    dependencies=[ReadAuth],
+    summary="One plot with several finished jobs overlaid (PNG or SVG)",
+    description="`filename` is `<name>.png` or `<name>.svg` with name one of: "
+    + ", ".join(plot_overlay.OVERLAYS)
+    + "; `ids` lists up to six job ids (comma-separated or repeated). One chart, one colour and legend "
+    "entry per job.",
+    responses={
+        **responses(401, 404, 409, 422),
+        200: {"description": "The plot.", "content": {"image/png": {}, "image/svg+xml": {}}},
+    },
+)
+def get_overlay_plot(
+    filename: Annotated[str, PathParam(pattern=r"^[a-z]+\.(png|svg)$")],
+    store: StoreDep,
+    ids: Annotated[list[str] | None, Query(max_length=2000)] = None,
+) -> Response:
+    name, _, fmt = filename.partition(".")
+    if name not in plot_overlay.OVERLAYS:
+        known = ", ".join(plot_overlay.OVERLAYS)
+        raise HTTPException(status_code=404, detail=f"no overlay plot '{name}'; plots: {known}")
+    found = [job for i in dict.fromkeys(_wanted(ids)) if JOB_ID.fullmatch(i) and (job := store.get(i, full=True))]
+    if not found:
+        raise HTTPException(status_code=404, detail="none of the requested jobs was found")
+    names = plot_overlay.labels([j.name or "" for j in found], [j.id for j in found])
+    try:
+        data = plot_overlay.render_overlay([(n, j.result or {}) for n, j in zip(names, found, strict=True)], name, fmt)
+    except plots.PlotUnavailable as exc:
+        raise Conflict(str(exc)) from exc
+    return Response(data, media_type=plots.FORMATS[fmt], headers={"Cache-Control": "private, max-age=60"})
+
+
 @plots_router.get(
     "/{job_id}/plots/{filename}",
     dependencies=[ReadAuth],

@@ -68,6 +68,10 @@ def test_serve_restarts_dead_workers_and_drains_on_sigint(service_factory) -> No
             svc.wait_status(c, job["id"], {"running"}, timeout=60, poll=0.02)
             proc.send_signal(signal.SIGINT)  # drain: the running job finishes
             assert proc.wait(timeout=240) == 0
+        said = svc.log("serve.log")
+        # one Ctrl-C says what the drain waits for: the running job by id, and the processes
+        assert f"waiting for 1 running job(s) to finish: {job['id']}" in said, said
+        assert "worker-1" in said and "still waiting for nothing" in said, said
         svc.start_api()
         with svc.client() as c:
             assert c.get(f"/jobs/{job['id']}").json()["status"] == "succeeded"

@@ -25,6 +25,8 @@
     var render = function (job) {
       last = job; lastAt = Date.now();
       $("p-status").textContent = job.status;
+      var badge = $("job-badge");  // the heading's badge says what the progress box says
+      if (badge) { badge.textContent = job.status; badge.className = "badge status-" + job.status; }
       $("p-stage").textContent = job.stage || "–";
       $("p-iteration").textContent = String(job.iteration);
       $("p-attempts").textContent = String(job.attempts);
