@@ -16,6 +16,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.routing import APIRoute
 
 from app.api.checking import DocumentChecker
 from app.api.errors import install_error_handlers
@@ -38,6 +39,13 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 
 def _import_solver() -> None:
     import app.solver.models  # noqa: F401
+
+
+def operation_id(route: APIRoute) -> str:
+    """OpenAPI operation ids are the handlers' names (``submit_job``, ``get_result``), so
+    generated clients get readable functions; routes outside ``/api/v1`` (pages, the root
+    health check) are prefixed ``web_``."""
+    return route.name if route.path.startswith(API_PREFIX) else f"web_{route.name}"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -75,6 +83,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         openapi_url=f"{API_PREFIX}/openapi.json",
         docs_url=None,
         redoc_url=None,
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings
     app.state.checker = DocumentChecker(settings)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ import pytest
 
 from app.services.validation import check_document
 from app.settings import Settings
-from app.web import explain, forms, plots
+from app.web import explain, forms, plot_overlay, plots
 
 
 @pytest.mark.parametrize("name", sorted(forms.examples()))
@@ -38,10 +39,30 @@ def test_unreadable_fields_are_reported_by_form_field() -> None:
     values["discretization.elements"] = "2.5"
     values["tolerance"] = ""
     read = forms.document_from_guided(values)
-    assert read.document is None
+    assert read.document is not None  # still checked, so every other problem is named too
+    assert read.document["trajectory"]["joints"][0].get("amplitude") is None
     assert "not a number" in read.errors["traj.harmonic.joints.0.amplitude"][0]
     assert "whole number" in read.errors["discretization.elements"][0]
     assert "required" in read.errors["tolerance"][0]
+
+
+@pytest.mark.parametrize(
+    "key", ["traj.harmonic.joints.0.amplitude", "traj.harmonic.joints.1.phase", "robot.gravity"]
+)
+def test_a_cleared_field_is_an_error_not_a_silent_default(key: str) -> None:
+    values = forms.values_from_document(forms.default_document())
+    values["robot_choice"] = "planar"
+    values[key] = ""
+    read = forms.document_from_guided(values)
+    assert read.errors.get(key) == ["required: enter a number"], read.errors
+
+
+def test_fix_n_fields_counts_fields() -> None:
+    guided = {"tolerance": ["must be > 0"], "trajectory.duration": ["required", "too long"]}
+    assert forms.problem_count(guided) == 2
+    pasted = {"document": ["tolerance: must be > 0", "robot.links.0.mass: must be >= 0", "tolerance: again"]}
+    assert forms.problem_count(pasted) == 2
+    assert forms.problem_count({"document": ["not valid JSON: Expecting value at line 1, column 2"]}) == 1
 
 
 def test_document_errors_land_next_to_their_field() -> None:
@@ -127,6 +148,46 @@ def test_every_plot_renders_png_and_svg(name: str) -> None:
     width = int.from_bytes(png[16:20], "big")
     assert (width, int.from_bytes(png[20:24], "big")) == plots.pixel_size(name) and width >= 1000
     assert b"<svg" in plots.render(result, name, "svg")[:1000]
+
+
+@pytest.mark.parametrize("name", sorted(plot_overlay.OVERLAYS))
+def test_overlay_draws_every_job_on_one_chart_with_its_label(name: str) -> None:
+    names = ["fast path", "slow path", "heavy"]
+    jobs = []
+    for k, label in enumerate(names):
+        r = _result(21 + 10 * k)
+        r["series"]["torque"] = [[10.0 + k, -5.0 - k]] * len(r["series"]["time"])
+        jobs.append((label, r))
+    svg = plot_overlay.render_overlay(jobs, name, "svg").decode()
+    assert svg.count("<svg") == 1  # one figure
+    series = {m.split("-")[1] for m in re.findall(r'id="(job-\d+-[a-z0-9-]+)"', svg)}
+    assert series == {"0", "1", "2"}, series  # one labelled series per job
+    legend = re.findall(r"<text[^>]*>([^<]*)</text>|<!-- ([^>]*) -->", svg)
+    words = " ".join(a or b for a, b in legend)
+    assert all(label in words for label in names), words
+    png = plot_overlay.render_overlay(jobs, name, "png")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == plots.pixel_size(name)
+
+
+def test_overlay_labels_tell_repeated_names_apart() -> None:
+    ids = ["aaaaaaaa-1", "bbbbbbbb-2", "cccccccc-3"]
+    assert plot_overlay.labels(["seed", "seed", ""], ids) == ["seed (aaaaaaaa)", "seed (bbbbbbbb)", "cccccccc"]
+
+
+def test_velocity_plot_title_says_angular_velocities() -> None:
+    title = _title_text("velocities")
+    assert title.startswith("Joint angular velocities:") and "velocitys" not in title, title
+    assert _title_text("angles").startswith("Joint angles:")
+
+
+def _title_text(name: str) -> str:
+    """The figure's suptitle as drawn (text, not glyph paths)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    plots.PLOTS[name].draw(fig, _result())
+    return fig.get_suptitle()
 
 
 def test_plots_are_cached_once(tmp_path: Path) -> None:
