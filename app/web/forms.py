@@ -37,10 +37,10 @@ TRAJECTORY_TYPES = {
     "point-to-point": "Point to point: tool start and goal, at rest",
     "waypoints": "Waypoints: smooth spline through points",
 }
-CONTROLLERS = {
-    "hjb-tracking": "hjb-tracking: error-coordinate HJB feedback (verified, default)",
-    "hjb-galerkin": "hjb-galerkin: the paper's Algorithm 1 as written",
-    "open-loop": "open-loop: torque history only (the upper bound)",
+CONTROLLERS = {  # short enough for a phone's select; the README says more
+    "hjb-tracking": "hjb-tracking (verified, default)",
+    "hjb-galerkin": "hjb-galerkin (paper's Algorithm 1)",
+    "open-loop": "open-loop (the upper bound)",
 }
 EXAMPLES_DIR = Path(__file__).resolve().parents[2] / "examples"
 

@@ -6,6 +6,7 @@ field errors (and no job) from a malformed form."""
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,7 @@ def test_submit_form_progress_result_downloads(
 
     # live progress: the stage and iteration change without a reload, until the page reloads itself
     seen: list[tuple[str, str, str]] = []
+    badges: list[tuple[str, str]] = []  # (heading badge, progress box status) at each look
     deadline = time.monotonic() + 150
     while time.monotonic() < deadline:
         try:
@@ -82,6 +84,14 @@ def test_submit_form_progress_result_downloads(
                 page.text_content("#p-status") or "",
                 page.text_content("#p-stage") or "",
                 page.text_content("#p-elapsed") or "",
+            )
+            badges.append(  # both read in one go: the status may change between two reads
+                tuple(
+                    page.evaluate(
+                        "() => [document.getElementById('job-badge').textContent,"
+                        " document.getElementById('p-status').textContent]"
+                    )
+                )
             )
         except Exception:  # the page is reloading at the end of the job
             continue
@@ -94,6 +104,9 @@ def test_submit_form_progress_result_downloads(
     stages = {s for _, s, _ in seen}
     assert len(seen) >= 3 and len(stages) >= 2, seen
     assert any(st == "running" for st, _, _ in seen), seen
+    # the heading's badge and the progress box agree (the badge used to stay "queued")
+    assert badges and all(b == st for b, st in badges if b and st), badges
+    assert any(b == "running" for b, _ in badges), badges
 
     job = api.get(f"/jobs/{job_id}").json()
     assert job["status"] == "succeeded", job
@@ -158,10 +171,55 @@ def test_compare_two_jobs_from_the_list(
     cols = page.eval_on_selector_all("th.compare-col", "els => els.map(e => e.dataset.jobId)")
     assert sorted(cols) == sorted(ids)
     assert page.locator("table.compare table.summary").count() == 2
-    assert page.locator("table.compare img").count() >= 10
+    # one chart per plot with both jobs on it, not two charts side by side
+    for name in ("path", "angles", "velocities", "error", "torques"):
+        assert page.locator(f"#overlay-{name} img").count() == 1, name
+        assert page.locator(f"table.compare img[src*='/plots/{name}.png']").count() == 0, name
+        caption = page.text_content(f"#overlay-{name} figcaption") or ""
+        assert harmonic["name"] in caption and "polynomial" in caption, caption
+    assert page.locator("table.compare img").count() >= 2  # coefficients, robustness: still per job
     assert _images_loaded(page) == []
     assert "polynomial" in (page.text_content("table.compare") or "")
     screenshot(page, "compare")
+    assert log.errors == []
+
+    # the overlay route: one figure, one labelled series per job
+    for fmt in ("svg", "png"):
+        r = api.get(f"/compare/plots/torques.{fmt}", params={"ids": ",".join(ids)})
+        assert r.status_code == 200 and r.headers["content-type"].startswith(f"image/{fmt}"), r.text[:200]
+    svg = api.get("/compare/plots/torques.svg", params={"ids": ",".join(ids)}).text
+    assert svg.count("<svg") == 1
+    jobs_drawn = {m.split("-")[1] for m in re.findall(r'id="(job-\d+-joint-\d+)"', svg)}
+    assert jobs_drawn == {"0", "1"}, jobs_drawn
+    assert harmonic["name"] in svg and api.get(f"/jobs/{other_jobs['poly']}").json()["name"] in svg
+    three = [*ids, other_jobs["heavy"]]  # an infeasible job has no series: two series still
+    _wait_done(api, other_jobs["heavy"])
+    svg = api.get("/compare/plots/error.svg", params={"ids": ",".join(three)}).text
+    assert {m.split("-")[1] for m in re.findall(r'id="(job-\d+-joint-\d+)"', svg)} == {"0", "1"}
+    assert api.get("/compare/plots/coefficients.png", params={"ids": ids[0]}).status_code == 404
+    assert api.get("/compare/plots/torques.png", params={"ids": "nope"}).status_code == 404
+
+
+def test_phone_width_shows_capacity_and_a_whole_controller_name(
+    browser_page: tuple[Any, ConsoleLog], api: httpx.Client, other_jobs: dict[str, str]
+) -> None:
+    page, log = browser_page
+    items = api.get("/jobs", params={"limit": 100}).json()["items"]
+    rated = next(j for j in items if j["dlcc_kg"] is not None)  # the harmonic job of the first test
+    page.set_viewport_size({"width": 390, "height": 844})
+    page.goto("/")
+    cell = page.locator(f"tr[data-job-id='{rated['id']}'] td.dlcc-col")
+    box = cell.bounding_box()
+    assert box is not None and box["x"] >= 0 and box["x"] + box["width"] <= 390, box
+    assert f"{rated['dlcc_kg']:.4g} kg" in (cell.text_content() or "")
+    # every controller choice fits its select (text width + the arrow inside the box)
+    fits = page.evaluate(
+        """() => { const s = document.querySelector('#f-controller-type');
+        const c = document.createElement('canvas').getContext('2d'); c.font = getComputedStyle(s).font;
+        return Array.from(s.options).map(o => [o.text, c.measureText(o.text).width + 28, s.clientWidth]); }"""
+    )
+    assert all(w <= room for _t, w, room in fits), fits
+    screenshot(page, "jobs-phone", (390,))
     assert log.errors == []
 
 
