@@ -2,7 +2,8 @@
 
 ``dlcc serve`` is a small supervisor: it applies migrations, then runs the API (uvicorn) and N
 worker processes as children. The first SIGINT drains (the API stops accepting, workers finish
-their running jobs), a second SIGINT (or SIGTERM) stops now (workers hand their jobs back to the
+their running jobs) and says what it waits for (the running jobs by id, read from the database,
+then each process as it ends), a second SIGINT (or SIGTERM) stops now (workers hand their jobs back to the
 queue). A child that dies is restarted, except an API that cannot start at all: a busy port
 is refused before anything starts (one line, exit 2), and an API that dies within its first
 seconds stops the whole command instead of restarting forever while the workers join some other
@@ -129,8 +130,8 @@ class Supervisor:
         ended = {n for n in self.waiting if self.children[n].poll() is not None}
         if ended:
             self.waiting -= ended
-            rest = ", ".join(sorted(self.waiting)) or "nothing"
-            typer.echo(f"dlcc serve: {', '.join(sorted(ended))} stopped; still waiting for {rest}", err=True)
+            rest = f"still waiting for {', '.join(sorted(self.waiting))}" if self.waiting else "all stopped"
+            typer.echo(f"dlcc serve: {', '.join(sorted(ended))} stopped; {rest}", err=True)
 
     def _on_sigterm(self, _sig: int, _frame: FrameType | None) -> None:
         self.draining = self.stopping = True

@@ -71,7 +71,7 @@ def test_serve_restarts_dead_workers_and_drains_on_sigint(service_factory) -> No
         said = svc.log("serve.log")
         # one Ctrl-C says what the drain waits for: the running job by id, and the processes
         assert f"waiting for 1 running job(s) to finish: {job['id']}" in said, said
-        assert "worker-1" in said and "still waiting for nothing" in said, said
+        assert "worker-1" in said and "stopped; all stopped" in said, said
         svc.start_api()
         with svc.client() as c:
             assert c.get(f"/jobs/{job['id']}").json()["status"] == "succeeded"
