@@ -64,7 +64,8 @@ def test_result_wait_returns_when_the_job_ends_and_is_capped(api_only, client: h
 
 def test_api_docs_link_of_every_page_works_offline(api_only) -> None:
     with httpx.Client(base_url=api_only.base, timeout=30) as pages:
-        for path in ("/", "/compare"):
+        job = pages.post("/api/v1/jobs", json=quick_job("docs link"), headers=AUTH).json()
+        for path in ("/", "/compare", f"/jobs/{job['id']}", f"/compare?ids={job['id']}"):
             html = pages.get(path).text
             links = re.findall(r'href="([^"]*docs[^"]*)"', html)
             assert links, path
