@@ -15,6 +15,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from app.schemas import format_validation_errors
 from app.services.errors import DeployRefused, DocumentRejected, GatewayFailure, ServiceError
+from app.services.local_checks import has_local_checks
 
 log = logging.getLogger("dlcc.api")
 RETRY_AFTER_S = 2
@@ -86,8 +87,9 @@ async def _on_request_validation(request: Request, exc: RequestValidationError) 
             continue
         e = {**e, "loc": tuple(e.get("loc", ()))[1:]}
         pairs.extend(format_validation_errors([e]))
-    if _is_job_submission(request) and isinstance(exc.body, dict) and not other:
-        # a job document the schema refused: the checker names its other problems in the same answer
+    if _is_job_submission(request) and has_local_checks(exc.body) and not other:
+        # a job document the schema refused, with fields the single-field checks read (formulas):
+        # the checker (in its processes, not on the event loop) names those in the same answer
         try:
             checked = await request.app.state.checker.check(exc.body)
         except ServiceError as busy:

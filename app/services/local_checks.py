@@ -49,6 +49,13 @@ def _formula_problems(trajectory: dict[str, Any]) -> list[tuple[str, str]]:
     return problems
 
 
+def has_local_checks(document: Any) -> bool:
+    """Whether :func:`local_problems` has anything to check in ``document`` (cheap: no parsing),
+    so a caller can skip handing a schema-refused document to the checker processes."""
+    trajectory = document.get("trajectory") if isinstance(document, dict) else None
+    return isinstance(trajectory, dict) and trajectory.get("type") == "expression"
+
+
 def local_problems(document: Any) -> list[tuple[str, str]]:
     """Problems of single fields of a raw job document (a JSON object), as ``(field, reason)``."""
     if not isinstance(document, dict):
