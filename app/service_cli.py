@@ -248,7 +248,7 @@ def db_upgrade(revision: Annotated[str, typer.Argument(help="Target revision.")]
 def register(app: typer.Typer) -> None:
     """Add ``serve``, ``worker`` and ``db upgrade`` to the ``dlcc`` command."""
     app.command("serve")(serve)
-    app.command("worker")(worker)
+    app.command("worker", short_help="Consume the job queue (N slots).")(worker)
     db = typer.Typer(help="Database maintenance.", no_args_is_help=True)
     db.command("upgrade")(db_upgrade)
     app.add_typer(db, name="db")

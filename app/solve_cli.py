@@ -143,7 +143,7 @@ def write_outputs(result: dict[str, Any], out: Path) -> list[Path]:
 
 
 def register(app: typer.Typer) -> None:
-    @app.command()
+    @app.command(short_help="Compute, design and verify the DLCC of a job.")
     def solve(
         file: Path = typer.Argument(..., help="Job document (JSON)."),
         json_out: bool = typer.Option(False, "--json", help="Print only the result document on stdout."),
