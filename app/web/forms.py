@@ -30,12 +30,12 @@ ROBOT_CHOICES = {
     "planar": "Planar arm: enter links and actuators",
     **library_form.CHOICES,
 }
-TRAJECTORY_TYPES = {
-    "harmonic": "Harmonic: offset + amplitude·sin(w t + phase)",
-    "polynomial": "Polynomial: coefficients, lowest power first",
-    "expression": "Expression: one formula in t per joint",
-    "point-to-point": "Point to point: tool start and goal, at rest",
-    "waypoints": "Waypoints: smooth spline through points",
+TRAJECTORY_TYPES = {  # short enough for a phone's select; each type's fields say the rest
+    "harmonic": "Harmonic (a sine per joint)",
+    "polynomial": "Polynomial in t per joint",
+    "expression": "Expression: a formula in t",
+    "point-to-point": "Point to point, at rest",
+    "waypoints": "Waypoints (smooth spline)",
 }
 CONTROLLERS = {  # short enough for a phone's select; the README says more
     "hjb-tracking": "hjb-tracking (verified, default)",

@@ -14,7 +14,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.api.harness import AUTH, TOKEN, Service, quick_job
+from tests.api.harness import AUTH, TOKEN, Service, quick_job, small_job
 from tests.web.conftest import ConsoleLog, screenshot
 
 pytestmark = pytest.mark.browser
@@ -205,20 +205,28 @@ def test_phone_width_shows_capacity_and_a_whole_controller_name(
 ) -> None:
     page, log = browser_page
     items = api.get("/jobs", params={"limit": 100}).json()["items"]
-    rated = next(j for j in items if j["dlcc_kg"] is not None)  # the harmonic job of the first test
+    rated = next((j for j in items if j["dlcc_kg"] is not None), None)  # the first test's harmonic job
+    if rated is None:  # this test run alone: a verified job of its own
+        doc = small_job("phone: verified")
+        doc["verification"] = {"robustness": False}
+        rated = _wait_done(api, api.post("/jobs", json=doc, headers=AUTH).json()["id"])
+        assert rated["dlcc_kg"] is not None, rated
     page.set_viewport_size({"width": 390, "height": 844})
     page.goto("/")
     cell = page.locator(f"tr[data-job-id='{rated['id']}'] td.dlcc-col")
     box = cell.bounding_box()
     assert box is not None and box["x"] >= 0 and box["x"] + box["width"] <= 390, box
     assert f"{rated['dlcc_kg']:.4g} kg" in (cell.text_content() or "")
-    # every controller choice fits its select (text width + the arrow inside the box)
+    verified = page.locator(f"tr[data-job-id='{rated['id']}'] td:visible").last.bounding_box()
+    assert verified is not None and verified["x"] + verified["width"] <= 390, verified  # no column cut off
+    # every controller and trajectory choice fits its select (text width + the arrow inside the box)
     fits = page.evaluate(
-        """() => { const s = document.querySelector('#f-controller-type');
+        """() => ['#f-controller-type', '#f-trajectory-type'].flatMap(id => {
+        const s = document.querySelector(id);
         const c = document.createElement('canvas').getContext('2d'); c.font = getComputedStyle(s).font;
-        return Array.from(s.options).map(o => [o.text, c.measureText(o.text).width + 28, s.clientWidth]); }"""
+        return Array.from(s.options).map(o => [o.text, c.measureText(o.text).width + 28, s.clientWidth]); })"""
     )
-    assert all(w <= room for _t, w, room in fits), fits
+    assert len(fits) == 8 and all(w <= room for _t, w, room in fits), fits
     screenshot(page, "jobs-phone", (390,))
     assert log.errors == []
 
