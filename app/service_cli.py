@@ -2,7 +2,8 @@
 
 ``dlcc serve`` is a small supervisor: it applies migrations, then runs the API (uvicorn) and N
 worker processes as children. The first SIGINT drains (the API stops accepting, workers finish
-their running jobs), a second SIGINT (or SIGTERM) stops now (workers hand their jobs back to the
+their running jobs) and says what it waits for (the running jobs by id, read from the database,
+then each process as it ends), a second SIGINT (or SIGTERM) stops now (workers hand their jobs back to the
 queue). A child that dies is restarted, except an API that cannot start at all: a busy port
 is refused before anything starts (one line, exit 2), and an API that dies within its first
 seconds stops the whole command instead of restarting forever while the workers join some other
@@ -71,6 +72,9 @@ class Supervisor:
         self.draining = False
         self.stopping = False
         self.started_at: dict[str, float] = {}
+        self.db_url: str | None = None  # where _announce_drain reads the running jobs
+        self.announce = False
+        self.waiting: set[str] = set()
 
     def _cmd(self, name: str) -> list[str]:
         if name == "api":
@@ -97,10 +101,37 @@ class Supervisor:
     def _on_sigint(self, _sig: int, _frame: FrameType | None) -> None:
         if not self.draining:
             self.draining = True
-            typer.echo("dlcc serve: draining (running jobs finish); Ctrl-C again to stop now", err=True)
+            self.announce = True  # said by the run loop: a signal handler does no database reads
             self._signal_all(signal.SIGINT)
         else:
             self._on_sigterm(_sig, _frame)
+
+    def _announce_drain(self) -> None:
+        """Say what the drain waits for: the running jobs (from the database) and the processes."""
+        self.announce = False
+        running = running_jobs(self.db_url) if self.db_url else None
+        if running is None:
+            jobs_words = "the running jobs"
+        elif not running:
+            jobs_words = "no running job"
+        else:
+            jobs_words = f"{len(running)} running job(s) to finish: " + ", ".join(running)
+        alive = [n for n, p in self.children.items() if p.poll() is None]
+        typer.echo(
+            f"dlcc serve: draining: the API stops taking requests; waiting for {jobs_words} "
+            f"({', '.join(alive) or 'no process'} still up). Ctrl-C again to stop now "
+            "(running jobs go back to the queue).",
+            err=True,
+        )
+        self.waiting = set(alive)
+
+    def _report_exits(self) -> None:
+        """While draining: one line per process that has ended, naming the ones still awaited."""
+        ended = {n for n in self.waiting if self.children[n].poll() is not None}
+        if ended:
+            self.waiting -= ended
+            rest = f"still waiting for {', '.join(sorted(self.waiting))}" if self.waiting else "all stopped"
+            typer.echo(f"dlcc serve: {', '.join(sorted(ended))} stopped; {rest}", err=True)
 
     def _on_sigterm(self, _sig: int, _frame: FrameType | None) -> None:
         self.draining = self.stopping = True
@@ -129,6 +160,9 @@ class Supervisor:
             time.sleep(0.2)
             alive = [n for n, p in self.children.items() if p.poll() is None]
             if self.draining:
+                if self.announce:
+                    self._announce_drain()
+                self._report_exits()
                 if not alive:
                     return 0
                 if self.stopping:
@@ -150,6 +184,18 @@ class Supervisor:
                     typer.echo(f"dlcc serve: {n} exited with {p.returncode}; restarting", err=True)
                     time.sleep(min(5.0, 0.2 * self.restarts[n]))
                     self._start(n)
+
+
+def running_jobs(db_url: str) -> list[str] | None:
+    """Ids of the jobs running now, or None when the database cannot say."""
+    try:
+        from app.db.repo import JobStore
+
+        items, _total = JobStore.from_url(db_url).list("running", limit=100)
+    except Exception:  # a drain must not fail on a status line
+        log.warning("could not list the running jobs", exc_info=True)
+        return None
+    return [j.id for j in items]
 
 
 def serve(
@@ -175,7 +221,9 @@ def serve(
 
     upgrade(settings.resolved_database_url)
     typer.echo(f"dlcc serve: http://{host}:{port}/api/v1/docs with {workers} worker(s)", err=True)
-    raise typer.Exit(Supervisor(host, port, workers, access_log).run())
+    supervisor = Supervisor(host, port, workers, access_log)
+    supervisor.db_url = settings.resolved_database_url
+    raise typer.Exit(supervisor.run())
 
 
 def worker(
@@ -200,7 +248,7 @@ def db_upgrade(revision: Annotated[str, typer.Argument(help="Target revision.")]
 def register(app: typer.Typer) -> None:
     """Add ``serve``, ``worker`` and ``db upgrade`` to the ``dlcc`` command."""
     app.command("serve")(serve)
-    app.command("worker")(worker)
+    app.command("worker", short_help="Consume the job queue (N slots).")(worker)
     db = typer.Typer(help="Database maintenance.", no_args_is_help=True)
     db.command("upgrade")(db_upgrade)
     app.add_typer(db, name="db")

@@ -17,6 +17,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.routing import APIRoute
 
 from app.api.checking import DocumentChecker
 from app.api.errors import install_error_handlers
@@ -40,6 +41,13 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 
 def _import_solver() -> None:
     import app.solver.models  # noqa: F401
+
+
+def operation_id(route: APIRoute) -> str:
+    """OpenAPI operation ids are the handlers' names (``submit_job``, ``get_result``), so
+    generated clients get readable functions; routes outside ``/api/v1`` (pages, the root
+    health check) are prefixed ``web_``."""
+    return route.name if route.path.startswith(API_PREFIX) else f"web_{route.name}"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -85,6 +93,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         openapi_url=f"{API_PREFIX}/openapi.json",
         docs_url=None,
         redoc_url=None,
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings
     app.state.checker = DocumentChecker(settings)
@@ -109,6 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(web.plots_router)
     app.include_router(study_pages.router)
     app.include_router(study_pages.plot_router)
+    app.include_router(web.compare_router)
     app.add_api_route(
         f"{API_PREFIX}/docs", lambda: system.docs_page(f"{API_PREFIX}/openapi.json"), include_in_schema=False
     )
