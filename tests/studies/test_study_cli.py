@@ -26,7 +26,7 @@ def test_a_bad_study_file_exits_2_naming_each_problem(tmp_path: Path) -> None:
     assert "error: axes.0.path: no field 'trajectory.durration'" in r.output
     (tmp_path / "broken.json").write_text('{"name": "x", "axes": [}')
     r = CliRunner().invoke(app, ["study", str(tmp_path / "broken.json")])
-    assert r.exit_code == 2 and "not valid JSON (line 1, column 24" in r.output
+    assert r.exit_code == 2 and "not valid JSON" in r.output and "line 1, column 24" in r.output
 
 
 def test_a_study_runs_on_a_pool_and_writes_its_table(tmp_path: Path) -> None:
