@@ -301,13 +301,16 @@ def test_point_to_point_reference(arm, elbow):
     ref = build_reference(_p2p(start, goal, elbow, duration=1.2), arm)
     assert ref.kind == "point-to-point" and ref.duration == 1.2
     q, qd, qdd = ref.sample(np.array([0.0, 1.2]))
-    np.testing.assert_allclose(fk(q[0], arm), start, atol=1e-12)
-    np.testing.assert_allclose(fk(q[1], arm), goal, atol=1e-12)
+    # the end angles are stored as the device's float32 (each off by at most |q| 2^-24 rad, so
+    # the tool by at most 2 x pi x 2^-24 x 2 m = 7.5e-7 m)
+    np.testing.assert_allclose(fk(q[0], arm), start, atol=7.5e-7)
+    np.testing.assert_allclose(fk(q[1], arm), goal, atol=7.5e-7)
+    np.testing.assert_allclose(q, np.float32(q), rtol=0, atol=0)
     np.testing.assert_allclose(qd, 0.0, atol=1e-12)  # both ends at rest
     assert np.sign(q[0, 1]) == np.sign(q[1, 1]) == (1 if elbow == "positive" else -1)
     np.testing.assert_allclose(ref.x_goal[:2], q[1], atol=1e-12)
     np.testing.assert_allclose(ref.x_goal[2:], 0.0)
-    np.testing.assert_allclose(fk(ref.x_goal[:2], arm), goal, atol=1e-12)
+    np.testing.assert_allclose(fk(ref.x_goal[:2], arm), goal, atol=7.5e-7)
     np.testing.assert_allclose(ref.x0, np.concatenate([q[0], [0.0, 0.0]]), atol=1e-12)
     # For the cost, x_d is the goal state at every time.
     np.testing.assert_allclose(ref.desired_state(np.linspace(0, 1.2, 5)), np.tile(ref.x_goal, (5, 1)))

@@ -320,8 +320,18 @@ def cli_results(tmp_path_factory) -> dict[str, subprocess.CompletedProcess]:
 @pytest.mark.parametrize("case_id", CLI_SUBPROCESS)
 def test_cli_refuses_with_exit_2_and_one_line_per_error(cli_results, case_id):
     proc = cli_results[case_id]
-    lines = assert_error_lines(proc, expected=job_errors(json.loads(TEXTS[case_id])))
+    lines = assert_error_lines(proc, expected=cli_errors(json.loads(TEXTS[case_id])))
     assert any(line.startswith(f"error: {FIELDS[case_id]}: ") for line in lines)
+
+
+def cli_errors(document) -> list[tuple[str, str]]:
+    """What ``dlcc solve`` reports: every problem at once (the service's check without its
+    limits); the solver's own first error (``job_errors``) names a field among them."""
+    from app.services.validation import check
+
+    problems = check(document, None).problems
+    assert {f for f, _ in job_errors(document)} <= {f for f, _ in problems}
+    return problems
 
 
 def run_cli_in_process(path: Path) -> subprocess.CompletedProcess:
@@ -339,7 +349,7 @@ def test_cli_in_process_refuses_every_case(tmp_path, case_id, text, field):
     path = tmp_path / "doc.json"
     path.write_text(text)
     proc = run_cli_in_process(path)
-    lines = assert_error_lines(proc, expected=job_errors(json.loads(text)))
+    lines = assert_error_lines(proc, expected=cli_errors(json.loads(text)))
     assert any(line.startswith(f"error: {field}: ") for line in lines)
 
 
