@@ -1,66 +1,116 @@
-"""DLCC solve time against the number of joints (2, 3, 6) on comparable paths.
+"""Capacity as deployed and solve time on spatial and planar arms (not a test).
 
-Each job: a harmonic joint-space path (amplitude 0.3 rad, w = 2 rad/s, phases spread over the
-joints), 1 s, tolerance 0.05 rad, 30 elements x 3 Radau points, default hjb-tracking controller.
-2 and 3 joints: planar arms of the seed's link data; 6 joints: the PUMA 560 URDF example with its
-actuators. Prints solve_seconds (the pipeline's own, verification excluded), the wall time and
-the capacities. Run: ``.venv/bin/python bench/solve_joints.py`` (not part of the test run).
+One row per arm, each job with the default ``hjb-tracking`` controller verified as deployed (ZOH
+at 1 kHz on the independent plant), robustness (report-only perturbed plants) off:
+
+* ``puma560``: ``examples/puma560.json`` (6 DOF, task-space point-to-point with orientation);
+* ``ur5``: ``examples/ur5.json`` (6 DOF, joint-space harmonic path, 1.5 s);
+* ``panda``: the library robot (``{"type": "library", "name": "panda"}``, 7 DOF, actuators from
+  the model), a joint-space harmonic path about the ready pose, 1.5 s, tolerance 0.02 rad;
+* ``planar3``: the 3-joint planar arm of the seed's link data, harmonic path, 1 s, 0.05 rad.
+
+Columns: open-loop bound (kg), verified capacity as deployed (kg), their ratio, ``solve_seconds``
+(the pipeline's, verification excluded), ``verify_seconds`` (verification of the shipped table),
+and each solve divided by the ``solve_seconds`` of ``examples/seed-harmonic.json`` solved in the
+same process first (robustness off as well). Targets (issue 12): ratio >= 0.95 for 6 and 7 DOF,
+>= 0.90 for the 3-joint arm; solve / seed <= 15 (6 DOF), <= 25 (7 DOF); verify <= solve.
+
+Run: ``.venv/bin/python bench/solve_joints.py [ARM ...]`` (default: all four).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
-from app.solver.pipeline import solve_job
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from app.solver.pipeline import solve_job  # noqa: E402
+
 LINK = {"length": 1.0, "com": 0.5, "mass": 2.0, "inertia": 0.166}
 ACT = {"stall_torque": 50.0, "no_load_speed": 5.6}
+PANDA_READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 
 
-def path(n: int, offsets: list[float]) -> dict:
+def _example(name: str) -> dict:
+    return json.loads((ROOT / "examples" / name).read_text())
+
+
+def harmonic(n: int, offsets: list[float], amplitude: float, duration: float) -> dict:
+    """Joint k: ``offset_k + amplitude sin(2 t + 2 pi k / n)`` (rad), for ``duration`` s."""
+    joints = [
+        {"amplitude": amplitude, "frequency": 2.0, "phase": 2 * math.pi * k / n, "offset": offsets[k]} for k in range(n)
+    ]
+    return {"type": "harmonic", "duration": duration, "joints": joints}
+
+
+def planar3() -> dict:
     return {
-        "type": "harmonic",
-        "duration": 1.0,
-        "joints": [
-            {"amplitude": 0.3, "frequency": 2.0, "phase": 2 * math.pi * k / n, "offset": offsets[k]} for k in range(n)
-        ],
+        "name": "planar 3R",
+        "robot": {"type": "planar", "links": [LINK] * 3, "gravity": 9.81},
+        "actuators": [ACT] * 3,
+        "trajectory": harmonic(3, [0.5, 0.3, 0.3], 0.3, 1.0),
+        "tolerance": 0.05,
+        "discretization": {"elements": 30, "degree": 3, "scheme": "radau"},
     }
 
 
-def job(n: int) -> dict:
-    common = {"tolerance": 0.05, "discretization": {"elements": 30, "degree": 3, "scheme": "radau"}}
-    if n in (2, 3):
-        return {
-            "name": f"planar {n}R",
-            "robot": {"type": "planar", "links": [LINK] * n, "gravity": 9.81},
-            "actuators": [ACT] * n,
-            "trajectory": path(n, [0.5] + [0.3] * (n - 1)),
-            **common,
-        }
-    puma = json.loads((ROOT / "examples" / "puma560.json").read_text())
+def panda() -> dict:
     return {
-        "name": "PUMA 560",
-        "robot": puma["robot"],
-        "actuators": puma["actuators"],
-        "trajectory": path(6, [0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0]),
-        **common,
+        "name": "Franka Panda (library), harmonic path about the ready pose",
+        "robot": {"type": "library", "name": "panda"},
+        "trajectory": harmonic(7, PANDA_READY, 0.4, 1.5),
+        "tolerance": 0.02,
+        "weights": {"Q": 0.01, "R": 1.0},
+        "payload": {"mode": "maximize", "max_mass": 100.0},
+        "controller": {"type": "hjb-tracking", "torque_margin": 0.02},
+        "discretization": {"elements": 30, "degree": 3, "scheme": "radau"},
     }
+
+
+JOBS = {
+    "puma560": lambda: _example("puma560.json"),
+    "ur5": lambda: _example("ur5.json"),
+    "panda": panda,
+    "planar3": planar3,
+}
+TARGETS = {"puma560": (0.95, 15), "ur5": (0.95, 15), "panda": (0.95, 25), "planar3": (0.90, None)}
+
+
+def run(doc: dict) -> tuple[dict, float]:
+    doc.setdefault("verification", {})["robustness"] = False
+    t0 = time.perf_counter()
+    r = solve_job(doc)
+    return r, time.perf_counter() - t0
 
 
 def main() -> None:
-    print(f"{'joints':>6} {'solve_s':>8} {'wall_s':>8} {'status':>10} {'passed':>6} {'dlcc_kg':>9} {'open_loop':>9}")
-    for n in (2, 3, 6):
-        t = time.perf_counter()
-        r = solve_job(job(n))
-        wall = time.perf_counter() - t
-        v = r.get("verification") or {}
+    names = sys.argv[1:] or list(JOBS)
+    seed, _ = run(_example("seed-harmonic.json"))
+    seed_s = seed["solve_seconds"]
+    print(f"seed harmonic solve_seconds {seed_s:.2f} s (verified {seed['dlcc_kg']} kg)", flush=True)
+    print(
+        "| arm | DOF | bound (kg) | verified (kg) | ratio | solve (s) | verify (s) | solve / seed | wall (s) |"
+        " targets |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name in names:
+        r, wall = run(JOBS[name]())
+        bound = r["bounds"]["open_loop_dlcc_kg"] or float("nan")
+        dlcc = r["dlcc_kg"]
+        ratio = dlcc / bound if dlcc is not None and bound else float("nan")
+        solve, verify = r["solve_seconds"], r.get("verify_seconds") or float("nan")
+        r_min, s_max = TARGETS[name]
+        met = ratio >= r_min and verify <= solve and (s_max is None or solve / seed_s <= s_max)
+        dof = len(r["spec"]["actuators"])
+        shown = f"{dlcc:.4g}" if dlcc is not None else f"none ({r['status']})"
         print(
-            f"{n:>6} {r['solve_seconds']:8.1f} {wall:8.1f} {r['status']:>10} {str(v.get('passed')):>6} "
-            f"{r['dlcc_kg'] or float('nan'):9.3f} {r['bounds']['open_loop_dlcc_kg'] or float('nan'):9.3f}",
+            f"| {name} | {dof} | {bound:.4g} | {shown} | {ratio:.3f} | {solve:.1f} | {verify:.1f} | "
+            f"{solve / seed_s:.1f} | {wall:.1f} | {'met' if met else 'MISSED'} |",
             flush=True,
         )
 

@@ -60,8 +60,40 @@ def feedforward(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarra
     return np.asarray(ID(x[:, :n].T, x[:, n:].T, a.T, design.payload)).T
 
 
+GAUSS_NODES, GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(3)
+
+
+def tick_means(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarray:
+    """The mean of :func:`feedforward` over every tick ``[t_k, t_k+1]`` (N m, (T - 1, n)).
+
+    The inverse dynamics jump at element boundaries (the acceleration of the collocation
+    polynomials is discontinuous there), so a tick containing one is split there and each piece
+    integrated by 3-point Gauss-Legendre (its points are inside one element; exact for the
+    polynomial motion to the rounding of the smooth dynamics). Simpson's rule over such a tick
+    mixed the two sides (its end point belongs to the next element) and left the held torque off
+    by up to a sixth of the jump."""
+    bounds = np.arange(1, problem.grid.elements) * problem.grid.h
+    starts, ends, owner = [], [], []
+    for k in range(len(t) - 1):
+        inside = bounds[(bounds > t[k] + 1e-12) & (bounds < t[k + 1] - 1e-12)]
+        cuts = np.concatenate([[t[k]], inside, [t[k + 1]]])
+        starts.extend(cuts[:-1])
+        ends.extend(cuts[1:])
+        owner.extend([k] * (len(cuts) - 1))
+    a, b = np.array(starts), np.array(ends)
+    points = (0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * GAUSS_NODES[None, :]).ravel()
+    values = feedforward(problem, design, points).reshape(len(a), len(GAUSS_NODES), -1)
+    piece = np.einsum("g,pgn->pn", GAUSS_WEIGHTS / 2.0, values) * (b - a)[:, None]
+    out = np.zeros((len(t) - 1, values.shape[2]))
+    np.add.at(out, np.array(owner), piece)
+    return out / np.diff(t)[:, None]
+
+
 def held_feedforward(
-    u2: np.ndarray, envelope_of: tuple[tuple, tuple] | None = None, room: np.ndarray | float = 0.0
+    u2: np.ndarray,
+    envelope_of: tuple[tuple, tuple] | None = None,
+    room: np.ndarray | float = 0.0,
+    means: np.ndarray | None = None,
 ) -> np.ndarray:
     """The feedforward a zero-order hold should apply at each tick (N m, (T, n)).
 
@@ -69,7 +101,7 @@ def held_feedforward(
     (2T - 1 rows). Held over ``[t_k, t_k+1]``, the constant torque that moves the arm along the
     motion on average is the mean of the inverse dynamics over that interval (Simpson's rule),
     not its value at ``t_k`` (which lags by half a tick). The last row (no hold after it) is the
-    value at ``t_f``.
+    value at ``t_f``. ``means`` ((T - 1, n), :func:`tick_means`) replaces Simpson's rule.
 
     ``envelope_of`` = ((lo_min, lo_max), (hi_min, hi_max)) (T, n) N m: the envelope over the
     reference speeds of each hold. Where the held torque leaves it only because the speed moves
@@ -81,7 +113,7 @@ def held_feedforward(
     torque margins must make room."""
     T = (len(u2) + 1) // 2
     u = np.empty((T, u2.shape[1]))
-    u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0
+    u[:-1] = (u2[0:-1:2] + 4.0 * u2[1::2] + u2[2::2]) / 6.0 if means is None else means
     u[-1] = u2[-1]
     if envelope_of is not None:
         (lo_min, lo_max), (hi_min, hi_max) = envelope_of
@@ -159,7 +191,8 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     sp = np.stack([x2[0::2, n:], np.vstack([x2[1::2, n:], x2[-1:, n:]]), np.vstack([x2[2::2, n:], x2[-1:, n:]])])
     lo, hi = -problem.stall - problem.slope * sp, problem.stall - problem.slope * sp
     env = ((lo.min(axis=0), lo.max(axis=0)), (hi.min(axis=0), hi.max(axis=0)))
-    u_ff = held_feedforward(u2, env, FEEDBACK_ROOM * spec.torque_margin * problem.stall)
+    room = FEEDBACK_ROOM * spec.torque_margin * problem.stall
+    u_ff = held_feedforward(u2, env, room, tick_means(problem, design, t))
     plant = independent_plant(problem.robot_document())
     inertia = smallest_inertia(plant, design.payload, x_ref)
     Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)

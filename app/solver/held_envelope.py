@@ -4,9 +4,14 @@ Both are evaluated at the *hold points* of every element (its start, the points 
 and the collocation roots), on the torque the plant needs there to follow the state polynomial,
 ``ID(q, qdot, qddot)``, scaled by the stall torque (``k`` = envelope slope, ``h`` = hold time):
 
-* ``env_hold``: ``(ID + k qdot) / tau_s`` and ``(ID + k (qdot + h qddot)) / tau_s``: the torque
-  held over one tick must stay inside the envelope at the speed the tick ends with (the speed
-  moves while the torque is held);
+* ``env_hold``: ``(ID + k (qdot + a qddot)) / tau_s`` and ``(ID + k (qdot + b qddot)) / tau_s``:
+  the torque held over one tick must stay inside the envelope at the speeds the hold starts and
+  ends with (the speed moves while the torque is held). The feedforward held from tick t_k is the
+  mean of ID over [t_k, t_k+1], i.e. ID at the middle s = t_k + T/2 (T = 1 / rate); with
+  ``delay`` d it acts on [t_k + d T, t_k + (d + 1) T], so the speeds it meets are those at
+  s + (d - 1/2) T and s + (d + 1/2) T: ``(a, b) = (hold - 3T/2, hold - T/2)`` with ``hold =
+  (1 + d) T`` (:func:`hold_offsets`; without delay ``(-T/2, T/2)``). Bounding only ``(0, hold)``
+  missed the start of a hold on a decelerating joint riding the envelope by ``k T |qddot| / 2``;
 * ``env_set`` (only with ``corners``, the robust design): the same two for every corner plant
   ``(link-mass factor f, payload factor p)``: ``ID_f(q, qdot, qddot, p m_p)``. The inverse
   dynamics are linear in the masses, inertias and the payload for a fixed motion, so the vertices
@@ -27,6 +32,8 @@ import scipy.sparse as sps
 
 from app.solver.structured import PointGroup, ones_column
 
+HOLD_CHECKS_PER_INTERVAL = 1  # hold points between consecutive nodes
+
 if TYPE_CHECKING:
     from app.solver.transcription import Transcription
 
@@ -45,17 +52,49 @@ def element_point_maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_mat
     return W.tocsr(), dW.tocsr(), N * nh
 
 
-def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
-    """The maps of :func:`element_point_maps` at the hold points; sets ``tr.hold_times`` (s)."""
+def time_point_maps(tr: Transcription, times: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix]:
+    """Value and time-derivative maps from the node columns to the element polynomials at
+    ``times`` (s), one row per time (a time on an element boundary belongs to the later one)."""
+    K1, ncol, h = tr.K1, tr.ncol, tr.grid.h
     col = tr.grid.colloc
-    taus = np.unique(np.concatenate([[0.0], col.between_nodes(1), col.tau[1:]]))
-    tr.hold_times = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()  # s, point times
-    return element_point_maps(tr, taus)
+    i, tau = tr.grid.locate(times)
+    L, dL = col.basis_at(tau), col.basis_derivative_at(tau) / h
+    rows = np.repeat(np.arange(len(times)), K1)
+    cols = (i[:, None] * K1 + np.arange(K1)[None, :]).ravel()
+    shape = (len(times), ncol)
+    return sps.csr_matrix((L.ravel(), (rows, cols)), shape), sps.csr_matrix((dL.ravel(), (rows, cols)), shape)
 
 
-def _envelope_pair(tr: Transcription, tau: ca.SX, qd: ca.SX, qdd: ca.SX, hold: float) -> ca.SX:
+def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
+    """The maps at the hold points: :func:`element_point_maps` at the regular points of every
+    element, then :func:`time_point_maps` at the refinement points ``tr.extra_hold_times``; sets
+    ``tr.hold_times`` (s) in that order."""
+    col = tr.grid.colloc
+    taus = np.unique(np.concatenate([[0.0], col.between_nodes(HOLD_CHECKS_PER_INTERVAL), col.tau[1:]]))
+    regular = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()  # s, point times
+    W, dW, count = element_point_maps(tr, taus)
+    extra = np.asarray(tr.extra_hold_times, dtype=float)
+    if len(extra):
+        We, dWe = time_point_maps(tr, extra)
+        W, dW, count = sps.vstack([W, We]).tocsr(), sps.vstack([dW, dWe]).tocsr(), count + len(extra)
+    tr.hold_times = np.concatenate([regular, extra])
+    return W, dW, count
+
+
+def hold_offsets(hold_seconds: float, rate_hz: float) -> tuple[float, float]:
+    """(a, b) s: the speeds a torque held from the middle of a tick meets, ``qdot + a qddot`` at
+    the start of its hold and ``qdot + b qddot`` at its end (module docstring); (0, 0) without a
+    hold (continuous law, Galerkin)."""
+    if hold_seconds <= 0.0:
+        return 0.0, 0.0
+    tick = 1.0 / rate_hz
+    return hold_seconds - 1.5 * tick, hold_seconds - 0.5 * tick
+
+
+def _envelope_pair(tr: Transcription, tau: ca.SX, qd: ca.SX, qdd: ca.SX, offsets: tuple[float, float]) -> ca.SX:
     k, ts = ca.DM(tr.slope), ca.DM(tr.stall)
-    return ca.vertcat((tau + k * qd) / ts, (tau + k * (qd + hold * qdd)) / ts)
+    a, b = offsets
+    return ca.vertcat((tau + k * (qd + a * qdd)) / ts, (tau + k * (qd + b * qdd)) / ts)
 
 
 def held_envelope_groups(tr: Transcription, sym: Any, corners: tuple[tuple[float, float], ...]) -> list[PointGroup]:
@@ -63,18 +102,21 @@ def held_envelope_groups(tr: Transcription, sym: Any, corners: tuple[tuple[float
     n = tr.n
     W, dW, count = hold_point_maps(tr)
     hold = tr.hold_seconds if tr.family == "open-loop" else 0.0
+    offsets = hold_offsets(hold, float(getattr(tr.p.spec.controller, "rate_hz", 1000.0)))
     z = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
     iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)]
     tau = tr.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
-    F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(tr, tau, sym.qd, sym.qdd, hold)])
+    F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(tr, tau, sym.qd, sym.qdd, offsets)])
     groups = [tr._group("env_hold", F, parts, count)]
+    tr.hold_functions = {"env_hold": F}
     if corners:
         pairs = []
         for link_factor, payload_factor in corners:
             arm = tr.p.arm.scaled(link_factor)
             tau_c = arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, payload_factor * sym.m)
-            pairs.append(_envelope_pair(tr, tau_c, sym.qd, sym.qdd, hold))
+            pairs.append(_envelope_pair(tr, tau_c, sym.qd, sym.qdd, offsets))
         F_set = ca.Function("env_set", [z, sym.none], [ca.vertcat(*pairs)])
         groups.append(tr._group("env_set", F_set, parts, count))
+        tr.hold_functions["env_set"] = F_set
     return groups

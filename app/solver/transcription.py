@@ -15,7 +15,8 @@ Decision variables, per element i and node j = 0..K (tau_0 = 0 and the K colloca
   monomials are dropped: their coefficients cannot change the torque); the torque is the law of
   Eq. 12, ``u = +1/2 R^-1 g(x)^T sum c_j dphi_j/dx``.
 
-Constraints: collocation of ``D(q) qdd + C + G = u`` at the roots, continuity of states and of
+Constraints: collocation of ``D(q) qdd + C + G = u`` at the roots, ``q' = qdot`` at the roots
+and element starts (so everywhere), continuity of states and of
 the control/coefficient polynomials at element boundaries, ``x(0) = x_0``, optional final state,
 joint limits, torque envelope ``-tau_s (1 - margin) <= u + k qdot <= tau_s (1 - margin)`` at every
 node and between nodes, tolerance ``|q - q_d| <= eps (1 - margin)`` at every node and midpoint
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
@@ -41,6 +42,7 @@ import scipy.sparse as sps
 
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
+from app.solver.hold_refinement import hold_excess_times, map_duals
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -58,6 +60,7 @@ from app.solver.structured import (
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
+MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
 
 
 @dataclass(frozen=True)
@@ -114,6 +117,12 @@ class Transcription:
         self.time_limit = time_limit  # s, IPOPT wall time per solve
         self.hold_seconds = hold_seconds  # s, how long the controller holds a torque (held_envelope)
         self.corners = tuple(corners)  # (link-mass factor, payload factor) of the set's corner plants
+        self.extra_hold_times = np.zeros(0)  # s, hold points added by refinement (see refine)
+        self._layouts: dict[int, dict[str, slice]] = {}  # g slices of every size built so far
+        self._build()
+
+    def _build(self) -> None:
+        """Every constraint group and the objective (again after :meth:`refine`)."""
         self._layout()
         sym = self._point_functions()
         between = self._between_node_maps()
@@ -208,7 +217,16 @@ class Transcription:
                 d_roots[i * K + j, i * K1 : (i + 1) * K1] = col.derivative[:, j] / h
         d_roots = d_roots.tocsr()
         iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        kin = affine(self._group("kin", difference_function(n), [(d_roots, iq), (sel_roots, iqd)], NK))
+        # q' = qdot also at element starts: q' (degree K - 1) = qdot (degree K) at K + 1 points,
+        # i.e. everywhere (without it they disagreed by up to ~1 rad/s between roots on a bound)
+        starts = np.arange(N) * K1
+        d_start = sps.lil_matrix((N, ncol))
+        d0 = col.basis_derivative_at(np.array([0.0]))[0] / h
+        for i in range(N):
+            d_start[i, i * K1 : (i + 1) * K1] = d0
+        d_kin = sps.vstack([d_roots, d_start.tocsr()]).tocsr()
+        sel_kin = sps.vstack([sel_roots, select_columns(starts, ncol)]).tocsr()
+        kin = affine(self._group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
         dyn_parts = [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones_column(NK), imp)]
         dyn = self._group("dyn", sym.F_dyn, dyn_parts, NK)
         d0 = sps.lil_matrix((1, ncol))
@@ -332,6 +350,7 @@ class Transcription:
             self.slices[gr.name] = slice(start, start + gr.size)
             start += gr.size
         self.ng = start
+        self._layouts[self.ng] = dict(self.slices)
         self.nlp = self.structured.nlp()
         self._solver_obj: Any = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
@@ -409,14 +428,35 @@ class Transcription:
     ) -> NlpResult:
         """Solve one stage from ``settings.warm`` (or ``settings.initial``); ``progress(iteration)``
         is called at every IPOPT iteration and may raise :class:`Cancelled`."""
+        result = self._solve_once(settings, stage, progress)
+        for _ in range(MAX_REFINEMENTS):
+            if not result.success or not (settings.hold_drift or settings.robust_set):
+                break
+            times = hold_excess_times(self, settings, result.w)
+            if not len(times):
+                break
+            self.refine(times)
+            again = self._solve_once(replace(settings, warm=result, initial={}), stage, progress)
+            again.iterations += result.iterations
+            again.seconds += result.seconds
+            result = again
+        return result
+
+    def refine(self, times: np.ndarray) -> None:
+        """Add hold points at ``times`` (s) and rebuild the NLP (same decision vector; the held
+        torque groups grow, every later stage keeps the points)."""
+        self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
+        self._build()
+
+    def _solve_once(self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None) -> NlpResult:
         warm = settings.warm is not None
         solver = self._solver()
         lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
             w0 = settings.warm.w.copy()
             lam_x0, lam_g0 = settings.warm.lam_w, settings.warm.lam_g
-            if len(lam_g0) != self.ng:  # from a transcription with other groups (the robust one)
-                lam_g0 = np.zeros(self.ng)
+            if len(lam_g0) != self.ng:  # another layout (refined, or the robust transcription)
+                lam_g0 = map_duals(self._layouts.get(len(lam_g0)), self.slices, self.ng, lam_g0)
         else:
             w0 = settings.initial.get("w")
             if w0 is None:
