@@ -81,6 +81,14 @@ def _lower_priority() -> None:
         pass
 
 
+def _function_cache() -> None:
+    """Compiled NLP derivative functions are shared by every worker under the data dir
+    (:mod:`app.solver.compiled`), unless the environment names another cache."""
+    from app.settings import get_settings
+
+    os.environ.setdefault("DLCC_FUNCTION_CACHE", str(get_settings().data_dir.resolve() / "functions"))
+
+
 MEMORY_MARKERS = ("MemoryError", "bad_alloc", "failed to map segment", "Cannot allocate memory")
 
 
@@ -113,6 +121,7 @@ def main(argv: list[str]) -> int:
     limit = int(argv[1]) if len(argv) > 1 else 0
     limit_memory(limit)
     _lower_priority()
+    _function_cache()
     channel = _Channel(int(argv[0]))
     document = json.loads(sys.stdin.read())
     try:

@@ -56,7 +56,7 @@ def stage_bounds(
     ubg = np.zeros(tr.ng)
     sl = tr.slices["tol_mid"]
     if ref.kind == "path":
-        q_mid = ref.sample(tr.mid_times)[0]
+        q_mid = ref.sample(tr.tol_times)[0]
         lbg[sl] = (q_mid - eps).ravel()
         ubg[sl] = (q_mid + eps).ravel()
     else:

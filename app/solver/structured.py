@@ -30,6 +30,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
+from app.solver.compiled import compiled
+
 
 @dataclass
 class PointGroup:
@@ -181,7 +183,9 @@ class StructuredNlp:
             c = ca.SX.sym("c", gr.F.size1_in(1))
             J = ca.jacobian(gr.F(z, c), z)
             rr, cc = J.sparsity().get_triplet()
-            Jnz = ca.Function("jnz", [z, c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1)])
+            Jnz = compiled(
+                ca.Function(f"jnz_{gr.name}", [z, c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1)])
+            )
             vals = ca.vec(Jnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c)))
             ng_k = gr.F.size1_out(0)
             k = np.repeat(np.arange(gr.count), len(rr))
@@ -236,7 +240,7 @@ def _point_hessian(gr: PointGroup, lam: ca.MX, w: ca.MX, nw: int) -> ca.MX | Non
     if H.nnz() == 0:
         return None
     ra, cb = H.sparsity().get_triplet()
-    Hnz = ca.Function("hnz", [z, c, lk], [ca.vertcat(*H.nonzeros())])
+    Hnz = compiled(ca.Function(f"hnz_{gr.name}", [z, c, lk], [ca.vertcat(*H.nonzeros())]))
     vals = ca.vec(Hnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c), lam))
     ne = len(ra)
     k = np.repeat(np.arange(gr.count), ne)

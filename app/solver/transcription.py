@@ -60,6 +60,7 @@ from app.solver.structured import (
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
+TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
 MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
 
 
@@ -87,7 +88,6 @@ class _Symbols:
 @dataclass(frozen=True)
 class _BetweenNodes:
     """Linear maps from the node columns to the points between nodes (``mid_times``)."""
-
     W: sps.csr_matrix  # value of the element polynomial, (N * nm, columns)
     dW: sps.csr_matrix  # its time derivative (1/s)
     count: int  # N * nm
@@ -131,7 +131,7 @@ class Transcription:
             *self._continuity_groups(),
             *self._envelope_groups(sym, between),
             *held_envelope_groups(self, sym, self.corners),
-            *self._tolerance_groups(between),
+            *self._tolerance_groups(),
         ]
         run, wq, H0 = self._objective(sym)
         self._assemble(groups, run, wq, H0, sym)
@@ -251,9 +251,8 @@ class Transcription:
         ]
 
     def _between_node_maps(self) -> _BetweenNodes:
-        """Where the envelope and the tolerance are checked between nodes: ``CHECKS_PER_INTERVAL``
-        points per gap (open-loop also at tau = 0, where the element's own acceleration is an
-        extrapolation). Sets ``mid_times`` (s)."""
+        """Where the envelope is checked between nodes: ``CHECKS_PER_INTERVAL`` points per gap
+        (open-loop also at tau = 0). Sets ``mid_times`` (s)."""
         N, h = self.N, self.grid.h
         inner = self.grid.colloc.between_nodes(CHECKS_PER_INTERVAL)
         mids = np.concatenate([[0.0], inner]) if self.family == "open-loop" else inner
@@ -290,11 +289,13 @@ class Transcription:
         env_mid = self._group("env_mid", F_mid, parts, count)
         return [affine(env) if self.family == "open-loop" else env, env_mid]
 
-    def _tolerance_groups(self, between: _BetweenNodes) -> list:
-        """The tolerance band between nodes (the state polynomial can bulge out of it); at the
-        nodes the band is a simple bound on ``q`` (see :meth:`bounds`)."""
-        iq = self.ix[:, : self.n]
-        return [affine(self._group("tol_mid", identity_function(self.n), [(between.W, iq)], between.count))]
+    def _tolerance_groups(self) -> list:
+        """The band at ``TOLERANCE_CHECKS`` points per gap between nodes (at the nodes: a bound
+        on ``q``). Affine, so cheap; sets ``tol_times``."""
+        inner = self.grid.colloc.between_nodes(TOLERANCE_CHECKS)
+        self.tol_times = ((np.arange(self.N)[:, None] + inner[None, :]) * self.grid.h).ravel()
+        W, _, count = element_point_maps(self, inner)
+        return [affine(self._group("tol_mid", identity_function(self.n), [(W, self.ix[:, : self.n])], count))]
 
     def _objective(self, sym: _Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
         """The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` at every column, its quadrature
@@ -443,8 +444,7 @@ class Transcription:
         return result
 
     def refine(self, times: np.ndarray) -> None:
-        """Add hold points at ``times`` (s) and rebuild the NLP (same decision vector; the held
-        torque groups grow, every later stage keeps the points)."""
+        """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""
         self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
         self._build()
 

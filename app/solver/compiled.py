@@ -1,0 +1,101 @@
+"""Per-point derivative functions compiled to C and cached on disk, shared by every worker.
+
+The NLP's Jacobian and Hessian blocks (:mod:`structured`) are small SX functions (the dynamics
+residual or the held envelope at one point, differentiated on its ~20 inputs) mapped over every
+point. CasADi's SX virtual machine evaluates them ~10x slower than the same function generated
+as C and compiled (measured on the PUMA 560's Hessian blocks, 202 nonzeros: 7.1 ms -> 0.8 ms
+per map over 90 points, loaded machine). They depend on the robot, its actuators and the hold,
+never on the mesh or the stage, so one compiled library serves every job of that robot.
+
+Cache: ``DLCC_FUNCTION_CACHE`` names a directory (the worker sets ``<data_dir>/functions``;
+unset = no compilation, the SX functions are used). A function is stored as
+``<name>_<key>.so``, ``key`` the SHA-256 of its serialized expression, the CasADi version and the
+compiler flags, so a changed robot or model is a new file and a stale one is never loaded. A
+missing library is compiled in a detached background process (``cc -O1``; written to a
+temporary name and renamed, so concurrent workers never load half a file) while this job runs on
+the SX function; ``DLCC_FUNCTION_CACHE_WAIT=1`` compiles before returning instead (benchmarks,
+tests). Any failure (no compiler, a read-only directory) falls back to the SX function: the
+numbers are the same to rounding, only slower.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+
+CACHE_ENV = "DLCC_FUNCTION_CACHE"
+WAIT_ENV = "DLCC_FUNCTION_CACHE_WAIT"
+FLAGS = ("-O1", "-shared", "-fPIC")
+COMPILE_SECONDS = 600.0  # a blocking compile waits at most this long
+
+
+def cache_dir() -> Path | None:
+    """The cache directory, or None when compilation is off."""
+    value = os.environ.get(CACHE_ENV, "").strip()
+    return Path(value) if value else None
+
+
+def library_path(F: ca.Function, directory: Path) -> Path:
+    """Where the compiled ``F`` lives in ``directory`` (content-addressed)."""
+    digest = hashlib.sha256()
+    digest.update(F.serialize().encode())
+    digest.update(ca.__version__.encode())
+    digest.update(" ".join(FLAGS).encode())
+    return directory / f"{F.name()}_{digest.hexdigest()[:24]}.so"
+
+
+def compiled(F: ca.Function) -> ca.Function:
+    """``F`` as a compiled external function when the cache has it (or, with
+    ``DLCC_FUNCTION_CACHE_WAIT=1``, after compiling it); otherwise ``F`` itself."""
+    directory = cache_dir()
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if directory is None or compiler is None:
+        return F
+    so = library_path(F, directory)
+    if not so.exists():
+        wait = os.environ.get(WAIT_ENV, "") == "1"
+        if not _compile(F, so, compiler, wait) or not so.exists():
+            return F
+    try:
+        return ca.external(F.name(), str(so))
+    except RuntimeError:  # unreadable or foreign file: never fail a job for a cache
+        return F
+
+
+def _compile(F: ca.Function, so: Path, compiler: str, wait: bool) -> bool:
+    """Generate C for ``F`` next to ``so`` and compile it (in the background unless ``wait``).
+    False when it cannot start; a compile already under way (its source exists) is not doubled."""
+    try:
+        so.parent.mkdir(parents=True, exist_ok=True)
+        source = so.with_suffix(".c")
+        if source.exists() and not wait and time.time() - source.stat().st_mtime < COMPILE_SECONDS:
+            return False  # under way in another process
+        work = Path(tempfile.mkdtemp(dir=so.parent, prefix=".build-"))
+        cwd = os.getcwd()
+        os.chdir(work)  # CasADi writes the generated file in the working directory
+        try:
+            F.generate(f"{F.name()}.c")
+        finally:
+            os.chdir(cwd)
+        os.replace(work / f"{F.name()}.c", source)
+        tmp = work / so.name
+        cmd = f'"{compiler}" {" ".join(FLAGS)} -o "{tmp}" "{source}" && mv "{tmp}" "{so}"; rm -rf "{work}" "{source}"'
+        if wait:
+            subprocess.run(["sh", "-c", cmd], check=False, timeout=COMPILE_SECONDS, capture_output=True)
+        else:
+            subprocess.Popen(
+                ["sh", "-c", cmd],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+        return True
+    except (OSError, RuntimeError, subprocess.SubprocessError):
+        return False
