@@ -15,13 +15,20 @@ and each solve divided by the ``solve_seconds`` of ``examples/seed-harmonic.json
 same process first (robustness off as well). Targets (issue 12): ratio >= 0.95 for 6 and 7 DOF,
 >= 0.90 for the 3-joint arm; solve / seed <= 15 (6 DOF), <= 25 (7 DOF); verify <= solve.
 
-Run: ``.venv/bin/python bench/solve_joints.py [ARM ...]`` (default: all four).
+The compiled-function cache (:mod:`app.solver.compiled`, as the workers use it) is on, under
+``data/functions`` unless ``DLCC_FUNCTION_CACHE`` names another directory; each job's functions
+are compiled before its solve is timed (``compile`` column: seconds, 0 when already cached).
+``cpu`` is the process CPU time of the job (solve and verification), a steadier figure than wall
+time on a loaded machine. ``--save DIR`` writes every result document there.
+
+Run: ``.venv/bin/python bench/solve_joints.py [--save DIR] [ARM ...]`` (default: all four).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,6 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from app.solver.compiled import CACHE_ENV, WAIT_ENV  # noqa: E402
 from app.solver.pipeline import solve_job  # noqa: E402
 
 LINK = {"length": 1.0, "com": 0.5, "mass": 2.0, "inertia": 0.166}
@@ -81,25 +89,48 @@ JOBS = {
 TARGETS = {"puma560": (0.95, 15), "ur5": (0.95, 15), "panda": (0.95, 25), "planar3": (0.90, None)}
 
 
-def run(doc: dict) -> tuple[dict, float]:
-    doc.setdefault("verification", {})["robustness"] = False
+def prime(doc: dict) -> float:
+    """Compile (or find cached) the job's NLP functions; seconds."""
+    from app.solver.pipeline import hold_seconds
+    from app.solver.problem import build_problem, validate_job
+    from app.solver.transcription import Transcription
+
     t0 = time.perf_counter()
+    spec = validate_job(doc)
+    Transcription(build_problem(spec), "open-loop", hold_seconds=hold_seconds(spec.controller))
+    return time.perf_counter() - t0
+
+
+def run(doc: dict) -> tuple[dict, float, float, float]:
+    """(result, wall s, cpu s, compile s) of one job, robustness off."""
+    doc.setdefault("verification", {})["robustness"] = False
+    compile_s = prime(doc)
+    t0, c0 = time.perf_counter(), time.process_time()
     r = solve_job(doc)
-    return r, time.perf_counter() - t0
+    return r, time.perf_counter() - t0, time.process_time() - c0, compile_s
 
 
 def main() -> None:
-    names = sys.argv[1:] or list(JOBS)
-    seed, _ = run(_example("seed-harmonic.json"))
+    args = sys.argv[1:]
+    save = None
+    if args[:1] == ["--save"]:
+        save, args = Path(args[1]), args[2:]
+        save.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault(CACHE_ENV, str(ROOT / "data" / "functions"))
+    os.environ[WAIT_ENV] = "1"
+    names = args or list(JOBS)
+    seed, _, seed_cpu, _ = run(_example("seed-harmonic.json"))
     seed_s = seed["solve_seconds"]
-    print(f"seed harmonic solve_seconds {seed_s:.2f} s (verified {seed['dlcc_kg']} kg)", flush=True)
+    print(f"seed harmonic solve_seconds {seed_s:.2f} s, cpu {seed_cpu:.2f} s (verified {seed['dlcc_kg']} kg)")
     print(
         "| arm | DOF | bound (kg) | verified (kg) | ratio | solve (s) | verify (s) | solve / seed | wall (s) |"
-        " targets |"
+        " cpu (s) | compile (s) | targets |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for name in names:
-        r, wall = run(JOBS[name]())
+        r, wall, cpu, compile_s = run(JOBS[name]())
+        if save:
+            (save / f"{name}.json").write_text(json.dumps(r))
         bound = r["bounds"]["open_loop_dlcc_kg"] or float("nan")
         dlcc = r["dlcc_kg"]
         ratio = dlcc / bound if dlcc is not None and bound else float("nan")
@@ -110,7 +141,7 @@ def main() -> None:
         shown = f"{dlcc:.4g}" if dlcc is not None else f"none ({r['status']})"
         print(
             f"| {name} | {dof} | {bound:.4g} | {shown} | {ratio:.3f} | {solve:.1f} | {verify:.1f} | "
-            f"{solve / seed_s:.1f} | {wall:.1f} | {'met' if met else 'MISSED'} |",
+            f"{solve / seed_s:.1f} | {wall:.1f} | {cpu:.1f} | {compile_s:.1f} | {'met' if met else 'MISSED'} |",
             flush=True,
         )
 
