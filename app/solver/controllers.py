@@ -68,8 +68,8 @@ def tick_means(problem: Problem, design: NlpResult, t: np.ndarray) -> np.ndarray
 
     The inverse dynamics jump at element boundaries (the acceleration of the collocation
     polynomials is discontinuous there), so a tick containing one is split there and each piece
-    integrated by 3-point Gauss-Legendre (its points are inside one element; exact for the
-    polynomial motion to the rounding of the smooth dynamics). Simpson's rule over such a tick
+    integrated by 3-point Gauss-Legendre (its points are inside one element, where the needed
+    torque is smooth: sixth-order accurate, ~1e-9 N m over a 1 ms tick). Simpson's rule over such a tick
     mixed the two sides (its end point belongs to the next element) and left the held torque off
     by up to a sixth of the jump."""
     bounds = np.arange(1, problem.grid.elements) * problem.grid.h

@@ -1,0 +1,45 @@
+"""The compiled-function cache: same numbers as the SX function, content-addressed, optional."""
+
+from __future__ import annotations
+
+import shutil
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from app.solver.compiled import CACHE_ENV, WAIT_ENV, compiled, library_path
+
+
+def _function(scale: float) -> ca.Function:
+    z = ca.SX.sym("z", 3)
+    return ca.Function("blk", [z], [ca.vertcat(ca.sin(z[0]) * z[1] ** 2, scale * ca.exp(z[2]) * z[0])])
+
+
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
+def test_compiled_function_equals_the_sx_function_and_is_reused(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(WAIT_ENV, "1")
+    F = _function(2.0)
+    C = compiled(F)
+    assert C.class_name() == "External"
+    so = library_path(F, tmp_path)
+    assert so.exists() and not list(tmp_path.glob("*.c"))  # source removed after the build
+    Z = np.random.default_rng(0).normal(size=(3, 50))
+    assert np.allclose(np.asarray(C.map(50)(Z)), np.asarray(F.map(50)(Z)), rtol=1e-14, atol=1e-14)
+    mtime = so.stat().st_mtime_ns
+    assert compiled(_function(2.0)).class_name() == "External" and so.stat().st_mtime_ns == mtime  # a cache hit
+    assert library_path(_function(3.0), tmp_path) != so  # another expression, another file
+
+
+def test_without_a_cache_directory_the_sx_function_is_used(monkeypatch) -> None:
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    F = _function(2.0)
+    assert compiled(F) is F
+
+
+def test_background_compile_leaves_this_job_on_the_sx_function(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    monkeypatch.delenv(WAIT_ENV, raising=False)
+    F = _function(5.0)
+    assert compiled(F) is F  # not compiled yet: this job does not wait for the compiler
