@@ -10,8 +10,10 @@ For attempt k = 1, 2, ... (at most ``max_attempts``):
 4. ``riccati #k``: the error-coordinate HJB coefficients along it (:func:`tracking_table`);
 5. ``verify #k``: simulate the exported gain table; the first attempt that verifies is the result.
 
-Between attempts the margins grow (:func:`next_margins`): doubled, except before the last
-attempt, where they grow joint by joint by what the last verification measured. Margins that
+Between attempts the margins grow (:func:`next_margins`): doubled on the joints that left the
+band (tolerance margin) or the envelope (torque margin), all doubled when the verification gave
+no per-joint figures, and before the last attempt grown joint by joint by what the last
+verification measured. Margins that
 leave no feasible motion have their growth halved (twice at most) towards the last solvable ones.
 See the README, "How the capacity is computed", items 2-3, for the method.
 """
@@ -89,6 +91,31 @@ def next_margins(
     )
 
 
+def doubled_margins(
+    problem: Problem,
+    torque_margins: np.ndarray,
+    tolerance_margins: np.ndarray,
+    payload_backoff: float,
+    checks: dict[str, Any] | None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Margins of an intermediate attempt: doubled (at least grown by what was measured, see
+    :func:`next_margins`) on the joints that left, kept on the others. A 7-DOF arm whose wrist
+    left the band by 0.2 mrad keeps the torque margins of the joints that carry the payload
+    (doubling all of them cost the panda 9 % of its capacity). Without per-joint figures, or
+    when none shows an overshoot (a run stopped early, a spectral radius >= 1): all doubled."""
+    doubled = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, None)
+    if not checks or checks.get("torque_violation_per_joint") is None:
+        return doubled
+    violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
+    over = np.asarray(checks["tracking_error_per_joint"], dtype=float) - problem.tolerance
+    if not (np.any(violation > 0) or np.any(over > 0)):
+        return doubled
+    measured = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, checks)
+    torque = np.where(violation > 0, np.maximum(doubled[0], measured[0]), torque_margins)
+    tolerance = np.where(over > 0, np.maximum(doubled[1], measured[1]), tolerance_margins)
+    return torque, tolerance, doubled[2]
+
+
 def margins_record(torque_margins: np.ndarray, tolerance_margins: np.ndarray) -> dict[str, Any]:
     """An attempt's margins: the largest (one number, as in the job document) and per joint."""
     return {
@@ -120,9 +147,13 @@ class TrackingDesign:
         final: DesignAttempt | None = None
         for k in range(attempts):
             if k > 0:
-                # double first (cheap in payload); on the last attempt grow by what was measured
-                last = final.checks if final and (k == attempts - 1 or self.grow_by_measurement) else None
-                self.grow_margins(last)
+                # double where it left first (cheap in payload); on the last attempt grow by what
+                # was measured
+                checks = final.checks if final else None
+                if k == attempts - 1 or self.grow_by_measurement:
+                    self.grow_margins(checks)
+                else:
+                    self.double_margins(checks)
             attempt = self._attempt(k)
             if attempt is not None:
                 final = attempt
@@ -136,6 +167,12 @@ class TrackingDesign:
     def grow_margins(self, checks: dict[str, Any] | None) -> None:
         """Margins of the next attempt (:func:`next_margins`)."""
         self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
+            self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, checks
+        )
+
+    def double_margins(self, checks: dict[str, Any] | None) -> None:
+        """Margins of an intermediate attempt (:func:`doubled_margins`)."""
+        self.torque_margins, self.tolerance_margins, self.payload_backoff = doubled_margins(
             self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, checks
         )
 

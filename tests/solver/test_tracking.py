@@ -43,3 +43,30 @@ def test_margins_and_backoff_are_capped() -> None:
     checks = {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [10.0 * p.stall[0], 0.0]}
     tm, em, _ = next_margins(p, np.array([0.01, 0.02]), np.array([0.1, 0.1]), 0.001, checks)
     assert tm == pytest.approx([0.45, 0.02]) and em == pytest.approx([0.1, 0.1])
+
+
+def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
+    """A wrist that left the band by a hair doubles its own tolerance margin; the joints that
+    carry the payload keep their torque margins (the panda's attempt 2)."""
+    from app.solver.tracking import doubled_margins
+
+    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
+    p = build_problem(validate_job(doc))
+    tm, em = np.array([0.02, 0.02]), np.array([0.01, 0.01])
+    checks = {
+        "tracking_error_per_joint": [0.5 * p.tolerance, 1.008 * p.tolerance],  # joint 2 0.8 % outside
+        "torque_violation_per_joint": [0.0, 0.0],
+    }
+    tm2, em2, beta2 = doubled_margins(p, tm, em, 0.002, checks)
+    assert np.allclose(tm2, [0.02, 0.02]) and em2 == pytest.approx([0.01, 0.02]) and beta2 == pytest.approx(0.004)
+    # a large measured overshoot grows by the measurement, beyond doubling
+    checks["tracking_error_per_joint"] = [0.5 * p.tolerance, 1.2 * p.tolerance]
+    assert doubled_margins(p, tm, em, 0.002, checks)[1] == pytest.approx([0.01, 0.01 + 1.5 * 0.2])
+    # a torque overshoot on joint 1 doubles joint 1's torque margin only
+    checks = {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [1e-4 * p.stall[0], 0.0]}
+    tm3, em3, _ = doubled_margins(p, tm, em, 0.002, checks)
+    assert tm3 == pytest.approx([0.04, 0.02]) and np.allclose(em3, em)
+    # no per-joint figures, or none outside: every margin doubled, as before
+    for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
+        tm4, em4, _ = doubled_margins(p, tm, em, 0.002, f)
+        assert np.allclose(tm4, 0.04) and np.allclose(em4, 0.02)
