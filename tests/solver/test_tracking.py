@@ -54,7 +54,7 @@ def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
     p = build_problem(validate_job(doc))
     tm, em = np.array([0.02, 0.02]), np.array([0.01, 0.01])
     checks = {
-        "tracking_error_per_joint": [0.5 * p.tolerance, 1.008 * p.tolerance],  # joint 2 0.8 % outside
+        "tracking_error_per_joint": [0.5 * p.tolerance, 1.002 * p.tolerance],  # joint 2 0.2 % outside
         "torque_violation_per_joint": [0.0, 0.0],
     }
     tm2, em2, beta2 = doubled_margins(p, tm, em, 0.002, checks)
