@@ -70,6 +70,10 @@ router.include_router(deploy.router)
 plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
 compare_router = APIRouter(prefix=f"{API_PREFIX}/compare", tags=["plots"])
 JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+# ``ids`` parameters accepted (a list page's checkboxes, at most 100 rows; six are used): 2000
+# allowed a refused URL of 160 kB, and the server closed such connections before the client had
+# read the 422 (a reset, seen by the fuzz test under load).
+MAX_IDS_PARAMS = 100
 JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 
 
@@ -242,7 +246,7 @@ def job_page(request: Request, job_id: JobId, store: StoreDep, settings: Setting
 def compare(
     request: Request,
     store: StoreDep,
-    ids: Annotated[list[str] | None, Query(max_length=2000)] = None,
+    ids: Annotated[list[str] | None, Query(max_length=MAX_IDS_PARAMS)] = None,
 ) -> HTMLResponse:
     """Jobs compared: ``?ids=a,b`` (or ``?ids=a&ids=b`` from the list's checkboxes). Summaries side
     by side; path, angles, velocities, error and torques overlaid, one chart each."""
@@ -293,7 +297,7 @@ def _wanted(ids: list[str] | None) -> list[str]:
 def get_overlay_plot(
     filename: Annotated[str, PathParam(pattern=r"^[a-z]+\.(png|svg)$")],
     store: StoreDep,
-    ids: Annotated[list[str] | None, Query(max_length=2000)] = None,
+    ids: Annotated[list[str] | None, Query(max_length=MAX_IDS_PARAMS)] = None,
 ) -> Response:
     name, _, fmt = filename.partition(".")
     if name not in plot_overlay.OVERLAYS:
