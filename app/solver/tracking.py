@@ -98,22 +98,23 @@ def doubled_margins(
     payload_backoff: float,
     checks: dict[str, Any] | None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Margins of an intermediate attempt: doubled (at least grown by what was measured, see
-    :func:`next_margins`) on the joints that left, kept on the others. A 7-DOF arm whose wrist
-    left the band by 0.2 mrad keeps the torque margins of the joints that carry the payload
-    (doubling all of them cost the panda 9 % of its capacity). Without per-joint figures, or
-    when none shows an overshoot (a run stopped early, a spectral radius >= 1): all doubled."""
+    """Margins of an intermediate attempt. When the run stayed inside the envelope and only left
+    the band: the tolerance margins of the joints that left doubled (at least grown by what was
+    measured, see :func:`next_margins`), every other margin kept. A 7-DOF arm whose wrist left
+    the band by 0.04 mrad keeps the torque margins of the joints that carry the payload (doubling
+    all of them cost the panda 9 % of its capacity). A torque excess (it couples through the
+    dynamics), no per-joint figures, or none showing an overshoot (a run stopped early, a
+    spectral radius >= 1): all doubled."""
     doubled = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, None)
     if not checks or checks.get("torque_violation_per_joint") is None:
         return doubled
     violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
     over = np.asarray(checks["tracking_error_per_joint"], dtype=float) - problem.tolerance
-    if not (np.any(violation > 0) or np.any(over > 0)):
-        return doubled
+    if np.any(violation > 0) or not np.any(over > 0):
+        return doubled  # torque excess couples through the dynamics: every joint's margins grow
     measured = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, checks)
-    torque = np.where(violation > 0, np.maximum(doubled[0], measured[0]), torque_margins)
     tolerance = np.where(over > 0, np.maximum(doubled[1], measured[1]), tolerance_margins)
-    return torque, tolerance, doubled[2]
+    return torque_margins, tolerance, doubled[2]
 
 
 def margins_record(torque_margins: np.ndarray, tolerance_margins: np.ndarray) -> dict[str, Any]:

@@ -46,8 +46,8 @@ def test_margins_and_backoff_are_capped() -> None:
 
 
 def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
-    """A wrist that left the band by a hair doubles its own tolerance margin; the joints that
-    carry the payload keep their torque margins (the panda's attempt 2)."""
+    """A wrist that left the band by a hair (inside the envelope) doubles its own tolerance
+    margin; the joints that carry the payload keep their torque margins (the panda's attempt 2)."""
     from app.solver.tracking import doubled_margins
 
     doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
@@ -62,10 +62,13 @@ def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
     # a large measured overshoot grows by the measurement, beyond doubling
     checks["tracking_error_per_joint"] = [0.5 * p.tolerance, 1.2 * p.tolerance]
     assert doubled_margins(p, tm, em, 0.002, checks)[1] == pytest.approx([0.01, 0.01 + 1.5 * 0.2])
-    # a torque overshoot on joint 1 doubles joint 1's torque margin only
-    checks = {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [1e-4 * p.stall[0], 0.0]}
+    # a torque overshoot on joint 1 (it couples through the dynamics): every margin doubled
+    checks = {
+        "tracking_error_per_joint": [0.0, 1.1 * p.tolerance],
+        "torque_violation_per_joint": [1e-4 * p.stall[0], 0.0],
+    }
     tm3, em3, _ = doubled_margins(p, tm, em, 0.002, checks)
-    assert tm3 == pytest.approx([0.04, 0.02]) and np.allclose(em3, em)
+    assert np.allclose(tm3, 0.04) and np.allclose(em3, 0.02)
     # no per-joint figures, or none outside: every margin doubled, as before
     for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
         tm4, em4, _ = doubled_margins(p, tm, em, 0.002, f)
