@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from app.solver.parallel import share_cores
+
 if TYPE_CHECKING:
     from app.settings import Settings
 
@@ -84,8 +86,9 @@ class Supervisor:
         return [sys.executable, "-m", "worker", "--concurrency", "1"]
 
     def _start(self, name: str) -> None:
+        env = None if name == "api" else share_cores(self.workers)  # jobs of all workers share the cores
         self.children[name] = subprocess.Popen(
-            self._cmd(name), preexec_fn=partial(_worker_preexec, os.getpid())
+            self._cmd(name), preexec_fn=partial(_worker_preexec, os.getpid()), env=env
         )
         self.started_at.setdefault(name, time.monotonic())
         log.info("started %s (pid %d)", name, self.children[name].pid)

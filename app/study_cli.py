@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -51,7 +52,9 @@ def run_points(documents: list[dict[str, Any]], workers: int, on_done: Any = Non
     ``on_done(row)`` after each. Rows come back in the order of ``documents``."""
     rows: list[dict[str, Any] | None] = [None] * len(documents)
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_share_cores, initargs=(workers,)
+    ) as pool:
         futures = [pool.submit(solve_point, i, d) for i, d in enumerate(documents)]
         for future in as_completed(futures):
             row = future.result()
@@ -59,6 +62,14 @@ def run_points(documents: list[dict[str, Any]], workers: int, on_done: Any = Non
             if on_done is not None:
                 on_done(row)
     return [r for r in rows if r is not None]
+
+
+def _share_cores(workers: int) -> None:
+    """Pool initializer: the ``workers`` points solved at once share the cores
+    (:func:`app.solver.parallel.share_cores`)."""
+    from app.solver.parallel import share_cores
+
+    os.environ.update(share_cores(workers))
 
 
 def _fmt(v: float | None) -> str:

@@ -22,6 +22,7 @@ from types import FrameType
 
 from app.db.repo import Claim, JobStore
 from app.settings import Settings
+from app.solver.parallel import share_cores
 from worker import metrics
 from worker.backoff import Backoff
 from worker.queue import JobQueue
@@ -245,6 +246,7 @@ def run_worker(settings: Settings, concurrency: int = 1) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings.ensure_data_dir()
     metrics.configure(settings)
+    os.environ.update(share_cores(concurrency))  # the job children of this worker share the cores
     w = Worker(settings, concurrency)
     w.install_signal_handlers()
     t0 = time.monotonic()

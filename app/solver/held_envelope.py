@@ -15,7 +15,8 @@ and the collocation roots), on the torque the plant needs there to follow the st
 * ``env_set`` (only with ``corners``, the robust design): the same two for every corner plant
   ``(link-mass factor f, payload factor p)``: ``ID_f(q, qdot, qddot, p m_p)``. The inverse
   dynamics are linear in the masses, inertias and the payload for a fixed motion, so the vertices
-  of that box bound every plant inside it.
+  of that box bound every plant inside it, the nominal one included: a transcription with
+  ``corners`` has ``env_set`` instead of ``env_hold``.
 
 Stages bound them through :func:`stage_bounds.stage_bounds` (``hold_drift``, ``robust_set``);
 otherwise their bounds are infinite. The Galerkin family gets ``env_hold`` with ``h = 0`` and is
@@ -98,7 +99,7 @@ def _envelope_pair(tr: Transcription, tau: ca.SX, qd: ca.SX, qdd: ca.SX, offsets
 
 
 def held_envelope_groups(tr: Transcription, sym: Any, corners: tuple[tuple[float, float], ...]) -> list[PointGroup]:
-    """``env_hold`` and, with ``corners``, ``env_set`` (see the module docstring)."""
+    """``env_hold``, or with ``corners`` ``env_set`` (see the module docstring)."""
     n = tr.n
     W, dW, count = hold_point_maps(tr)
     hold = tr.hold_seconds if tr.family == "open-loop" else 0.0
@@ -106,17 +107,18 @@ def held_envelope_groups(tr: Transcription, sym: Any, corners: tuple[tuple[float
     z = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
     iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)]
-    tau = tr.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
-    F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(tr, tau, sym.qd, sym.qdd, offsets)])
-    groups = [tr._group("env_hold", F, parts, count)]
-    tr.hold_functions = {"env_hold": F}
-    if corners:
-        pairs = []
-        for link_factor, payload_factor in corners:
-            arm = tr.p.arm.scaled(link_factor)
-            tau_c = arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, payload_factor * sym.m)
-            pairs.append(_envelope_pair(tr, tau_c, sym.qd, sym.qdd, offsets))
-        F_set = ca.Function("env_set", [z, sym.none], [ca.vertcat(*pairs)])
-        groups.append(tr._group("env_set", F_set, parts, count))
-        tr.hold_functions["env_set"] = F_set
-    return groups
+    if not corners:
+        tau = tr.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
+        F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(tr, tau, sym.qd, sym.qdd, offsets)])
+        tr.hold_functions = {"env_hold": F}
+        return [tr._group("env_hold", F, parts, count)]
+    # the nominal plant's held torque is inside the corners' convex hull (the inverse dynamics are
+    # affine in the mass factors): env_set bounds it, and env_hold rows would only enlarge the KKT
+    pairs = []
+    for link_factor, payload_factor in corners:
+        arm = tr.p.arm.scaled(link_factor)
+        tau_c = arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, payload_factor * sym.m)
+        pairs.append(_envelope_pair(tr, tau_c, sym.qd, sym.qdd, offsets))
+    F_set = ca.Function("env_set", [z, sym.none], [ca.vertcat(*pairs)])
+    tr.hold_functions = {"env_set": F_set}
+    return [tr._group("env_set", F_set, parts, count)]

@@ -271,7 +271,7 @@ def _robust(
         return nominal
     if nominal.verification is None:  # the nominal design produced no controller
         return nominal
-    loop = RobustDesign(problem, run, bound, fixed, u, hold_seconds(controller))
+    loop = RobustDesign(problem, run, bound, fixed, u, hold_seconds(controller), open_loop.extra_hold_times)
     final = loop.run_attempts()
     records = report.attempts(report.slim_robust_records(loop.records))
     if final is None or not final.passed:

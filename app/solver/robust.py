@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from app.solver.parallel import forked_map
 from app.solver.plants import independent_plant
 from app.solver.problem import Problem
 from app.solver.robots import PlanarArm
@@ -226,11 +227,12 @@ def plant_inverse_dynamics(robot_doc: dict):
 def verify_scenarios(
     gains: dict, problem: Problem, cases: list[Scenario], torque_tolerance: float
 ) -> list[dict]:
-    """Every scenario run as deployed on its independent plant; one figures dict each, with
-    ``case`` (its name) and the scenario's ``payload_kg``."""
-    out = []
+    """Every scenario run as deployed on its independent plant (side by side in forked processes,
+    :func:`parallel.forked_map`); one figures dict each, with ``case`` (its name) and the
+    scenario's ``payload_kg``."""
     rated = float(gains["payload_kg"])
-    for s in cases:
+
+    def one(s: Scenario) -> dict:
         checks, sim = verify_table(
             gains,
             problem.reference,
@@ -244,8 +246,9 @@ def verify_scenarios(
             spectral_radius=False,  # the nominal table's radius is the figure; each would cost a run
         )
         series = {"error_series": error_series(sim, problem), "violation_series": violation_series(sim, problem)}
-        out.append({"case": s.name, "payload_kg": rated * s.payload_factor, **checks, **series})
-    return out
+        return {"case": s.name, "payload_kg": rated * s.payload_factor, **checks, **series}
+
+    return forked_map(one, cases)
 
 
 PROFILE_BINS = 400  # time bins of the measured torque excess (see violation_series)

@@ -24,14 +24,17 @@ centre-of-mass shifts (not linear) and friction are left to the margins and the 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from app.solver.gains import GainTable
 from app.solver.nlp import MarginProfile, NlpResult, StageSettings
+from app.solver.parallel import forked_map
 from app.solver.problem import Problem
 from app.solver.robust import (
+    Scenario,
     Uncertainty,
     mass_corners,
     perturbed_problem,
@@ -65,16 +68,36 @@ def robust_bound_kg(
     problem: Problem, run: Run, u: Uncertainty, bound: NlpResult, max_mass: float, hold_seconds: float
 ) -> tuple[float | None, list[dict[str, Any]]]:
     """``min`` over the corner plants of their open-loop bound, ``/ (1 + p)`` (kg), and one
-    record per corner (``case``, ``open_loop_dlcc_kg``, ``status``)."""
+    record per corner (``case``, ``open_loop_dlcc_kg``, ``status``). The corners are solved side
+    by side in forked processes (:func:`parallel.forked_map`), each warm-started from the nominal
+    bound; their progress is reported as a whole."""
     planar = problem.robot_document().get("type") != "urdf"
-    records, values = [], []
-    at = ROBUST_PROGRESS_START
-    for s in plant_corners(u, problem.dof, planar):
+    cases = plant_corners(u, problem.dof, planar)
+    settings = StageSettings.maximize(max_mass, warm=bound)
+
+    def corner_bound(s: Scenario) -> CornerBound:
         tr = Transcription(perturbed_problem(problem, s), "open-loop", run.spec.time_limit, hold_seconds=hold_seconds)
-        r = run.nlp(tr, StageSettings.maximize(max_mass, warm=bound), f"robust bound ({s.name})", at, at)
+        r = tr.solve(settings, f"robust bound ({s.name})")
+        return CornerBound(r.status, r.success, r.iterations, r.seconds, r.payload)
+
+    run.report("robust bound", ROBUST_PROGRESS_START, 0, f"robust bound: {len(cases)} corner plants")
+    records, values = [], []
+    for s, r in zip(cases, forked_map(corner_bound, cases), strict=True):
+        run.record("open-loop", f"robust bound ({s.name})", r)
         values.append(r.payload if r.success else None)
         records.append({"case": s.name, "open_loop_dlcc_kg": r.payload if r.success else None, "status": r.status})
     return robust_bound(values, u.payload), records
+
+
+@dataclass(frozen=True)
+class CornerBound:
+    """What a forked corner-bound solve sends back (the fields of a stage record)."""
+
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    payload: float
 
 
 class RobustDesign(TrackingDesign):
@@ -86,10 +109,20 @@ class RobustDesign(TrackingDesign):
     grow_by_measurement = True
 
     def __init__(
-        self, problem: Problem, run: Run, bound: NlpResult, fixed: bool, u: Uncertainty, hold_seconds: float
+        self,
+        problem: Problem,
+        run: Run,
+        bound: NlpResult,
+        fixed: bool,
+        u: Uncertainty,
+        hold_seconds: float,
+        hold_times: np.ndarray | None = None,
     ) -> None:
+        """``hold_times`` (s): refinement hold points found by the nominal design on the same
+        motion; starting from them spares most refinement re-solves of the larger NLP."""
         corners = mass_corners(u)
-        multi = Transcription(problem, "open-loop", run.spec.time_limit, hold_seconds=hold_seconds, corners=corners)
+        multi = Transcription(problem, "open-loop", run.spec.time_limit, hold_seconds=hold_seconds, corners=corners,
+                              extra_hold_times=hold_times)  # fmt: skip
         super().__init__(problem, run, multi, bound, fixed)
         self._start_margins()
         self.uncertainty = u

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -27,6 +27,16 @@ from app.solver.verification import Simulation, robustness, verify_table
 
 # IPOPT iterations after which a stage's progress is 1 - 1/e of its share
 IPOPT_PROGRESS_ITERATIONS = 40.0
+
+
+class SolvedStage(Protocol):
+    """What a stage record needs of a solve (an :class:`NlpResult`, or a summary sent back by a
+    forked solve)."""
+
+    status: str
+    iterations: int
+    seconds: float
+    payload: float
 
 
 class Reporter:
@@ -72,17 +82,21 @@ class Run:
         """Solve one NLP stage, its progress mapped onto [lo, hi], and record it."""
         self.report(stage, lo, 0, f"{stage}: solving")
         r = tr.solve(settings, stage, self.report.ipopt(stage, lo, hi))
+        self.record(tr.family, stage, r)
+        return r
+
+    def record(self, family: str, stage: str, r: SolvedStage) -> None:
+        """Add one solved stage to the result's ``stages`` (also for stages solved elsewhere)."""
         self.stages.append(
             Stage(
                 stage=stage,
-                family=tr.family,
+                family=family,
                 status=r.status,
                 iterations=r.iterations,
                 seconds=round(r.seconds, 4),
                 payload_kg=r.payload,
             )
         )
-        return r
 
     def verify(self, problem: Problem, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
         """Simulate the exported gain table on the nominal plant; its verification figures

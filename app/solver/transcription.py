@@ -109,6 +109,7 @@ class Transcription:
         time_limit: float = 600.0,
         hold_seconds: float = 0.0,
         corners: tuple[tuple[float, float], ...] = (),
+        extra_hold_times: np.ndarray | None = None,
     ) -> None:
         if family not in ("open-loop", "hjb-galerkin"):
             raise ValueError(family)
@@ -117,7 +118,9 @@ class Transcription:
         self.time_limit = time_limit  # s, IPOPT wall time per solve
         self.hold_seconds = hold_seconds  # s, how long the controller holds a torque (held_envelope)
         self.corners = tuple(corners)  # (link-mass factor, payload factor) of the set's corner plants
-        self.extra_hold_times = np.zeros(0)  # s, hold points added by refinement (see refine)
+        # s, hold points added by refinement (see refine), or carried over from another transcription
+        # of the same motion (the robust design starts from the nominal design's)
+        self.extra_hold_times = np.zeros(0) if extra_hold_times is None else np.asarray(extra_hold_times, dtype=float)
         self._layouts: dict[int, dict[str, slice]] = {}  # g slices of every size built so far
         self._build()
 

@@ -34,6 +34,7 @@ import numpy as np
 from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
 from app.solver.models import actuators_from_spec
+from app.solver.parallel import forked_map
 from app.solver.plants import independent_plant
 from app.solver.sampled import SUBSTEPS, Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
 from app.solver.trajectories import Reference
@@ -177,10 +178,12 @@ def robustness(
     rtol: float = 1e-8,
     torque_tolerance: float = ENVELOPE_ALLOWANCE,
 ) -> list[dict[str, Any]]:
-    """The perturbed plants, each run as deployed (the table's hold, rate and delay)."""
-    out = []
+    """The perturbed plants, each run as deployed (the table's hold, rate and delay), side by side
+    in forked processes (:func:`parallel.forked_map`)."""
     m = float(gains_doc["payload_kg"])
-    for name, case in ROBUSTNESS_CASES:
+
+    def one(named: tuple[str, dict[str, float]]) -> dict[str, Any]:
+        name, case = named
         fig, _ = verify_table(
             gains_doc,
             reference,
@@ -191,5 +194,6 @@ def robustness(
             rtol=rtol,
             torque_tolerance=torque_tolerance,
         )
-        out.append({"case": name, **fig})
-    return out
+        return {"case": name, **fig}
+
+    return forked_map(one, list(ROBUSTNESS_CASES))

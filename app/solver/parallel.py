@@ -1,0 +1,105 @@
+"""Independent pieces of one job run side by side in forked processes.
+
+A job's scenario simulations (the robust design's corners and samples, the report-only perturbed
+plants) and its corner-plant bounds do not depend on each other; on a machine with several cores
+they run at once. :func:`forked_map` forks ``processes`` workers from the calling process (so the
+work, CasADi functions and tables included, is inherited, never pickled); only the results travel
+back (pickled). Rules:
+
+* ``DLCC_SOLVER_PROCESSES`` (environment, integer >= 1) caps the processes of one job; unset, the
+  cap is the number of cores this process may run on, at most :data:`MAX_PROCESSES`. ``1`` runs
+  everything in the calling process, in order (what a worker machine shared by many worker
+  processes may want);
+* processes that solve jobs side by side (``dlcc serve --workers N``, ``dlcc worker --concurrency
+  N``, ``dlcc study --workers N``) split the cores between them (:func:`share_cores`) unless the
+  variable is set;
+* a daemonic process (which may not have children) and a single item also run in order;
+* every forked worker gets ``PR_SET_PDEATHSIG`` (SIGKILL): when the job's process is killed
+  (cancellation, time limit, memory) its workers die with it;
+* results come back in the order of the items; an exception in one item is raised here.
+
+Each forked worker inherits the job process's address-space limit (``RLIMIT_AS``, the worker's
+``DLCC_JOB_MEMORY_LIMIT``) separately; the pages they share with the parent are not copied.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+PROCESSES_ENV = "DLCC_SOLVER_PROCESSES"
+MAX_PROCESSES = 8
+_PR_SET_PDEATHSIG = 1
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+_work: tuple[Callable[[Any], Any], Sequence[Any]] | None = None  # inherited by the forked workers
+
+
+def solver_processes() -> int:
+    """The process cap of one job (see the module docstring)."""
+    raw = os.environ.get(PROCESSES_ENV, "").strip()
+    if raw:
+        try:
+            value = int(raw)
+        except ValueError as exc:
+            raise ValueError(f"{PROCESSES_ENV} must be an integer >= 1, got {raw!r}") from exc
+        if value < 1:
+            raise ValueError(f"{PROCESSES_ENV} must be an integer >= 1, got {raw!r}")
+        return value
+    return max(1, min(_cores(), MAX_PROCESSES))
+
+
+def share_cores(consumers: int, environ: dict[str, str] | None = None) -> dict[str, str]:
+    """``environ`` (default ``os.environ``) with :data:`PROCESSES_ENV` set so that ``consumers``
+    jobs running at once share this machine's cores (``max(1, cores // consumers)`` processes
+    each); an explicit setting is kept. Returns a new mapping; ``environ`` is not changed."""
+    env = dict(os.environ if environ is None else environ)
+    if not env.get(PROCESSES_ENV, "").strip():
+        env[PROCESSES_ENV] = str(max(1, _cores() // max(1, consumers)))
+    return env
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def forked_map(fn: Callable[[T], R], items: Sequence[T], processes: int | None = None) -> list[R]:
+    """``[fn(x) for x in items]``, the items shared out over forked processes (module docstring)."""
+    count = min(processes or solver_processes(), len(items))
+    if count <= 1 or multiprocessing.current_process().daemon:
+        return [fn(x) for x in items]
+    global _work
+    _work = (fn, items)
+    try:
+        context = multiprocessing.get_context("fork")
+        with context.Pool(count, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
+            return pool.map(_run, range(len(items)), chunksize=1)
+    finally:
+        _work = None
+
+
+def _run(index: int) -> Any:
+    assert _work is not None
+    fn, items = _work
+    return fn(items[index])
+
+
+def _die_with_parent(parent: int) -> None:
+    """SIGKILL this worker when the job's process ``parent`` ends (Linux ``prctl``; elsewhere a
+    no-op); a parent already gone before the call ends the worker at once."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
