@@ -55,6 +55,17 @@ class DesignAttempt:
         return bool(self.checks["passed"])
 
 
+def _overshoots(problem: Problem, checks: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """A verification's per-joint overshoots: the torque outside the envelope (N m) and the
+    tracking error outside the band (rad; 0 where inside). ``None`` when the verification gave
+    no per-joint figures (no ``checks``, or none per joint)."""
+    if not checks or checks.get("torque_violation_per_joint") is None:
+        return None
+    violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
+    tracking = np.asarray(checks["tracking_error_per_joint"], dtype=float)
+    return violation, np.maximum(0.0, tracking - problem.tolerance)
+
+
 def next_margins(
     problem: Problem,
     torque_margins: np.ndarray,
@@ -74,10 +85,9 @@ def next_margins(
     Capped at 0.45 (torque), 0.85 (tolerance) and 0.45 (back-off).
     """
     backoff = min(MAX_PAYLOAD_BACKOFF, 2 * payload_backoff)
-    if checks and checks.get("torque_violation_per_joint") is not None:
-        violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
-        tracking = np.asarray(checks["tracking_error_per_joint"], dtype=float)
-        over = np.maximum(0.0, tracking - problem.tolerance)
+    measured = _overshoots(problem, checks)
+    if measured is not None:
+        violation, over = measured
         if np.any(violation > 0) or np.any(over > 0):
             torque = np.where(violation > 0, torque_margins + GROWTH_SAFETY * violation / problem.stall, torque_margins)
             tolerance = np.where(
@@ -106,10 +116,10 @@ def doubled_margins(
     dynamics), no per-joint figures, or none showing an overshoot (a run stopped early, a
     spectral radius >= 1): all doubled."""
     doubled = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, None)
-    if not checks or checks.get("torque_violation_per_joint") is None:
+    measured = _overshoots(problem, checks)
+    if measured is None:
         return doubled
-    violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
-    over = np.asarray(checks["tracking_error_per_joint"], dtype=float) - problem.tolerance
+    violation, over = measured
     if np.any(violation > 0) or not np.any(over > 0):
         return doubled  # torque excess couples through the dynamics: every joint's margins grow
     measured = next_margins(problem, torque_margins, tolerance_margins, payload_backoff, checks)
