@@ -9,28 +9,20 @@ import argparse
 import os
 import time
 
-from _service import small_job, temp_service
+from _service import running_service, small_job
 
 
 def batch(workers: int, jobs: int) -> tuple[float, float]:
     """Wall time of the batch and the mean solve_seconds per job."""
-    svc = temp_service()
-    svc.start_api()
-    for _ in range(workers):
-        svc.start_worker()
-    try:
-        with svc.client() as c:
-            time.sleep(2.0)
-            t0 = time.perf_counter()
-            ids = [svc.submit(c, small_job(f"batch-{i}"))["id"] for i in range(jobs)]
-            solve = []
-            for job_id in ids:
-                j = svc.wait_status(c, job_id, {"succeeded", "infeasible", "failed", "cancelled"}, 1200, 0.1)
-                assert j["status"] == "succeeded", j
-                solve.append(j["summary"]["solve_seconds"])
-            return time.perf_counter() - t0, sum(solve) / len(solve)
-    finally:
-        svc.stop()
+    with running_service(workers) as (svc, c):
+        t0 = time.perf_counter()
+        ids = [svc.submit(c, small_job(f"batch-{i}"))["id"] for i in range(jobs)]
+        solve = []
+        for job_id in ids:
+            j = svc.wait_status(c, job_id, {"succeeded", "infeasible", "failed", "cancelled"}, 1200, 0.1)
+            assert j["status"] == "succeeded", j
+            solve.append(j["summary"]["solve_seconds"])
+        return time.perf_counter() - t0, sum(solve) / len(solve)
 
 
 def main() -> None:

@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _service import AUTH, temp_service
+from _service import AUTH, running_service
 
 REPO = Path(__file__).resolve().parents[1]
 TERMINAL = {"finished", "cancelled"}
@@ -48,24 +48,16 @@ def study_body(points: int, coarse: bool) -> dict:
 
 def through_service(body: dict, workers: int) -> tuple[float, dict]:
     """Wall time from the submit to the study finished, and the study."""
-    svc = temp_service()
-    svc.start_api()
-    for _ in range(workers):
-        svc.start_worker()
-    try:
-        with svc.client() as c:
-            time.sleep(2.0)  # let the workers start their loops
-            t0 = time.perf_counter()
-            r = c.post("/studies", json=body, headers=AUTH)
-            r.raise_for_status()
-            study_id = r.json()["id"]
-            while True:
-                study = c.get(f"/studies/{study_id}").json()
-                if study["status"] in TERMINAL:
-                    return time.perf_counter() - t0, study
-                time.sleep(0.25)
-    finally:
-        svc.stop()
+    with running_service(workers) as (_, c):
+        t0 = time.perf_counter()
+        r = c.post("/studies", json=body, headers=AUTH)
+        r.raise_for_status()
+        study_id = r.json()["id"]
+        while True:
+            study = c.get(f"/studies/{study_id}").json()
+            if study["status"] in TERMINAL:
+                return time.perf_counter() - t0, study
+            time.sleep(0.25)
 
 
 def _dlcc(*args: str) -> list[str]:
