@@ -3,6 +3,8 @@
 Tests that need Redis, PostgreSQL or chromium call :func:`require` (or use the fixtures below):
 when the service is absent they are skipped with a one-line reason, unless
 ``DLCC_REQUIRE_SERVICES=1`` (set by ``.ci/run``), in which case the absence is a failure.
+``fresh_postgres`` is a new, empty PostgreSQL database dropped after the test; ``queue_name`` a
+unique huey name (Redis key prefix) whose keys are deleted after the test.
 """
 
 from __future__ import annotations
@@ -10,8 +12,13 @@ from __future__ import annotations
 import os
 import shutil
 import socket
+import uuid
+from collections.abc import Iterator
 
+import psycopg
 import pytest
+import redis
+from sqlalchemy.engine import make_url
 
 REQUIRE_SERVICES = os.environ.get("DLCC_REQUIRE_SERVICES", "") not in ("", "0", "false", "no")
 
@@ -42,6 +49,28 @@ def redis_url() -> str:
 def postgres_url() -> str:
     require(port_open("127.0.0.1", 5432), "PostgreSQL on 127.0.0.1:5432")
     return "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+
+
+@pytest.fixture
+def fresh_postgres(postgres_url: str) -> Iterator[str]:
+    url = make_url(postgres_url)
+    name = f"dlcc_test_{uuid.uuid4().hex[:12]}"
+    admin = url.set(drivername="postgresql").render_as_string(hide_password=False)
+    with psycopg.connect(admin, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    yield url.set(database=name).render_as_string(hide_password=False)
+    with psycopg.connect(admin, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture
+def queue_name(redis_url: str) -> Iterator[str]:
+    name = f"dlcc-test-{uuid.uuid4().hex[:12]}"
+    yield name
+    client = redis.Redis.from_url(redis_url)
+    keys = list(client.scan_iter(match=f"*{name}*"))
+    if keys:
+        client.delete(*keys)
 
 
 @pytest.fixture

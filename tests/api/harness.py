@@ -3,8 +3,10 @@ temporary data directory (SQLite files) or on given database/queue URLs."""
 
 from __future__ import annotations
 
+import collections
 import copy
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -201,6 +203,15 @@ class Service:
 
 
 _PASS = {"DLCC_REQUIRE_SERVICES"}
+
+
+def assert_each_succeeded_once(svc: Service, ids: list[str]) -> None:
+    """Each job of ``ids`` has exactly one "-> succeeded" line in the workers' logs (one solve,
+    no duplicate delivery), and the jobs were spread over at least two worker processes."""
+    done = collections.Counter(re.findall(r"job (\S+): attempt \d+ -> succeeded", svc.worker_logs()))
+    assert set(done) == set(ids) and set(done.values()) == {1}, "each job solved exactly once"
+    per_worker = [svc.log(f"worker-{i}.log").count("-> succeeded") for i in range(len(svc.workers))]
+    assert sum(per_worker) == len(ids) and sum(1 for n in per_worker if n) >= 2, per_worker
 
 
 def solver_children(worker_pid: int) -> list[int]:

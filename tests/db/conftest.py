@@ -1,15 +1,12 @@
 """Fixtures: a migrated SQLite file and a :class:`JobStore` over it; the same over a fresh
-PostgreSQL database (``pg_store``)."""
+PostgreSQL database (``pg_store``); ``each_store``, a test run once on each."""
 
 from __future__ import annotations
 
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
-import psycopg
 import pytest
-from sqlalchemy.engine import make_url
 
 from app.db.migrate import upgrade
 from app.db.repo import JobStore
@@ -25,16 +22,14 @@ def store(tmp_path: Path) -> Iterator[JobStore]:
 
 
 @pytest.fixture
-def pg_store(postgres_url: str) -> Iterator[JobStore]:
-    url = make_url(postgres_url)
-    name = f"dlcc_test_{uuid.uuid4().hex[:12]}"
-    admin = url.set(drivername="postgresql").render_as_string(hide_password=False)
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    db = url.set(database=name).render_as_string(hide_password=False)
-    upgrade(db)
-    store = JobStore.from_url(db)
+def pg_store(fresh_postgres: str) -> Iterator[JobStore]:
+    upgrade(fresh_postgres)
+    store = JobStore.from_url(fresh_postgres)
     yield store
     store.dispose()
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def each_store(request: pytest.FixtureRequest) -> JobStore:
+    """``store`` (SQLite), then ``pg_store`` (PostgreSQL): the test runs once on each backend."""
+    return request.getfixturevalue("store" if request.param == "sqlite" else "pg_store")

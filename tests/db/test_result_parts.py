@@ -24,12 +24,8 @@ RESULT = {
 }
 
 
-@pytest.mark.parametrize("backend", ["sqlite", "postgres"])
-def test_the_summary_leaves_out_series_and_gains_which_are_read_alone(
-    backend: str, store: JobStore, request: pytest.FixtureRequest
-) -> None:
-    if backend == "postgres":
-        store = request.getfixturevalue("pg_store")
+def test_the_summary_leaves_out_series_and_gains_which_are_read_alone(each_store: JobStore) -> None:
+    store = each_store  # SQLite, then PostgreSQL
     job, _ = store.create(small_job())
     claim = store.claim(job.id, "w")
     assert store.finish(claim, "succeeded", RESULT)

@@ -14,12 +14,8 @@ from app.db.studies import StudyStore
 from tests.api.harness import small_job
 
 
-@pytest.mark.parametrize("backend", ["sqlite", "postgres"])
-def test_the_study_tables_hold_a_study_its_jobs_and_points(
-    backend: str, store: JobStore, request: pytest.FixtureRequest
-) -> None:
-    if backend == "postgres":
-        store = request.getfixturevalue("pg_store")
+def test_the_study_tables_hold_a_study_its_jobs_and_points(each_store: JobStore) -> None:
+    store = each_store  # SQLite, then PostgreSQL
     studies = StudyStore(store)
     docs = [small_job(f"p{i}") for i in range(3)]
     study = studies.create("s", {"axes": []}, [({"tolerance": 0.1 * (i + 1)}, d, f"p{i}") for i, d in enumerate(docs)])

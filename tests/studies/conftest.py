@@ -1,5 +1,3 @@
-"""Fixtures of the study tests: the worker tests' temporary services, fresh PostgreSQL database
-and unique Redis key prefix."""
+"""Fixtures of the study tests: the worker tests' temporary services and scale-out service."""
 
-from tests.worker.conftest import service_factory  # noqa: F401
-from tests.worker.test_scale_out import fresh_postgres, queue_name  # noqa: F401
+from tests.worker.conftest import scale_out_service, service_factory  # noqa: F401

@@ -4,25 +4,16 @@ line in the workers' logs), spread over more than one worker, and the table has 
 
 from __future__ import annotations
 
-import collections
-import re
-
 import pytest
 
-from tests.api.harness import Service
+from tests.api.harness import Service, assert_each_succeeded_once
 from tests.studies.cases import duration_study, submit, wait_finished
 
 pytestmark = [pytest.mark.slow, pytest.mark.services, pytest.mark.timeout(2400)]
 
 
-def test_forty_point_study_over_four_workers_on_redis_and_postgres(
-    service_factory, redis_url: str, fresh_postgres: str, queue_name: str
-) -> None:
-    svc: Service = service_factory(database_url=fresh_postgres, queue_url=redis_url, queue_name=queue_name)
-    svc.migrate()
-    svc.start_api()
-    for _ in range(4):
-        svc.start_worker()
+def test_forty_point_study_over_four_workers_on_redis_and_postgres(scale_out_service: Service) -> None:
+    svc = scale_out_service
     with svc.client() as c:
         study = submit(c, duration_study())
         study = wait_finished(c, study["id"], timeout=1500)
@@ -32,8 +23,4 @@ def test_forty_point_study_over_four_workers_on_redis_and_postgres(
     assert study["done"] == study["total"] == 40 and study["counts"]["succeeded"] == 40, study["counts"]
     assert all(j["attempts"] == 1 and j["status"] == "succeeded" for j in jobs)
     assert len(table.strip().splitlines()) == 41
-    logs = svc.worker_logs()
-    done = collections.Counter(re.findall(r"job (\S+): attempt \d+ -> succeeded", logs))
-    assert set(done) == set(ids) and set(done.values()) == {1}, "each point solved exactly once"
-    per_worker = [svc.log(f"worker-{i}.log").count("-> succeeded") for i in range(4)]
-    assert sum(per_worker) == 40 and sum(1 for n in per_worker if n) >= 2, per_worker
+    assert_each_succeeded_once(svc, ids)
