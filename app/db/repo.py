@@ -38,6 +38,12 @@ def body_hash(document: Any) -> str:
 _LIGHT = (defer(Job.document), defer(Job.result), defer(Job.result_summary), defer(Job.result_parts))
 
 
+def _progress_at(stage: str) -> dict[str, Any]:
+    """A job's progress columns at the start of ``stage``: fraction 0, no IPOPT iteration and
+    no message (a new job, and a job a worker has just claimed)."""
+    return {"progress": 0.0, "stage": stage, "iteration": 0, "message": ""}
+
+
 def new_job(document: dict[str, Any], name: str = "", idempotency_key: str | None = None,
             digest: str | None = None) -> Job:
     """A queued job row (not yet added to a session): what :meth:`JobStore.create` inserts, and
@@ -52,10 +58,7 @@ def new_job(document: dict[str, Any], name: str = "", idempotency_key: str | Non
         body_hash=digest if digest is not None else body_hash(document),
         created_at=now,
         updated_at=now,
-        progress=0.0,
-        stage="queued",
-        iteration=0,
-        message="",
+        **_progress_at("queued"),
         attempts=0,
         cancel_requested=False,
     )
@@ -248,10 +251,7 @@ class JobStore:
                     heartbeat_at=now,
                     started_at=now,
                     updated_at=now,
-                    progress=0.0,
-                    stage="starting",
-                    iteration=0,
-                    message="",
+                    **_progress_at("starting"),
                 )
             )
             if res.rowcount != 1:
