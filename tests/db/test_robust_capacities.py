@@ -3,14 +3,6 @@ same way on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
-import uuid
-from collections.abc import Iterator
-
-import psycopg
-import pytest
-from sqlalchemy.engine import make_url
-
-from app.db.migrate import upgrade
 from app.db.repo import JobStore
 from tests.api.harness import small_job
 
@@ -34,21 +26,5 @@ def test_robust_capacities_on_sqlite(store: JobStore) -> None:
     _check(store)
 
 
-@pytest.fixture
-def postgres_store(postgres_url: str) -> Iterator[JobStore]:
-    url = make_url(postgres_url)
-    name = f"dlcc_test_{uuid.uuid4().hex[:12]}"
-    admin = url.set(drivername="postgresql").render_as_string(hide_password=False)
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    db = url.set(database=name).render_as_string(hide_password=False)
-    upgrade(db)
-    s = JobStore.from_url(db)
-    yield s
-    s.dispose()
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-
-
-def test_robust_capacities_on_postgres(postgres_store: JobStore) -> None:
-    _check(postgres_store)
+def test_robust_capacities_on_postgres(pg_store: JobStore) -> None:
+    _check(pg_store)
