@@ -92,6 +92,12 @@ class StageSettings:
     hold_drift: bool = False  # also bound the envelope of a torque held over one controller tick
     robust_set: bool = False  # also bound the envelope of the corner plants (robust design)
     margin_profile: MarginProfile = field(default_factory=MarginProfile)  # time-local extra torque margin
+    # add hold points where the solved held torque leaves its bound between them, and re-solve
+    # (Transcription.solve); off for the margin stage, whose solution only fixes the design payload
+    refine: bool = True
+    # start IPOPT in its warm-start mode from ``warm``'s primal-dual point (small barrier
+    # parameter): for a stage that only tightens a few bounds of the stage ``warm`` solved
+    ipopt_warm: bool = False
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from app.schemas.job import FeedbackWeights
 from app.solver.gains import GainTable
 from app.solver.nlp import MarginProfile, NlpResult, StageSettings
 from app.solver.parallel import forked_map
@@ -61,7 +62,16 @@ PROFILE_GROWTH = 1.25  # measured excess x this = time-local margin growth (1.0 
 # Starting margins of the robust design when the job leaves them unset: the corner constraints
 # already hold the torque the feedback needs, and the time-local profile grows where a run left the
 # envelope; larger uniform starts (the nominal defaults) slowed that growth down on point-to-point.
-ROBUST_START = {"torque_margin": 0.001, "tolerance_margin": 0.005, "payload_backoff": 0.001}
+# The feedback weights too: a velocity weight 0.2 (nominal default 0.01) damps the correction of an
+# initial offset, whose velocity error the under-damped law (damping ratio ~0.8) otherwise wins back
+# later with torque the heavy corners do not have (seed polynomial path: 0.79 -> 0.85 of the robust
+# bound, point-to-point 0.93 -> 0.96, harmonic unchanged; velocity weights 0.1-1 measured, 0.2 best).
+ROBUST_START: dict[str, object] = {
+    "torque_margin": 0.001,
+    "tolerance_margin": 0.005,
+    "payload_backoff": 0.001,
+    "feedback": FeedbackWeights(velocity=0.2),
+}
 
 
 def robust_bound_kg(
@@ -107,6 +117,8 @@ class RobustDesign(TrackingDesign):
 
     progress_start, progress_share = ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE
     grow_by_measurement = True
+    reuses_margin_stage = False  # a grown time-local torque margin profile changes what the stage allows
+    warm_restarts = True
 
     def __init__(
         self,
@@ -138,8 +150,9 @@ class RobustDesign(TrackingDesign):
         self.profile = MarginProfile()
 
     def _start_margins(self) -> None:
-        """Margins the job left unset start from ``ROBUST_START`` (also the feedforward's room in
-        :func:`tracking_table`, which reads the controller's ``torque_margin``); those it set are kept."""
+        """Margins and feedback weights the job left unset start from ``ROBUST_START`` (the
+        margins are also the feedforward's room in :func:`tracking_table`, which reads the
+        controller's ``torque_margin``); those it set are kept."""
         unset = {k: v for k, v in ROBUST_START.items() if k not in self.controller.model_fields_set}
         self.controller = self.controller.model_copy(update=unset)
         n = self.problem.dof

@@ -36,6 +36,7 @@ from app.solver.transcription import Transcription
 MAX_TORQUE_MARGIN = 0.45  # of the stall torque
 MAX_TOLERANCE_MARGIN = 0.85  # of the tolerance
 MAX_PAYLOAD_BACKOFF = 0.45
+WARM_DESIGN_MOVE = 1e-3  # relative margin-payload change below which a design restarts from the last
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE = 0.35, 0.45  # of the pipeline's progress, all attempts
 
@@ -149,6 +150,8 @@ class TrackingDesign:
         self.payload_backoff = self.controller.payload_backoff
         self.warm = bound
         self.solvable: tuple[np.ndarray, np.ndarray] | None = None  # margins of the last solvable margin stage
+        self.margin_payload = 0.0  # kg, the payload of the last solvable margin stage
+        self.last_design: NlpResult | None = None  # the last solved design stage
         self.records: list[dict[str, Any]] = []  # one per attempt, for the result document
 
     def run_attempts(self) -> DesignAttempt | None:
@@ -196,20 +199,25 @@ class TrackingDesign:
         """Attempt k + 1: margin stage, design stage, Riccati table, verification."""
         base, span = self._progress(k)
         record = {"attempt": k + 1}
-        if self.fixed:
-            m_design, m_margin = self.run.spec.payload.mass, None
-        else:
-            shrunk = self._margin_stage(k, base, span)
-            if not shrunk.success:
-                self.records.append({**record, **self._margins(), "status": shrunk.status})
-                return None
-            self.warm = shrunk
-            self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
-            m_margin = shrunk.payload
-            m_design = shrunk.payload * (1.0 - self.payload_backoff)
-        settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, self.warm)
-        settings = self.staged(settings)
-        design = self.run.nlp(self.open_loop, settings, f"design #{k + 1}", base + span / 3, base + 2 * span / 3)
+        design, m_margin, m_design = self._reused_margin_design(k, base, span)
+        if design is None:
+            moved = 1.0  # relative change of the margin payload since the last margin stage
+            if self.fixed:
+                m_design, m_margin = self.run.spec.payload.mass, None
+            else:
+                shrunk = self._margin_stage(k, base, span)
+                if not shrunk.success:
+                    self.records.append({**record, **self._margins(), "status": shrunk.status})
+                    return None
+                self.warm = shrunk
+                self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
+                moved = abs(shrunk.payload - self.margin_payload) / max(shrunk.payload, 1e-12)
+                self.margin_payload = m_margin = shrunk.payload
+                m_design = shrunk.payload * (1.0 - self.payload_backoff)
+            # a margin stage that barely moved: the last design is the closest start (measured: 7
+            # instead of 35 iterations); after a larger growth it is not (92 instead of 44)
+            restart = self.last_design if self.warm_restarts and moved < WARM_DESIGN_MOVE else None
+            design = self._design(k, m_design, base, span, warm=restart)
         if not design.success:
             self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
             return None
@@ -230,6 +238,54 @@ class TrackingDesign:
         )
         return DesignAttempt(design, table, checks, solve_seconds)
 
+    def _design(
+        self, k: int, m_design: float, base: float, span: float, stage: str = "", warm: NlpResult | None = None
+    ) -> NlpResult:
+        """The minimum-effort motion at ``m_design`` (kg) inside the current margins, from ``warm``
+        (default: the last margin stage)."""
+        settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, warm or self.warm)
+        settings = self.staged(settings)
+        settings.ipopt_warm = warm is not None  # a design re-solved from a design: same objective
+        stage = stage or f"design #{k + 1}"
+        design = self.run.nlp(self.open_loop, settings, stage, base + span / 3, base + 2 * span / 3)
+        if design.success:
+            self.last_design = design
+        return design
+
+    reuses_margin_stage = True  # False: every attempt re-solves its margin stage (the robust design)
+    # True: the stages of attempt k > 1 restart IPOPT in warm-start mode from attempt k - 1's (the
+    # robust design, whose attempts differ by a small time-local margin growth)
+    warm_restarts = False
+
+    def _reused_margin_design(self, k: int, base: float, span: float) -> tuple[NlpResult | None, float | None, float]:
+        """Attempt k + 1 without its margin stage, when that stage could only confirm the last
+        one: the torque margins are those of the last solvable margin stage and the tolerance
+        margins only grew (a band-only overshoot). The design is solved at the last margin
+        payload backed off by the current ``payload_backoff``; a band that no longer admits it
+        (the design fails) falls back to the full attempt. ``(None, None, 0)`` when not tried.
+
+        Why it is sound: the margin stage only picks the design payload; a design that is
+        feasible at that payload within the new margins is as valid as one at a re-maximised
+        payload, which the tighter band can only lower (measured on UR5: margin #2 = margin #1
+        to 6 digits, 17 s of a 85 s solve)."""
+        if (
+            not self.reuses_margin_stage
+            or self.fixed
+            or k == 0
+            or self.solvable is None
+            or self.last_design is None
+            or not np.array_equal(self.torque_margins, self.solvable[0])
+            or not np.all(self.tolerance_margins >= self.solvable[1])
+        ):
+            return None, None, 0.0
+        m_design = self.margin_payload * (1.0 - self.payload_backoff)
+        stage = f"design #{k + 1} (margin #{k} payload)"
+        design = self._design(k, m_design, base, span, stage, warm=self.last_design)  # the closest motion
+        if not design.success:
+            return None, None, 0.0
+        self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
+        return design, self.margin_payload, m_design
+
     def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
         """The attempt's verification figures: the nominal plant, as deployed."""
         return self.run.verify(self.problem, table, stage, fraction)
@@ -249,8 +305,15 @@ class TrackingDesign:
         return shrunk
 
     def _maximize_within_margins(self, stage: str, base: float, span: float) -> NlpResult:
+        """The margin stage. Its hold points are not refined: refinement moved its payload by
+        ~3e-6 relative (UR5, PUMA 560), far inside the design's ``payload_backoff``, at the cost
+        of one to three more IPOPT solves; the design stage refines its own (the motion that
+        ships)."""
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
-        return self.run.nlp(self.open_loop, self.staged(settings), stage, base, base + span / 3)
+        settings = self.staged(settings)
+        settings.refine = False
+        settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound
+        return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
 
     def staged(self, settings: StageSettings) -> StageSettings:
         """Design stages of a zero-order-hold controller also keep the held torque inside the

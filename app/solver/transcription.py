@@ -61,6 +61,18 @@ GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
+# A refinement re-solve restarts from the stage's own primal-dual solution with a few constraints
+# added: IPOPT's warm-start mode with a small barrier parameter, so it does not walk the whole
+# barrier path again (a cold restart from the same primal point took 40-60 iterations).
+REFINE_WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-8,
+    "warm_start_bound_frac": 1e-8,
+    "warm_start_slack_bound_push": 1e-8,
+    "warm_start_slack_bound_frac": 1e-8,
+    "warm_start_mult_bound_push": 1e-8,
+}
 MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
 
 
@@ -356,7 +368,8 @@ class Transcription:
         self.ng = start
         self._layouts[self.ng] = dict(self.slices)
         self.nlp = self.structured.nlp()
-        self._solver_obj: Any = None
+        self._solvers: dict[str, Any] = {}  # "cold" (every stage), "warm" (refinement re-solves)
+        self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
 
     def _torque_expr(self, q: ca.SX, qd: ca.SX, v: ca.SX, m: ca.SX, Dq: ca.SX) -> ca.SX:
@@ -369,23 +382,34 @@ class Transcription:
         Rinv = ca.DM(np.diag(1.0 / self.p.R))
         return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v))
 
-    def _solver(self) -> Any:
+    def _solver(self, warm: bool = False) -> Any:
         """One IPOPT instance per transcription (building it costs more than a warm re-solve).
         Later stages restart from the previous primal solution (IPOPT's own warm-start mode did
         not reduce iterations here). Jacobian and Hessian of the Lagrangian: the exact
         block-structured ones of :mod:`structured`, without SX expansion (measured: same
         iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
-        if self._solver_obj is None:
+        key = "warm" if warm else "cold"
+        if key not in self._solvers:
+            ipopt = ipopt_options(self.time_limit)
+            if warm:
+                ipopt.update(REFINE_WARM_START)
             opts = {
                 "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
-                "ipopt": ipopt_options(self.time_limit),
-                "jac_g": self.structured.jac_g(),
-                "hess_lag": self.structured.hess_lag(),
+                "ipopt": ipopt,
+                "jac_g": self._derivatives()[0],
+                "hess_lag": self._derivatives()[1],
             }
-            self._solver_obj = ca.nlpsol("dlcc", "ipopt", self.nlp, opts)
-        return self._solver_obj
+            self._solvers[key] = ca.nlpsol(f"dlcc_{key}", "ipopt", self.nlp, opts)
+        return self._solvers[key]
+
+    def _derivatives(self) -> tuple[ca.Function, ca.Function]:
+        """The structured Jacobian and Hessian functions (built once per layout, shared by both
+        IPOPT instances)."""
+        if self._derivative_functions is None:
+            self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
+        return self._derivative_functions
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbw, ubw, lbg, ubg) of one stage (:func:`stage_bounds.stage_bounds`)."""
@@ -432,15 +456,15 @@ class Transcription:
     ) -> NlpResult:
         """Solve one stage from ``settings.warm`` (or ``settings.initial``); ``progress(iteration)``
         is called at every IPOPT iteration and may raise :class:`Cancelled`."""
-        result = self._solve_once(settings, stage, progress)
+        result = self._solve_once(settings, stage, progress, refining=settings.ipopt_warm and settings.warm is not None)
         for _ in range(MAX_REFINEMENTS):
-            if not result.success or not (settings.hold_drift or settings.robust_set):
+            if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
                 break
             times = hold_excess_times(self, settings, result.w)
             if not len(times):
                 break
             self.refine(times)
-            again = self._solve_once(replace(settings, warm=result, initial={}), stage, progress)
+            again = self._solve_once(replace(settings, warm=result, initial={}), stage, progress, refining=True)
             again.iterations += result.iterations
             again.seconds += result.seconds
             result = again
@@ -451,9 +475,11 @@ class Transcription:
         self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
         self._build()
 
-    def _solve_once(self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None) -> NlpResult:
+    def _solve_once(
+        self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, refining: bool = False
+    ) -> NlpResult:
         warm = settings.warm is not None
-        solver = self._solver()
+        solver = self._solver(warm=refining)
         lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
             w0 = settings.warm.w.copy()
