@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from app.solver.nlp import StageSettings
+from app.solver.pipeline import hold_seconds
 from app.solver.problem import build_problem, validate_job
-from app.solver.tracking import next_margins
+from app.solver.run import Run
+from app.solver.tracking import TrackingDesign, next_margins
+from app.solver.transcription import Transcription
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -73,3 +78,41 @@ def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
     for f in (None, {"tracking_error_per_joint": [0.0, 0.0], "torque_violation_per_joint": [0.0, 0.0]}):
         tm4, em4, _ = doubled_margins(p, tm, em, 0.002, f)
         assert np.allclose(tm4, 0.04) and np.allclose(em4, 0.02)
+
+
+class _BandOnlyFirst(TrackingDesign):
+    """The design loop with its first verification reported as a band-only overshoot of joint 2
+    (what a 7-DOF wrist does by 0.04 mrad); later attempts are verified for real."""
+
+    def verify(self, table, stage, fraction):  # type: ignore[no-untyped-def]
+        checks = super().verify(table, stage, fraction)
+        if stage == "verify #1":
+            tol = self.problem.tolerance
+            checks = {**checks, "passed": False, "tracking_error_per_joint": [0.9 * tol, 1.001 * tol],
+                      "torque_violation_per_joint": [0.0, 0.0]}  # fmt: skip
+        return checks
+
+
+def test_a_band_only_overshoot_reuses_the_margin_payload_and_the_design_stays_in_the_tighter_band() -> None:
+    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
+    doc["discretization"]["elements"] = 20
+    spec = validate_job(doc)
+    p = build_problem(spec)
+    run = Run(p.spec, None, started=time.perf_counter())
+    tr = Transcription(p, "open-loop", spec.time_limit, hold_seconds=hold_seconds(spec.controller))
+    bound = tr.solve(StageSettings.maximize(spec.payload.max_mass), "bound")
+    loop = _BandOnlyFirst(p, run, tr, bound, fixed=False)
+    final = loop.run_attempts()
+    assert final is not None and final.passed
+    names = [s.stage for s in run.stages]
+    assert names == ["margin #1", "design #1", "design #2 (margin #1 payload)"]  # no second margin stage
+    first, second = loop.records
+    assert second["tolerance_margins"][0] == first["tolerance_margins"][0]  # joint 1 stayed inside: kept
+    assert second["tolerance_margins"][1] >= 2 * first["tolerance_margins"][1]  # joint 2 doubled
+    assert second["torque_margins"] == first["torque_margins"]
+    assert second["design_payload_kg"] == pytest.approx(first["margin_payload_kg"] * (1 - 0.004), rel=1e-9)
+    # the shipped motion keeps joint 2 inside the tighter band at every node (checked on the
+    # reference itself, not through the NLP's constraint values)
+    eps = p.tolerance * (1 - np.asarray(second["tolerance_margins"]))
+    q_ref = p.reference.sample(tr.times)[0]
+    assert np.all(np.abs(final.design.X[:, :2] - q_ref) <= eps[None, :] + 1e-7)
