@@ -5,22 +5,48 @@ between them the inverse dynamics of the solution's polynomials can bulge out of
 (a minimum-effort motion riding the margined envelope does, by up to ~1 % of the stall torque at
 30 elements). :func:`hold_excess_times` evaluates the bounded groups at the middle of every
 controller tick (where the deployed feedforward is held from) and names the ticks to add as hold
-points; :meth:`Transcription.solve` adds them and re-solves (at most ``MAX_REFINEMENTS`` rounds),
+points; :func:`solve_refined` (what :meth:`Transcription.solve` runs) adds them and re-solves
+(at most ``MAX_REFINEMENTS`` rounds, each from the last solution in IPOPT's warm-start mode),
 so the envelope holds at every tick the arm will run, not only at the collocation points.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
-    from app.solver.nlp import StageSettings
+    from app.solver.nlp import NlpResult, StageSettings
     from app.solver.transcription import Transcription
 
 REFINE_EXCESS = 1e-4  # of the stall torque: a held torque this far out between hold points adds one
 REFINE_POINTS_PER_ELEMENT = 4  # refinement points added per element and round
+MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
+
+
+def solve_refined(
+    tr: Transcription, settings: StageSettings, stage: str, progress: Callable[[int], None] | None
+) -> NlpResult:
+    """One stage solved, then (``settings.refine``, bounded held torques) re-solved with hold
+    points added where its held torque left the bound between them, until none does or
+    ``MAX_REFINEMENTS`` rounds; the result counts the iterations and seconds of every solve.
+    ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``."""
+    result = tr.solve_once(settings, stage, progress, warm_mode=settings.ipopt_warm and settings.warm is not None)
+    for _ in range(MAX_REFINEMENTS):
+        if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
+            break
+        times = hold_excess_times(tr, settings, result.w)
+        if not len(times):
+            break
+        tr.refine(times)
+        again = tr.solve_once(replace(settings, warm=result, initial={}), stage, progress, warm_mode=True)
+        again.iterations += result.iterations
+        again.seconds += result.seconds
+        result = again
+    return result
 
 
 def hold_excess_times(tr: Transcription, settings: StageSettings, w: np.ndarray) -> np.ndarray:

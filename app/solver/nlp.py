@@ -16,12 +16,26 @@ import numpy as np
 
 from app.solver.errors import Cancelled
 
+# IPOPT's warm-start mode with a small barrier parameter, for a stage that restarts from the
+# primal-dual solution of a stage with the same objective and a few bounds or constraints changed
+# (a refinement re-solve; a design from the last design): a cold restart from the same primal
+# point walks the whole barrier path again (40-60 iterations on UR5 where this takes 5-30).
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-8,
+    "warm_start_bound_frac": 1e-8,
+    "warm_start_slack_bound_push": 1e-8,
+    "warm_start_slack_bound_frac": 1e-8,
+    "warm_start_mult_bound_push": 1e-8,
+}
 
-def ipopt_options(time_limit: float) -> dict[str, Any]:
+
+def ipopt_options(time_limit: float, warm: bool = False) -> dict[str, Any]:
     """IPOPT settings of every stage. MUMPS with the QAMD ordering (``mumps_pivot_order`` 6)
     factorises the collocation KKT systems ~20 % faster than its default at N = 160 (same
-    iterates). ``time_limit``: wall time per solve (s)."""
-    return {
+    iterates). ``time_limit``: wall time per solve (s); ``warm``: with :data:`WARM_START`."""
+    base = {
         "print_level": 0,
         "sb": "yes",
         "tol": 1e-8,
@@ -33,6 +47,7 @@ def ipopt_options(time_limit: float) -> dict[str, Any]:
         "max_iter": 3000,
         "max_wall_time": float(time_limit),
     }
+    return {**base, **WARM_START} if warm else base
 
 
 @dataclass

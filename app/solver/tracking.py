@@ -15,6 +15,10 @@ band (tolerance margin) or the envelope (torque margin), all doubled when the ve
 no per-joint figures, and before the last attempt grown joint by joint by what the last
 verification measured. Margins that
 leave no feasible motion have their growth halved (twice at most) towards the last solvable ones.
+An attempt after a band-only overshoot (torque margins unchanged, tolerance margins grown) skips
+its margin stage: its design is solved at the last margin payload, from the last design
+(:meth:`TrackingDesign._reused_margin_design`). The margin stage's hold points are not refined
+(its solution only fixes the design payload); the design stage's are.
 See the README, "How the capacity is computed", items 2-3, for the method.
 """
 
@@ -253,8 +257,9 @@ class TrackingDesign:
         return design
 
     reuses_margin_stage = True  # False: every attempt re-solves its margin stage (the robust design)
-    # True: the stages of attempt k > 1 restart IPOPT in warm-start mode from attempt k - 1's (the
-    # robust design, whose attempts differ by a small time-local margin growth)
+    # True (the robust design, whose attempts differ by a time-local margin growth): the margin stage
+    # of attempt k > 1 restarts IPOPT in warm-start mode from attempt k - 1's, and so does the design
+    # stage from the last design when the margin payload moved less than WARM_DESIGN_MOVE
     warm_restarts = False
 
     def _reused_margin_design(self, k: int, base: float, span: float) -> tuple[NlpResult | None, float | None, float]:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -42,7 +42,7 @@ import scipy.sparse as sps
 
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
-from app.solver.hold_refinement import hold_excess_times, map_duals
+from app.solver.hold_refinement import map_duals, solve_refined
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -61,19 +61,6 @@ GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
-# A refinement re-solve restarts from the stage's own primal-dual solution with a few constraints
-# added: IPOPT's warm-start mode with a small barrier parameter, so it does not walk the whole
-# barrier path again (a cold restart from the same primal point took 40-60 iterations).
-REFINE_WARM_START = {
-    "warm_start_init_point": "yes",
-    "mu_init": 1e-6,
-    "warm_start_bound_push": 1e-8,
-    "warm_start_bound_frac": 1e-8,
-    "warm_start_slack_bound_push": 1e-8,
-    "warm_start_slack_bound_frac": 1e-8,
-    "warm_start_mult_bound_push": 1e-8,
-}
-MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
 
 
 @dataclass(frozen=True)
@@ -390,26 +377,19 @@ class Transcription:
         iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
         key = "warm" if warm else "cold"
         if key not in self._solvers:
-            ipopt = ipopt_options(self.time_limit)
-            if warm:
-                ipopt.update(REFINE_WARM_START)
+            if self._derivative_functions is None:  # shared by both instances
+                self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
+            jac_g, hess_lag = self._derivative_functions
             opts = {
                 "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
-                "ipopt": ipopt,
-                "jac_g": self._derivatives()[0],
-                "hess_lag": self._derivatives()[1],
+                "ipopt": ipopt_options(self.time_limit, warm),
+                "jac_g": jac_g,
+                "hess_lag": hess_lag,
             }
             self._solvers[key] = ca.nlpsol(f"dlcc_{key}", "ipopt", self.nlp, opts)
         return self._solvers[key]
-
-    def _derivatives(self) -> tuple[ca.Function, ca.Function]:
-        """The structured Jacobian and Hessian functions (built once per layout, shared by both
-        IPOPT instances)."""
-        if self._derivative_functions is None:
-            self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
-        return self._derivative_functions
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbw, ubw, lbg, ubg) of one stage (:func:`stage_bounds.stage_bounds`)."""
@@ -454,32 +434,22 @@ class Transcription:
     def solve(
         self, settings: StageSettings, stage: str = "", progress: Callable[[int], None] | None = None
     ) -> NlpResult:
-        """Solve one stage from ``settings.warm`` (or ``settings.initial``); ``progress(iteration)``
-        is called at every IPOPT iteration and may raise :class:`Cancelled`."""
-        result = self._solve_once(settings, stage, progress, refining=settings.ipopt_warm and settings.warm is not None)
-        for _ in range(MAX_REFINEMENTS):
-            if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
-                break
-            times = hold_excess_times(self, settings, result.w)
-            if not len(times):
-                break
-            self.refine(times)
-            again = self._solve_once(replace(settings, warm=result, initial={}), stage, progress, refining=True)
-            again.iterations += result.iterations
-            again.seconds += result.seconds
-            result = again
-        return result
+        """Solve one stage from ``settings.warm`` (or ``settings.initial``), its hold points refined
+        (:func:`hold_refinement.solve_refined`); ``progress(iteration)`` is called at every IPOPT
+        iteration and may raise :class:`Cancelled`."""
+        return solve_refined(self, settings, stage, progress)
 
     def refine(self, times: np.ndarray) -> None:
         """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""
         self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
         self._build()
 
-    def _solve_once(
-        self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, refining: bool = False
+    def solve_once(
+        self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, warm_mode: bool = False
     ) -> NlpResult:
+        """One IPOPT solve of a stage (``warm_mode``: IPOPT's warm-start mode, ``nlp.WARM_START``)."""
         warm = settings.warm is not None
-        solver = self._solver(warm=refining)
+        solver = self._solver(warm=warm_mode)
         lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
             w0 = settings.warm.w.copy()
