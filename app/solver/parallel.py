@@ -24,7 +24,6 @@ Each forked worker inherits the job process's address-space limit (``RLIMIT_AS``
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing
 import os
 import signal
@@ -33,7 +32,6 @@ from typing import Any, TypeVar
 
 PROCESSES_ENV = "DLCC_SOLVER_PROCESSES"
 MAX_PROCESSES = 8
-_PR_SET_PDEATHSIG = 1
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -94,12 +92,10 @@ def _run(index: int) -> Any:
 
 
 def _die_with_parent(parent: int) -> None:
-    """SIGKILL this worker when the job's process ``parent`` ends (Linux ``prctl``; elsewhere a
-    no-op); a parent already gone before the call ends the worker at once."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
+    """SIGKILL this worker when the job's process ``parent`` ends; a parent already gone before
+    the call ends the worker at once (the supervised children's own rule, :mod:`worker.procutil`)."""
+    from worker.procutil import die_with_parent
+
+    die_with_parent(signal.SIGKILL)
     if os.getppid() != parent:
         os._exit(1)
