@@ -92,6 +92,11 @@ class Settings(BaseSettings):
     job_memory_limit: int = Field(
         2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."
     )
+    spare_children: bool = Field(
+        True,
+        description="Keep one solver child per job slot started and imported ahead of its job"
+        " (worker.spares: ~1 s less per job, ~150 MB resident per idle spare).",
+    )
     metrics_dir: Path | None = Field(
         None, description="prometheus_client multiprocess directory shared by the API and workers."
     )

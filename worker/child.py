@@ -1,10 +1,11 @@
 """The solver child process: ``python -m worker.child FD [MEMORY_LIMIT]``.
 
-Reads the job document (JSON) from stdin, runs the solver pipeline and writes JSON lines to file
-descriptor ``FD`` (stdout is left to the numerical libraries). ``MEMORY_LIMIT`` (bytes, 0 = none)
-becomes the process's address-space limit (``RLIMIT_AS``), set before the numerical libraries are
-imported: an allocation beyond it fails (``MemoryError``, reported as kind ``memory``) or kills
-the process, and either way the job fails with that reason.
+Imports the solver pipeline, says ``ready``, then reads the job document (JSON) from stdin (so a
+spare child, :mod:`worker.spares`, waits there already imported), runs the pipeline and writes
+JSON lines to file descriptor ``FD`` (stdout is left to the numerical libraries).
+``MEMORY_LIMIT`` (bytes, 0 = none) becomes the process's address-space limit (``RLIMIT_AS``),
+set before the numerical libraries are imported: an allocation beyond it fails (``MemoryError``,
+reported as kind ``memory``) or kills the process, and either way the job fails with that reason.
 
 - ``{"type": "progress", "stage", "fraction", "iteration", "message"}`` (throttled)
 - ``{"type": "result", "result": {...}}``: the result document, serialised once here through
@@ -132,10 +133,10 @@ def main(argv: list[str]) -> int:
     _lower_priority()
     _function_cache()
     channel = _Channel(int(argv[0]))
-    document = json.loads(sys.stdin.read())
     try:
         solve = _load_solver()
         channel.send({"type": "ready"})
+        document = json.loads(sys.stdin.read())  # after the imports: a spare waits here (worker.spares)
         result = solve(document, channel.progress)
     except MemoryError:
         channel.send({"type": "error", "kind": "memory", "message": f"memory limit exceeded ({limit} bytes)"})

@@ -26,6 +26,7 @@ from app.solver.parallel import share_cores
 from worker import metrics
 from worker.backoff import Backoff
 from worker.queue import JobQueue
+from worker.spares import Spares
 from worker.supervisor import Attempt
 
 ORPHAN_AGE = 5.0  # s: a queued job whose message is in no queue this long is re-enqueued
@@ -50,6 +51,7 @@ class Worker:
         self._active: set[threading.Thread] = set()
         self._lock = threading.Lock()
         self.jobs_done = 0
+        self.spares: Spares | None = None  # started by run() (settings.spare_children)
         most = settings.heartbeat_backoff_max
         self._queue_backoff = Backoff("queue read", log, maximum=most)
         self._db_backoff = Backoff("database", log, maximum=most)
@@ -78,6 +80,9 @@ class Worker:
         log.info("worker %s: %d slot(s), queue %s", self.worker_id, self.concurrency, self._queue_label())
         sweeper = threading.Thread(target=self._sweep_loop, daemon=True, name="sweeper")
         sweeper.start()
+        if self.settings.spare_children:
+            self.spares = Spares(self.settings, self.concurrency)
+            self.spares.start()
         try:
             while not self.draining.is_set():
                 if not self._slots.acquire(timeout=0.2):
@@ -101,6 +106,8 @@ class Worker:
                 t.start()
         finally:
             self._wait_active()
+            if self.spares is not None:
+                self.spares.close()
             self.store.dispose()
             log.info("worker %s: stopped after %d job(s)", self.worker_id, self.jobs_done)
 
@@ -172,7 +179,7 @@ class Worker:
                 return
             log.info("job %s: attempt %d started", job_id, claim.attempt)
             t0 = time.monotonic()
-            outcome = Attempt(self.store, self.settings, claim, self.stop_now).run()
+            outcome = Attempt(self.store, self.settings, claim, self.stop_now, self.spares).run()
             log.info("job %s: attempt %d -> %s", job_id, claim.attempt, outcome)
             metrics.attempt_ended(outcome, time.monotonic() - t0)
             if outcome == "released":

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import threading
 import time
-from functools import partial
 from typing import Any
 
 from app.db.models import JobStatus
@@ -28,7 +27,7 @@ from app.settings import Settings
 from worker.backoff import Backoff
 from worker.child import is_memory_failure
 from worker.final_write import write_final
-from worker.procutil import child_preexec
+from worker.spares import Spares, start_child
 
 log = logging.getLogger("dlcc.worker")
 
@@ -42,8 +41,11 @@ EXIT_GRACE_S = 5.0  # s a child may take to exit after its final message before 
 class Attempt:
     """Run ``claim`` to completion (or cancellation, time limit, loss, shutdown)."""
 
-    def __init__(self, store: JobStore, settings: Settings, claim: Claim, stop_now: threading.Event) -> None:
+    def __init__(
+        self, store: JobStore, settings: Settings, claim: Claim, stop_now: threading.Event, spares: Spares | None = None
+    ) -> None:
         self.store = store
+        self.spares = spares
         self.settings = settings
         self.claim = claim
         self.stop_now = stop_now
@@ -56,18 +58,14 @@ class Attempt:
 
     # ------------------------------------------------------------------ child process
     def _spawn(self) -> None:
-        read_fd, write_fd = os.pipe()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "worker.child", str(write_fd), str(self.settings.job_memory_limit)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            pass_fds=(write_fd,),
-            preexec_fn=partial(child_preexec, os.getpid()),  # needed for PDEATHSIG
-            close_fds=True,
-        )
-        os.close(write_fd)
-        threading.Thread(target=self._read, args=(read_fd,), daemon=True, name="child-reader").start()
+        """The job's child: a spare that is already imported (:mod:`worker.spares`), or a new one."""
+        child = self.spares.take() if self.spares is not None else None
+        how = "a spare, started ahead"
+        if child is None:
+            child, how = start_child(self.settings), "started for it"
+        self.proc = child.proc
+        log.info("job %s: solver child %d (%s)", self.claim.job_id, child.proc.pid, how)
+        threading.Thread(target=self._read, args=(child.messages_fd,), daemon=True, name="child-reader").start()
         self._stderr_reader = threading.Thread(target=self._read_stderr, daemon=True, name="child-stderr")
         self._stderr_reader.start()
         assert self.proc.stdin is not None

@@ -31,15 +31,20 @@ WARM_START = {
 }
 
 
-def ipopt_options(time_limit: float, warm: bool = False) -> dict[str, Any]:
+TOL = 1e-8  # IPOPT's convergence tolerance (scaled NLP error) of every stage unless it says otherwise
+
+
+def ipopt_options(time_limit: float, warm: bool = False, tol: float | None = None) -> dict[str, Any]:
     """IPOPT settings of every stage. MUMPS with the QAMD ordering (``mumps_pivot_order`` 6)
     factorises the collocation KKT systems ~20 % faster than its default at N = 160 (same
-    iterates). ``time_limit``: wall time per solve (s); ``warm``: with :data:`WARM_START`."""
+    iterates). ``time_limit``: wall time per solve (s); ``warm``: with :data:`WARM_START`;
+    ``tol``: the convergence tolerance (default :data:`TOL`; acceptable level 100x it)."""
+    tol = TOL if tol is None else float(tol)
     base = {
         "print_level": 0,
         "sb": "yes",
-        "tol": 1e-8,
-        "acceptable_tol": 1e-6,
+        "tol": tol,
+        "acceptable_tol": 100.0 * tol,
         "acceptable_iter": 10,
         "linear_solver": "mumps",
         "mumps_pivot_order": 6,
@@ -113,6 +118,7 @@ class StageSettings:
     # start IPOPT in its warm-start mode from ``warm``'s primal-dual point (small barrier
     # parameter): for a stage that only tightens a few bounds of the stage ``warm`` solved
     ipopt_warm: bool = False
+    tol: float | None = None  # IPOPT's convergence tolerance of this stage (None: TOL)
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

@@ -24,6 +24,7 @@ Conventions (the same physical model as the job document, DESIGN section 4):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -82,6 +83,42 @@ class ClosedForm2R:
         r2 = tau[1] - a3 * s2 * x3 * x3 - self.g * a5 * c12 - self.friction[1] * x4
         det = d11 * d22 - d12 * d12
         return np.array([(d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det])
+
+    def rk4_hold(self, payload_kg: float, x: np.ndarray, tau: np.ndarray, h: float, steps: int) -> np.ndarray:
+        """``steps`` classical RK4 steps of size ``h`` (s) from ``x = (q, qdot)`` with ``tau`` (N m)
+        held: the states after each step, (steps, 4). The same equations as
+        :meth:`forward_dynamics` on Python floats (a hold integrated step by step is dominated by
+        numpy's per-call cost on 2-vectors: this is ~5x faster, equal to rounding; see
+        tests/solver/test_plants.py)."""
+        a1, a2, a3, a4, a5 = (float(a) for a in self._a(payload_kg))
+        g, b1, b2 = float(self.g), float(self.friction[0]), float(self.friction[1])
+        t1, t2 = float(tau[0]), float(tau[1])
+        cos, sin = math.cos, math.sin
+
+        def acc(q1: float, q2: float, x3: float, x4: float) -> tuple[float, float]:
+            c2, s2 = cos(q2), sin(q2)
+            c1, c12 = cos(q1), cos(q1 + q2)
+            d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+            r1 = t1 + a3 * s2 * (2 * x3 * x4 + x4 * x4) - g * (a4 * c1 + a5 * c12) - b1 * x3
+            r2 = t2 - a3 * s2 * x3 * x3 - g * a5 * c12 - b2 * x4
+            det = d11 * d22 - d12 * d12
+            return (d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det
+
+        q1, q2, v1, v2 = (float(v) for v in x)
+        out = np.empty((steps, 4))
+        half, sixth = 0.5 * h, h / 6.0
+        for i in range(steps):
+            k1a, k1b = acc(q1, q2, v1, v2)
+            p1, p2, w1, w2 = q1 + half * v1, q2 + half * v2, v1 + half * k1a, v2 + half * k1b
+            k2a, k2b = acc(p1, p2, w1, w2)
+            r1, r2, y1, y2 = q1 + half * w1, q2 + half * w2, v1 + half * k2a, v2 + half * k2b
+            k3a, k3b = acc(r1, r2, y1, y2)
+            s1, s2, z1, z2 = q1 + h * y1, q2 + h * y2, v1 + h * k3a, v2 + h * k3b
+            k4a, k4b = acc(s1, s2, z1, z2)
+            q1, q2 = q1 + sixth * (v1 + 2.0 * w1 + 2.0 * y1 + z1), q2 + sixth * (v2 + 2.0 * w2 + 2.0 * y2 + z2)
+            v1, v2 = v1 + sixth * (k1a + 2.0 * k2a + 2.0 * k3a + k4a), v2 + sixth * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+            out[i] = (q1, q2, v1, v2)
+        return out
 
 
 class PinocchioPlant:

@@ -79,7 +79,7 @@ def _guide(table: GainTable) -> np.ndarray | None:
 
 
 def _too_far(table: GainTable, guide: np.ndarray | None, t: float, x: np.ndarray) -> bool:
-    if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > DIVERGED_STATE:
+    if not float(np.max(np.abs(x))) <= DIVERGED_STATE:  # also NaN
         return True
     if guide is None:
         return False
@@ -90,7 +90,11 @@ def _too_far(table: GainTable, guide: np.ndarray | None, t: float, x: np.ndarray
 
 def rk4_hold(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray, h: float, steps: int) -> np.ndarray:
     """States after each of ``steps`` RK4 steps of size ``h`` (s) with the torque ``u`` (N m) held,
-    (steps, 2n). The gateway's device model integrates its hold with this too."""
+    (steps, 2n). The gateway's device model integrates its hold with this too. A plant with its
+    own ``rk4_hold`` (the closed-form 2R arm: the same scheme on floats) integrates itself."""
+    own = getattr(plant, "rk4_hold", None)
+    if own is not None:
+        return own(payload, x, u, h, steps)
     n = plant.dof
     fd = plant.forward_dynamics
 

@@ -41,6 +41,12 @@ MAX_TORQUE_MARGIN = 0.45  # of the stall torque
 MAX_TOLERANCE_MARGIN = 0.85  # of the tolerance
 MAX_PAYLOAD_BACKOFF = 0.45
 WARM_DESIGN_MOVE = 1e-3  # relative margin-payload change below which a design restarts from the last
+# IPOPT tolerance of the margin stage: it only picks the design payload, which the design stage
+# then holds to nlp.TOL. Measured against 1e-8 (payload change as a fraction of the default
+# payload_backoff 2e-3, IPOPT iterations): polynomial N = 20 -0.049 (34 -> 23), N = 40 -0.009
+# (35 -> 26); harmonic -0.003 (41 -> 33), -0.001 (29 -> 21); point-to-point -0.000. 1e-5 lost up to
+# 0.12 of the back-off (polynomial, N = 20)
+MARGIN_TOL = 1e-6
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE = 0.35, 0.45  # of the pipeline's progress, all attempts
 
@@ -313,11 +319,16 @@ class TrackingDesign:
         """The margin stage. Its hold points are not refined: refinement moved its payload by
         ~3e-6 relative (UR5, PUMA 560), far inside the design's ``payload_backoff``, at the cost
         of one to three more IPOPT solves; the design stage refines its own (the motion that
-        ships)."""
+        ships). For the same reason it converges to :data:`MARGIN_TOL`, not ``nlp.TOL``."""
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
         settings = self.staged(settings)
-        settings.refine = False
-        settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound
+        settings.refine, settings.tol = False, MARGIN_TOL
+        # warm-start mode only when the band is the last margin stage's: a grown tolerance margin
+        # moves state bounds past the last solution, and the small barrier parameter then crawls
+        # (robust harmonic attempt 2: 50 iterations, 10 s, against 34 and 3 s from a cold start;
+        # attempt 3, profile grown only: 2 iterations warm, 36 cold)
+        band_kept = self.solvable is not None and np.array_equal(self.tolerance_margins, self.solvable[1])
+        settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound and band_kept
         return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
 
     def staged(self, settings: StageSettings) -> StageSettings:

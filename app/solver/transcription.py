@@ -355,7 +355,7 @@ class Transcription:
         self.ng = start
         self._layouts[self.ng] = dict(self.slices)
         self.nlp = self.structured.nlp()
-        self._solvers: dict[str, Any] = {}  # "cold" (every stage), "warm" (refinement re-solves)
+        self._solvers: dict[str, Any] = {}  # by _solver's key: "cold", "warm", "cold_tol1em06", ...
         self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
 
@@ -369,13 +369,12 @@ class Transcription:
         Rinv = ca.DM(np.diag(1.0 / self.p.R))
         return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v))
 
-    def _solver(self, warm: bool = False) -> Any:
-        """One IPOPT instance per transcription (building it costs more than a warm re-solve).
-        Later stages restart from the previous primal solution (IPOPT's own warm-start mode did
-        not reduce iterations here). Jacobian and Hessian of the Lagrangian: the exact
+    def _solver(self, warm: bool = False, tol: float | None = None) -> Any:
+        """One IPOPT instance per transcription and (warm-start mode, tolerance): building one
+        costs more than a warm re-solve. Jacobian and Hessian of the Lagrangian: the exact
         block-structured ones of :mod:`structured`, without SX expansion (measured: same
         iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
-        key = "warm" if warm else "cold"
+        key = ("warm" if warm else "cold") + ("" if tol is None else f"_tol{tol:.0e}".replace("-", "m"))
         if key not in self._solvers:
             if self._derivative_functions is None:  # shared by both instances
                 self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
@@ -384,7 +383,7 @@ class Transcription:
                 "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
-                "ipopt": ipopt_options(self.time_limit, warm),
+                "ipopt": ipopt_options(self.time_limit, warm, tol),
                 "jac_g": jac_g,
                 "hess_lag": hess_lag,
             }
@@ -449,7 +448,7 @@ class Transcription:
     ) -> NlpResult:
         """One IPOPT solve of a stage (``warm_mode``: IPOPT's warm-start mode, ``nlp.WARM_START``)."""
         warm = settings.warm is not None
-        solver = self._solver(warm=warm_mode)
+        solver = self._solver(warm=warm_mode, tol=settings.tol)
         lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
             w0 = settings.warm.w.copy()

@@ -231,6 +231,14 @@ def solver_children(worker_pid: int) -> list[int]:
     return out
 
 
+def job_child(svc: Service, job_id: str) -> int:
+    """Pid of the solver child that ran ``job_id`` (the worker logs it when the attempt starts;
+    the worker's other children are spares waiting for the next job, worker.spares)."""
+    found = re.findall(rf"job {re.escape(job_id)}: solver child (\d+)", svc.worker_logs())
+    assert found, f"no solver child logged for job {job_id}"
+    return int(found[-1])
+
+
 def pid_alive(pid: int) -> bool:
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()

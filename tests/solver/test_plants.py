@@ -112,3 +112,28 @@ def test_ur5_urdf_plant_agrees_too():
     for q, qd, tau, mp in states(6, 15, 4):
         ours = np.asarray(arm.forward_dynamics(q, qd, tau, mp), dtype=float).ravel()
         assert rel_err(plant.forward_dynamics(q, qd, tau, mp), ours) < REL
+
+
+def test_2r_hold_integrator_equals_pinocchio_held_torque_runs():
+    """The closed-form arm integrates its own zero-order holds (floats, no numpy per step): the
+    same RK4 steps on pinocchio's model of the same arm (built programmatically, integrated by the
+    generic ``sampled.rk4_hold``) end in the same states to 1e-10, with friction and a payload."""
+    from app.solver.plants import _planar_pinocchio
+    from app.solver.sampled import rk4_hold
+
+    doc = robot_doc("seed-harmonic.json")
+    b = np.array([0.3, 0.1])
+    closed = independent_plant(doc, viscous_friction=b.tolist())
+    assert isinstance(closed, ClosedForm2R) and hasattr(closed, "rk4_hold")
+    links = [(lk["length"], lk["com"], lk["mass"], lk["inertia"]) for lk in doc["links"]]
+    oracle = _planar_pinocchio(links, float(doc.get("gravity", 9.81)), b)
+    assert not hasattr(oracle, "rk4_hold")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-4, 4, 2)])
+        u, m = rng.uniform(-60, 60, 2), rng.uniform(0, 5)
+        mine = rk4_hold(closed, m, x, u, 1e-3 / 4, 4)
+        theirs = rk4_hold(oracle, m, x, u, 1e-3 / 4, 4)
+        assert mine.shape == (4, 4)
+        assert rel_err(mine, theirs) < REL
+        assert rel_err(mine[-1], x) > 1e-6  # the hold moved the arm

@@ -116,3 +116,28 @@ def test_a_band_only_overshoot_reuses_the_margin_payload_and_the_design_stays_in
     eps = p.tolerance * (1 - np.asarray(second["tolerance_margins"]))
     q_ref = p.reference.sample(tr.times)[0]
     assert np.all(np.abs(final.design.X[:, :2] - q_ref) <= eps[None, :] + 1e-7)
+
+
+def test_the_margin_stage_tolerance_moves_its_payload_far_less_than_the_payload_backoff() -> None:
+    """The margin stage converges to ``MARGIN_TOL`` (its payload only sets the design payload,
+    backed off by ``payload_backoff``): the same stage converged to ``nlp.TOL`` is the oracle."""
+    from app.solver.nlp import TOL
+    from app.solver.tracking import MARGIN_TOL
+
+    doc = json.loads((ROOT / "examples" / "seed-polynomial.json").read_text())
+    doc["discretization"]["elements"] = 20
+    spec = validate_job(doc)
+    p = build_problem(spec)
+    run = Run(p.spec, None, started=time.perf_counter())
+    tr = Transcription(p, "open-loop", spec.time_limit, hold_seconds=hold_seconds(spec.controller))
+    bound = tr.solve(StageSettings.maximize(spec.payload.max_mass), "bound")
+    loop = TrackingDesign(p, run, tr, bound, fixed=False)
+    loose = loop._maximize_within_margins("margin #1", 0.0, 1.0)
+    settings = loop.staged(StageSettings.maximize(bound.payload, loop.torque_margins, loop.tolerance_margins, bound))
+    settings.refine = False
+    tight = tr.solve(settings, "margin, tight")
+    assert MARGIN_TOL > TOL and settings.tol is None
+    assert loose.success and tight.success
+    assert loose.iterations < tight.iterations
+    assert abs(loose.payload - tight.payload) <= 0.1 * spec.controller.payload_backoff * tight.payload
+    assert loose.payload < bound.payload and tight.payload < bound.payload

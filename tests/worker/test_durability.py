@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.api.harness import AUTH, Service, pid_alive, quick_job, slow_job, small_job, solver_children
+from tests.api.harness import AUTH, Service, job_child, pid_alive, quick_job, slow_job, small_job, solver_children
 
 SLOW_ELEMENTS = int(os.environ.get("DLCC_TEST_SLOW_ELEMENTS", "200"))
 
@@ -65,7 +65,8 @@ def test_cancel_of_running_solve_ends_within_2s(service_factory) -> None:
     with svc.client() as c:
         job = svc.submit(c, slow_job(SLOW_ELEMENTS, "cancel me"))
         _wait_mid_solve(svc, c, job["id"])
-        children = solver_children(w.pid)
+        child = job_child(svc, job["id"])
+        assert child in solver_children(w.pid)
         t0 = time.monotonic()
         r = c.post(f"/jobs/{job['id']}/cancel", headers=AUTH)
         assert r.status_code == 202 and r.json()["cancel_requested"]
@@ -73,7 +74,7 @@ def test_cancel_of_running_solve_ends_within_2s(service_factory) -> None:
         elapsed = time.monotonic() - t0
         assert done["status"] == "cancelled"
         assert elapsed < 2.0, f"cancel took {elapsed:.2f} s"
-        assert not any(pid_alive(p) for p in children), "the solver child was stopped"
+        assert not pid_alive(child), "the solver child was stopped"
         assert c.get(f"/jobs/{job['id']}/result").status_code == 409
         # The worker is free again: a quick job still runs.
         nxt = svc.submit(c, quick_job("after cancel"))
