@@ -80,6 +80,17 @@ def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
         assert np.allclose(tm4, 0.04) and np.allclose(em4, 0.02)
 
 
+def _bound_at_20_elements(example: str) -> tuple:
+    """An example at N = 20: its spec, problem, a fresh run, its transcription and the bound."""
+    doc = json.loads((ROOT / "examples" / example).read_text())
+    doc["discretization"]["elements"] = 20
+    spec = validate_job(doc)
+    p = build_problem(spec)
+    run = Run(p.spec, None, started=time.perf_counter())
+    tr = Transcription(p, "open-loop", spec.time_limit, hold_seconds=hold_seconds(spec.controller))
+    return spec, p, run, tr, tr.solve(StageSettings.maximize(spec.payload.max_mass), "bound")
+
+
 class _BandOnlyFirst(TrackingDesign):
     """The design loop with its first verification reported as a band-only overshoot of joint 2
     (what a 7-DOF wrist does by 0.04 mrad); later attempts are verified for real."""
@@ -94,13 +105,7 @@ class _BandOnlyFirst(TrackingDesign):
 
 
 def test_a_band_only_overshoot_reuses_the_margin_payload_and_the_design_stays_in_the_tighter_band() -> None:
-    doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
-    doc["discretization"]["elements"] = 20
-    spec = validate_job(doc)
-    p = build_problem(spec)
-    run = Run(p.spec, None, started=time.perf_counter())
-    tr = Transcription(p, "open-loop", spec.time_limit, hold_seconds=hold_seconds(spec.controller))
-    bound = tr.solve(StageSettings.maximize(spec.payload.max_mass), "bound")
+    spec, p, run, tr, bound = _bound_at_20_elements("seed-harmonic.json")
     loop = _BandOnlyFirst(p, run, tr, bound, fixed=False)
     final = loop.run_attempts()
     assert final is not None and final.passed
@@ -124,13 +129,7 @@ def test_the_margin_stage_tolerance_moves_its_payload_far_less_than_the_payload_
     from app.solver.nlp import TOL
     from app.solver.tracking import MARGIN_TOL
 
-    doc = json.loads((ROOT / "examples" / "seed-polynomial.json").read_text())
-    doc["discretization"]["elements"] = 20
-    spec = validate_job(doc)
-    p = build_problem(spec)
-    run = Run(p.spec, None, started=time.perf_counter())
-    tr = Transcription(p, "open-loop", spec.time_limit, hold_seconds=hold_seconds(spec.controller))
-    bound = tr.solve(StageSettings.maximize(spec.payload.max_mass), "bound")
+    spec, p, run, tr, bound = _bound_at_20_elements("seed-polynomial.json")
     loop = TrackingDesign(p, run, tr, bound, fixed=False)
     loose = loop._maximize_within_margins("margin #1", 0.0, 1.0)
     settings = loop.staged(StageSettings.maximize(bound.payload, loop.torque_margins, loop.tolerance_margins, bound))
