@@ -21,12 +21,18 @@ def die_with_parent(sig: int = signal.SIGKILL) -> None:
         return
 
 
+def die_with(expected_parent: int) -> None:
+    """SIGKILL this process when its parent (thread) dies; exit at once if ``expected_parent``
+    is already gone (it died before the request was made)."""
+    die_with_parent(signal.SIGKILL)
+    if os.getppid() != expected_parent:
+        os._exit(1)
+
+
 def child_preexec(expected_parent: int) -> None:
     """``preexec_fn`` for supervised children: own process group, killed with the parent."""
     os.setpgid(0, 0)
-    die_with_parent(signal.SIGKILL)
-    if os.getppid() != expected_parent:  # parent already gone
-        os._exit(1)
+    die_with(expected_parent)
 
 
 def rss_bytes(pid: int | None = None) -> int:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import signal
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -94,8 +93,6 @@ def _run(index: int) -> Any:
 def _die_with_parent(parent: int) -> None:
     """SIGKILL this worker when the job's process ``parent`` ends; a parent already gone before
     the call ends the worker at once (the supervised children's own rule, :mod:`worker.procutil`)."""
-    from worker.procutil import die_with_parent
+    from worker.procutil import die_with
 
-    die_with_parent(signal.SIGKILL)
-    if os.getppid() != parent:
-        os._exit(1)
+    die_with(parent)

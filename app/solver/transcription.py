@@ -355,7 +355,7 @@ class Transcription:
         self.ng = start
         self._layouts[self.ng] = dict(self.slices)
         self.nlp = self.structured.nlp()
-        self._solvers: dict[str, Any] = {}  # by _solver's key: "cold", "warm", "cold_tol1em06", ...
+        self._solvers: dict[tuple[bool, float | None], Any] = {}  # by (warm-start mode, tolerance)
         self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
 
@@ -374,9 +374,9 @@ class Transcription:
         costs more than a warm re-solve. Jacobian and Hessian of the Lagrangian: the exact
         block-structured ones of :mod:`structured`, without SX expansion (measured: same
         iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
-        key = ("warm" if warm else "cold") + ("" if tol is None else f"_tol{tol:.0e}".replace("-", "m"))
+        key = (warm, tol)
         if key not in self._solvers:
-            if self._derivative_functions is None:  # shared by both instances
+            if self._derivative_functions is None:  # shared by every instance
                 self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
             jac_g, hess_lag = self._derivative_functions
             opts = {
@@ -387,7 +387,8 @@ class Transcription:
                 "jac_g": jac_g,
                 "hess_lag": hess_lag,
             }
-            self._solvers[key] = ca.nlpsol(f"dlcc_{key}", "ipopt", self.nlp, opts)
+            name = f"dlcc_{'warm' if warm else 'cold'}_{len(self._solvers)}"
+            self._solvers[key] = ca.nlpsol(name, "ipopt", self.nlp, opts)
         return self._solvers[key]
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
