@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from app.schemas import HjbTrackingController
@@ -177,9 +179,18 @@ def smallest_inertia(plant: Plant, payload: float, x_ref: np.ndarray, stride: in
     return np.min([1.0 / np.diag(np.linalg.inv(plant.mass_matrix(x[:n], payload))) for x in rows], axis=0)
 
 
-def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingController) -> GainTable:
+def tracking_table(
+    problem: Problem,
+    design: NlpResult,
+    spec: HjbTrackingController,
+    feedforward_scale: tuple[float, float] = (1.0, 1.0),
+) -> GainTable:
     """The default controller: Riccati feedback on the designed motion, redesigned (torque weights
-    raised joint by joint) until the sampled error dynamics contract at every sample."""
+    raised joint by joint) until the sampled error dynamics contract at every sample.
+
+    ``feedforward_scale`` = (link mass factor, payload factor): the feedforward is the inverse
+    dynamics of the model with its link masses and inertias and the design payload scaled so
+    (the robust design's; 1, 1 = the model itself). The feedback is designed on the model."""
     n = problem.dof
     grid = problem.grid
     hold, delay = _sampling(problem)
@@ -193,11 +204,14 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
     lo, hi = -problem.stall - problem.slope * sp, problem.stall - problem.slope * sp
     env = ((lo.min(axis=0), lo.max(axis=0)), (hi.min(axis=0), hi.max(axis=0)))
     room = FEEDBACK_ROOM * spec.torque_margin * problem.stall
-    u_ff = held_feedforward(u2, env, room, tick_means(problem, design, t))
+    u_model = held_feedforward(u2, env, room, tick_means(problem, design, t))  # the feedback's linearisation
+    u_ff = u_model
+    if feedforward_scale != (1.0, 1.0):
+        u_ff = _scaled_feedforward(problem, design, feedforward_scale, t, t2, env, room)
     plant = independent_plant(problem.robot_document())
     inertia = smallest_inertia(plant, design.payload, x_ref)
     Q, R = feedback_weights(spec.feedback, problem.tolerance, problem.stall, inertia, BANDWIDTH_FRACTION * spec.rate_hz)
-    A, B = linearised_model(problem.arm, design.payload, x_ref, u_ff)
+    A, B = linearised_model(problem.arm, design.payload, x_ref, u_model)
     omega = BANDWIDTH_FRACTION * spec.rate_hz
     R = cap_poles(A[:: max(1, len(t) // CAP_SAMPLES)], B[:: max(1, len(t) // CAP_SAMPLES)], Q, R, omega)
     design_kind = "riccati-sweep"
@@ -222,6 +236,22 @@ def tracking_table(problem: Problem, design: NlpResult, spec: HjbTrackingControl
         joints = worst_mode_joints(F[int(np.argmax(radii))], n)  # the hold destabilises: slow that mode
         R[joints, joints] *= REDESIGN_FACTOR
     return table
+
+
+def _scaled_feedforward(
+    problem: Problem,
+    design: NlpResult,
+    scale: tuple[float, float],
+    t: np.ndarray,
+    t2: np.ndarray,
+    envelope_of: tuple[tuple, tuple],
+    room: np.ndarray | float,
+) -> np.ndarray:
+    """The held feedforward (N m, (T, n)) of the model with link masses x ``scale[0]`` and the
+    design payload x ``scale[1]`` along the designed motion (see :func:`tracking_table`)."""
+    scaled = replace(problem, arm=problem.arm.scaled(scale[0]))
+    loaded = replace(design, payload=design.payload * scale[1])
+    return held_feedforward(feedforward(scaled, loaded, t2), envelope_of, room, tick_means(scaled, loaded, t))
 
 
 def _error_table(

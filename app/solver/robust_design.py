@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from app.schemas.job import FeedbackWeights
+from app.solver.controllers import tracking_table
 from app.solver.gains import GainTable
 from app.solver.nlp import MarginProfile, NlpResult, StageSettings
 from app.solver.parallel import forked_map
@@ -58,7 +59,22 @@ from app.solver.tracking import (
 from app.solver.transcription import Transcription
 
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
-PROFILE_GROWTH = 1.25  # measured excess x this = time-local margin growth (1.0 converged too slowly)
+# measured excess x this = time-local margin growth, at the first, second and later growths: a
+# first growth close to the excess keeps the payload (seed polynomial path, robust / bound 0.895 at
+# 1.25, 0.906 at 1.1), an excess left after it grows faster (point-to-point at 1.1 throughout left
+# 0.03-0.1 N m at every attempt and never verified; 1.0 converged too slowly everywhere)
+PROFILE_GROWTHS = (1.1, 1.25, 1.5)
+# The feedforward of the robust design is the model's inverse dynamics with link masses and payload
+# scaled half-way to the heaviest vertex of the mass box (1 + w f, 1 + w p). Heavy plants ride the
+# envelope and must get their torque from the feedforward: with the model's own (w = 0) they lag
+# and the feedback wins the torque back from the lag, which on a gravity-loaded joint asks more
+# torque still (seed polynomial path, heavy corner 0.2-0.7 N m over the envelope along the whole
+# motion); with the heaviest vertex's (w = 1) the light plants get more torque than they need and
+# the correction of an initial offset lands on a feedforward already at the envelope. Measured,
+# robust / bound on the seed polynomial path: w = 0 0.873, 0.25 0.874, 0.5 0.895, 0.65 0.885,
+# 1 0.845 (first growth 1.25, as above); harmonic and point-to-point gained 0.003-0.007.
+FEEDFORWARD_VERTEX_WEIGHT = 0.5
+WARM_PROFILE_STEP = 0.005  # of the stall torque; see RobustDesign._small_change
 # Starting margins of the robust design when the job leaves them unset: the corner constraints
 # already hold the torque the feedback needs, and the time-local profile grows where a run left the
 # envelope; larger uniform starts (the nominal defaults) slowed that growth down on point-to-point.
@@ -148,6 +164,8 @@ class RobustDesign(TrackingDesign):
             MAX_TOLERANCE_MARGIN, self.tolerance_margins + u.initial_angle / problem.tolerance
         )
         self.profile = MarginProfile()
+        self.growths = 0  # torque profile growths so far
+        self.profile_step = 0.0  # largest growth of the profile at the last growth (of the stall torque)
 
     def _start_margins(self) -> None:
         """Margins and feedback weights the job left unset start from ``ROBUST_START`` (the
@@ -168,11 +186,17 @@ class RobustDesign(TrackingDesign):
         settings.margin_profile = self.profile
         return settings
 
+    def controller_table(self, design: NlpResult) -> GainTable:
+        """The gain table with the feedforward of the plant half-way to the heaviest vertex of the
+        mass box (``FEEDFORWARD_VERTEX_WEIGHT``); feedback designed on the model."""
+        w, u = FEEDFORWARD_VERTEX_WEIGHT, self.uncertainty
+        return tracking_table(self.problem, design, self.controller, (1.0 + w * u.link_mass, 1.0 + w * u.payload))
+
     def grow_margins(self, checks: dict[str, Any] | None) -> None:
-        """Where a run left the envelope, grow the torque margin there: ``PROFILE_GROWTH`` x the
-        worst excess over the runs (fraction of the stall torque), spread over +-2 elements
-        around it (the feedback's transient); a joint that left the band grows its tolerance
-        margin by ``GROWTH_SAFETY`` x its overshoot. Nothing is doubled blindly."""
+        """Where a run left the envelope, grow the torque margin there: ``PROFILE_GROWTHS`` x the
+        worst excess over the runs (fraction of the stall torque), one profile bin either side;
+        a joint that left the band grows its tolerance margin by ``GROWTH_SAFETY`` x its
+        overshoot. Nothing is doubled blindly."""
         if checks is None:
             return super().grow_margins(None)
         profile = checks.get("violation_profile")
@@ -183,8 +207,20 @@ class RobustDesign(TrackingDesign):
         )
         if profile is None or not np.any(profile > 0):
             return None
-        self.profile = grown_profile(self.profile, profile, self.problem)
+        growth = PROFILE_GROWTHS[min(self.growths, len(PROFILE_GROWTHS) - 1)]
+        self.growths += 1
+        before = self.profile
+        self.profile = grown_profile(before, profile, self.problem, growth)
+        base = before.at(self.profile.times) if len(before.times) else 0.0
+        self.profile_step = float(np.max(self.profile.values - base))
         return None
+
+    def _small_change(self) -> bool:
+        """Warm-start mode also needs a small torque-profile growth (at most ``WARM_PROFILE_STEP``
+        of the stall torque). Measured margin stages, warm against cold: seed harmonic path, first
+        growth 2.8 % of stall, 71 iterations / 15.4 s against 38 / 3.5 s; point-to-point, second
+        growth 0.34 %, 20 / 1.6 s against 37 / 3.3 s."""
+        return super()._small_change() and self.profile_step <= WARM_PROFILE_STEP
 
     def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
         """Nominal plant and every scenario, as deployed; the worst of them decides."""
@@ -199,17 +235,20 @@ class RobustDesign(TrackingDesign):
         return out
 
 
-def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem) -> MarginProfile:
-    """``profile`` plus ``PROFILE_GROWTH`` x the binned excess (N m, (bins, n)) / stall, dilated by
-    two elements on each side, on the bins' centres."""
+def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem, growth: float) -> MarginProfile:
+    """``profile`` plus ``growth`` x the binned excess (N m, (bins, n)) / stall, dilated by one bin
+    on each side (the excess moves a little with the design), on the bins' centres.
+
+    The runs are closed-loop, so the excess already holds the feedback's transient: dilating it
+    by two elements on each side (as first built) charged margin where no run left the envelope
+    (seed polynomial path, robust / bound 0.852 -> 0.873 with one bin)."""
     bins = excess.shape[0]
     duration = problem.reference.duration
     centres = (np.arange(bins) + 0.5) * duration / bins
-    reach = max(1, int(np.ceil(2 * problem.grid.h / duration * bins)))
     grown = np.zeros_like(excess)
-    for shift in range(-reach, reach + 1):
+    for shift in (-1, 0, 1):
         grown = np.maximum(grown, np.roll(excess, shift, axis=0) * _inside(bins, shift)[:, None])
-    extra = PROFILE_GROWTH * grown / problem.stall[None, :]
+    extra = growth * grown / problem.stall[None, :]
     base = profile.at(centres) if len(profile.times) else np.zeros_like(extra)
     return MarginProfile(centres, np.minimum(MAX_TORQUE_MARGIN, base + extra))
 
@@ -222,4 +261,3 @@ def _inside(bins: int, shift: int) -> np.ndarray:
     elif shift < 0:
         keep[shift:] = 0.0
     return keep
-

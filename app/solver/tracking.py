@@ -232,7 +232,7 @@ class TrackingDesign:
             self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
             return None
         self.run.report(f"riccati #{k + 1}", base + 2 * span / 3, 0, "HJB (Riccati) coefficients")
-        table = tracking_table(self.problem, design, self.controller)
+        table = self.controller_table(design)
         solve_seconds = self.run.elapsed()
         checks = self.verify(table, f"verify #{k + 1}", base + span)
         self.records.append(
@@ -297,6 +297,10 @@ class TrackingDesign:
         self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
         return design, self.margin_payload, m_design
 
+    def controller_table(self, design: NlpResult) -> GainTable:
+        """The attempt's gain table on its design (:func:`tracking_table`)."""
+        return tracking_table(self.problem, design, self.controller)
+
     def verify(self, table: GainTable, stage: str, fraction: float) -> dict[str, Any]:
         """The attempt's verification figures: the nominal plant, as deployed."""
         return self.run.verify(self.problem, table, stage, fraction)
@@ -323,13 +327,16 @@ class TrackingDesign:
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
         settings = self.staged(settings)
         settings.refine, settings.tol = False, MARGIN_TOL
-        # warm-start mode only when the band is the last margin stage's: a grown tolerance margin
-        # moves state bounds past the last solution, and the small barrier parameter then crawls
-        # (robust harmonic attempt 2: 50 iterations, 10 s, against 34 and 3 s from a cold start;
-        # attempt 3, profile grown only: 2 iterations warm, 36 cold)
-        band_kept = self.solvable is not None and np.array_equal(self.tolerance_margins, self.solvable[1])
-        settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound and band_kept
+        settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound and self._small_change()
         return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
+
+    def _small_change(self) -> bool:
+        """Whether the margins moved so little since the last margin stage that IPOPT's warm-start
+        mode pays: the band must be the same. A grown tolerance margin moves state bounds past the
+        last solution, and the small barrier parameter then crawls (robust harmonic attempt 2: 50
+        iterations, 10 s, against 34 and 3 s from a cold start; attempt 3, profile grown only: 2
+        iterations warm, 36 cold)."""
+        return self.solvable is not None and np.array_equal(self.tolerance_margins, self.solvable[1])
 
     def staged(self, settings: StageSettings) -> StageSettings:
         """Design stages of a zero-order-hold controller also keep the held torque inside the

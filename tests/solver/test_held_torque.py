@@ -120,3 +120,27 @@ def test_hold_window_is_centred_on_the_tick_and_shifted_by_the_delay() -> None:
     assert hold_offsets(1e-3, 1000.0) == pytest.approx((-0.5e-3, 0.5e-3))
     assert hold_offsets(2e-3, 1000.0) == pytest.approx((0.5e-3, 1.5e-3))
     assert hold_offsets(0.0, 1000.0) == (0.0, 0.0)
+
+
+def test_scaled_feedforward_is_the_tick_mean_of_the_scaled_plants_torque_and_keeps_the_feedback(bound) -> None:
+    # The robust design's feedforward (links x 0.96, payload x 0.9 here: inside the envelope
+    # everywhere, so no tick is pulled in) against the independent plant built with those
+    # masses; the feedback stays the model's.
+    from app.schemas import HjbTrackingController
+    from app.solver.controllers import tracking_table
+
+    p, _, r = bound
+    n, spec = p.dof, HjbTrackingController()
+    scaled = tracking_table(p, r, spec, (0.96, 0.9))
+    model = tracking_table(p, r, spec)
+    assert np.array_equal(scaled.coefficients, model.coefficients) and np.array_equal(scaled.x_ref, model.x_ref)
+    plant = independent_plant(p.robot_document(), link_mass_factor=0.96)
+    t = np.asarray(scaled.time)
+    for k in (3, 250, 500, 998):
+        s = t[k] + (np.arange(400) + 0.5) / 400 * (t[k + 1] - t[k])
+        x = p.grid.interpolate(r.X, s)
+        qdd = p.grid.interpolate_derivative(r.X, s)[:, n:]
+        tau = [plant.mass_matrix(x[i, :n], 0.9 * r.payload) @ (qdd[i] - plant.forward_dynamics(
+            x[i, :n], x[i, n:], np.zeros(n), 0.9 * r.payload)) for i in range(len(s))]  # fmt: skip
+        assert np.asarray(scaled.u_ff)[k] == pytest.approx(np.mean(tau, axis=0), abs=2e-5)
+        assert np.max(np.abs(np.asarray(scaled.u_ff)[k] - np.asarray(model.u_ff)[k])) > 0.1  # it did scale

@@ -56,22 +56,51 @@ def test_robust_capacity_reaches_0_9_of_the_robust_bound(robust_result: dict) ->
     assert len(r["robust"]["scenarios"]) == 8 and all(s["passed"] for s in r["robust"]["scenarios"])
 
 
-@pytest.mark.slow
-def test_every_corner_re_simulated_independently_stays_in_band_and_envelope(robust_result: dict) -> None:
-    g = robust_result["gains"]
-    m, tol = g["payload_kg"], robust_result["spec"]["tolerance"]
+def assert_every_corner_in_band_and_envelope(result: dict, q_ref, x0: np.ndarray, duration: float) -> None:
+    """Re-simulate the shipped table on every corner of ``SET`` with the independent numpy loop
+    (closed-form plant, its own ZOH and RK4); ``q_ref(t)`` (T, 2) is the job's reference path."""
+    g = result["gains"]
+    m, tol = g["payload_kg"], result["spec"]["tolerance"]
     D_ctrl, _ = paper_2r(g["robot"], m)  # the controller knows the nominal model
     law = Law(g, D_ctrl)
-    by_name = {s["case"]: s for s in robust_result["robust"]["scenarios"]}
+    by_name = {s["case"]: s for s in result["robust"]["scenarios"]}
     for pf, lf, dq in itertools.product((0.95, 1.05), (0.95, 1.05), (-0.01, 0.01)):
         _, qdd = paper_2r(scaled_robot(g["robot"], lf), m * pf)
-        x0 = np.array([dq, 1.0 + dq, 1.0, 0.0])
-        t, x, viol, ts = run_deployed(g, law, qdd, x0, 1.0)
-        err = float(np.max(np.abs(x[:, :2] - np.stack([np.sin(t), np.cos(t)], axis=1))))
+        t, x, viol, ts = run_deployed(g, law, qdd, x0 + np.array([dq, dq, 0.0, 0.0]), duration)
+        err = float(np.max(np.abs(x[:, :2] - q_ref(t))))
         assert err <= tol and viol <= 1e-6 * ts.max(), (pf, lf, dq, err, viol)
         sign = {True: "-", False: "+"}
         name = f"payload {sign[pf < 1]}0.05, links {sign[lf < 1]}0.05, q0 {sign[dq < 0]}0.01 rad"
         assert err == pytest.approx(by_name[name]["max_tracking_error"], rel=1e-5)
+
+
+@pytest.mark.slow
+def test_every_corner_re_simulated_independently_stays_in_band_and_envelope(robust_result: dict) -> None:
+    harmonic = lambda t: np.stack([np.sin(t), np.cos(t)], axis=1)  # noqa: E731
+    assert_every_corner_in_band_and_envelope(robust_result, harmonic, np.array([0.0, 1.0, 1.0, 0.0]), 1.0)
+
+
+@pytest.mark.slow
+def test_seed_polynomial_example_robust_capacity_reaches_0_9_and_every_corner_verifies_independently() -> None:
+    """The example as shipped (N = 40): the path whose heavy corners ride joint 1's envelope along
+    the whole motion (README, "Design for the set")."""
+    doc = json.loads((EXAMPLES / "seed-polynomial.json").read_text())
+    doc.update(uncertainty=SET, verification={"robustness": False})
+    r = solve_job(doc)
+    assert r["robust_dlcc_kg"] is not None and r["robust_dlcc_kg"] >= 0.90 * r["robust_bound_kg"]
+    assert all(s["passed"] for s in r["robust"]["scenarios"]) and len(r["robust"]["scenarios"]) == 8
+    polynomial = lambda t: np.stack([t**2, 1.0 - t**2], axis=1)  # noqa: E731  # the example's coefficients
+    assert_every_corner_in_band_and_envelope(r, polynomial, np.array([0.0, 1.0, 0.0, 0.0]), 1.0)
+
+
+@pytest.mark.slow
+def test_seed_point_to_point_example_robust_capacity_reaches_0_9_of_its_robust_bound() -> None:
+    doc = json.loads((EXAMPLES / "seed-point-to-point.json").read_text())
+    doc.update(uncertainty=SET, verification={"robustness": False})
+    r = solve_job(doc)
+    assert r["robust_dlcc_kg"] is not None and r["robust_dlcc_kg"] >= 0.90 * r["robust_bound_kg"]
+    assert len(r["robust"]["scenarios"]) == 8
+    assert all(s["passed"] for s in r["robust"]["scenarios"])  # band and envelope, as deployed
 
 
 @pytest.mark.slow
