@@ -61,8 +61,8 @@ from app.solver.transcription import Transcription
 ROBUST_PROGRESS_START, ROBUST_PROGRESS_SHARE = 0.80, 0.12
 # measured excess x this = time-local margin growth, at the first, second and later growths: a
 # first growth close to the excess keeps the payload (seed polynomial path, robust / bound 0.895 at
-# 1.25, 0.906 at 1.1), an excess left after it grows faster (point-to-point at 1.1 throughout left
-# 0.03-0.1 N m at every attempt and never verified; 1.0 converged too slowly everywhere)
+# 1.25, 0.906 at 1.1), an excess left after it grows faster (point-to-point at 1.1 throughout, and
+# the polynomial path at 1.0 throughout, did not verify in 4 attempts)
 PROFILE_GROWTHS = (1.1, 1.25, 1.5)
 # The feedforward of the robust design is the model's inverse dynamics with link masses and payload
 # scaled half-way to the heaviest vertex of the mass box (1 + w f, 1 + w p). Heavy plants ride the
@@ -71,8 +71,10 @@ PROFILE_GROWTHS = (1.1, 1.25, 1.5)
 # torque still (seed polynomial path, heavy corner 0.2-0.7 N m over the envelope along the whole
 # motion); with the heaviest vertex's (w = 1) the light plants get more torque than they need and
 # the correction of an initial offset lands on a feedforward already at the envelope. Measured,
-# robust / bound on the seed polynomial path: w = 0 0.873, 0.25 0.874, 0.5 0.895, 0.65 0.885,
-# 1 0.845 (first growth 1.25, as above); harmonic and point-to-point gained 0.003-0.007.
+# robust / bound on the seed polynomial path, first growth 1.25, the profile dilated by two
+# elements / half an element / one bin: w = 0 0.852 / 0.873 / -, 0.25 0.874 / - / -,
+# 0.5 0.871 / 0.887 / 0.895, 0.65 - / - / 0.885, 1 0.795 / 0.845 / -; harmonic and
+# point-to-point gained 0.003-0.007 (w = 0.5, one bin).
 FEEDFORWARD_VERTEX_WEIGHT = 0.5
 WARM_PROFILE_STEP = 0.005  # of the stall torque; see RobustDesign._small_change
 # Starting margins of the robust design when the job leaves them unset: the corner constraints
@@ -241,7 +243,8 @@ def grown_profile(profile: MarginProfile, excess: np.ndarray, problem: Problem, 
 
     The runs are closed-loop, so the excess already holds the feedback's transient: dilating it
     by two elements on each side (as first built) charged margin where no run left the envelope
-    (seed polynomial path, robust / bound 0.852 -> 0.873 with one bin)."""
+    (seed polynomial path, robust / bound 0.852 -> 0.873 with half an element; 0.871 -> 0.895
+    with one bin and the half-way feedforward)."""
     bins = excess.shape[0]
     duration = problem.reference.duration
     centres = (np.arange(bins) + 0.5) * duration / bins
