@@ -1,6 +1,6 @@
 """Model error and the robust capacity (README, "Model error and the robust capacity").
 
-The robust controller of the seed harmonic case is re-simulated on every corner of the set by
+The robust controllers of the seed harmonic and polynomial cases are re-simulated on every corner of the set by
 the independent numpy loop of :mod:`tests.solver.test_deployed_oracle` (its own ZOH, RK4 and the
 paper's closed-form dynamics, reading only the exported table), and the robust bound is checked
 against separate open-loop jobs of the corner arms written as job documents.
