@@ -30,9 +30,10 @@ def _problem(name: str, elements: int):
     return build_problem(validate_job(doc))
 
 
-def _plant_torque(p, x: np.ndarray, qdd: np.ndarray, payload: float) -> np.ndarray:
-    """Inverse dynamics of the independent plant, row by row (N m)."""
-    plant = independent_plant(p.robot_document())
+def _plant_torque(p, x: np.ndarray, qdd: np.ndarray, payload: float, link_mass_factor: float = 1.0) -> np.ndarray:
+    """Inverse dynamics of the independent plant (link masses and inertias x ``link_mass_factor``),
+    row by row (N m)."""
+    plant = independent_plant(p.robot_document(), link_mass_factor=link_mass_factor)
     n = p.dof
     out = np.empty((len(x), n))
     for k in range(len(x)):
@@ -134,13 +135,11 @@ def test_scaled_feedforward_is_the_tick_mean_of_the_scaled_plants_torque_and_kee
     scaled = tracking_table(p, r, spec, (0.96, 0.9))
     model = tracking_table(p, r, spec)
     assert np.array_equal(scaled.coefficients, model.coefficients) and np.array_equal(scaled.x_ref, model.x_ref)
-    plant = independent_plant(p.robot_document(), link_mass_factor=0.96)
     t = np.asarray(scaled.time)
     for k in (3, 250, 500, 998):
         s = t[k] + (np.arange(400) + 0.5) / 400 * (t[k + 1] - t[k])
         x = p.grid.interpolate(r.X, s)
         qdd = p.grid.interpolate_derivative(r.X, s)[:, n:]
-        tau = [plant.mass_matrix(x[i, :n], 0.9 * r.payload) @ (qdd[i] - plant.forward_dynamics(
-            x[i, :n], x[i, n:], np.zeros(n), 0.9 * r.payload)) for i in range(len(s))]  # fmt: skip
+        tau = _plant_torque(p, x, qdd, 0.9 * r.payload, link_mass_factor=0.96)
         assert np.asarray(scaled.u_ff)[k] == pytest.approx(np.mean(tau, axis=0), abs=2e-5)
         assert np.max(np.abs(np.asarray(scaled.u_ff)[k] - np.asarray(model.u_ff)[k])) > 0.1  # it did scale
