@@ -84,6 +84,21 @@ class ClosedForm2R:
         det = d11 * d22 - d12 * d12
         return np.array([(d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det])
 
+    def mass_matrices(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
+        """:meth:`mass_matrix` at every row of ``q`` (T, 2): (T, 2, 2), the same formulas."""
+        a1, a2, a3, _, _ = self._a(payload_kg)
+        c2 = np.cos(q[:, 1])
+        D = np.empty((len(q), 2, 2))
+        D[:, 0, 0] = a1 + a2 + 2 * a3 * c2
+        D[:, 0, 1] = D[:, 1, 0] = a2 + a3 * c2
+        D[:, 1, 1] = a2
+        return D
+
+    def forward_dynamics_many(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
+        """:meth:`forward_dynamics` at every row of ``q``, ``qdot``, ``tau`` (T, 2): (T, 2). The
+        formulas broadcast, so the rows go through them as columns in one pass."""
+        return self.forward_dynamics(q.T, qdot.T, tau.T, payload_kg).T
+
     def rk4_hold(self, payload_kg: float, x: np.ndarray, tau: np.ndarray, h: float, steps: int) -> np.ndarray:
         """``steps`` classical RK4 steps of size ``h`` (s) from ``x = (q, qdot)`` with ``tau`` (N m)
         held: the states after each step, (steps, 4). The same equations as
@@ -177,6 +192,27 @@ class PinocchioPlant:
         t = np.zeros(self.model.nv)
         t[self._v_index] = np.asarray(tau, dtype=float) - self.friction * np.asarray(qdot, dtype=float)
         return pin.aba(self.model, self.data, cfg, vel, t)[self._v_index].copy()
+
+
+def mass_matrices(plant: Plant, q: np.ndarray, payload_kg: float) -> np.ndarray:
+    """``D(q)`` at every row of ``q`` (T, n): (T, n, n); in one vectorised pass where the plant
+    offers one (the closed-form 2R), else row by row."""
+    many = getattr(plant, "mass_matrices", None)
+    if many is not None:
+        return many(q, payload_kg)
+    return np.stack([plant.mass_matrix(qk, payload_kg) for qk in q]).reshape(len(q), plant.dof, plant.dof)
+
+
+def forward_dynamics_many(
+    plant: Plant, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float
+) -> np.ndarray:
+    """Joint accelerations at every row of ``q``, ``qdot``, ``tau`` (T, n): (T, n); vectorised
+    where the plant offers it, else row by row."""
+    many = getattr(plant, "forward_dynamics_many", None)
+    if many is not None:
+        return many(q, qdot, tau, payload_kg)
+    rows = [plant.forward_dynamics(a, b, c, payload_kg) for a, b, c in zip(q, qdot, tau, strict=True)]
+    return np.stack(rows).reshape(len(q), plant.dof)
 
 
 def independent_plant(

@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 
 from app.solver.actuators import Actuator, envelope, violation
 from app.solver.gains import GainTable
-from app.solver.plants import Plant, independent_plant
+from app.solver.plants import Plant, forward_dynamics_many, independent_plant, mass_matrices
 
 DIVERGED_STATE = 1e3  # rad or rad/s
 SUBSTEPS = 4  # RK4 steps per tick
@@ -217,23 +217,25 @@ def simulate_continuous(
 # ---------------------------------------------------------------------------- sampled error dynamics
 def linearised_plant(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of ``xdot = (qdot, qddot(q, qdot, u))`` at each row of ``x`` (T, 2n) and ``u``
-    (T, n): A (T, 2n, 2n) by central differences of the plant's forward dynamics, B (T, 2n, n)
-    ``= (0; D(q)^-1)`` exactly."""
+    (T, n): A (T, 2n, 2n) by central differences of the plant's forward dynamics (step
+    ``1e-6 max(1, |x_j|)``), B (T, 2n, n) ``= (0; D(q)^-1)`` exactly. Every perturbed state of
+    every sample goes through the plant in one call (:func:`plants.forward_dynamics_many`)."""
     T, dim = x.shape
     n = dim // 2
     A = np.zeros((T, dim, dim))
     B = np.zeros((T, dim, n))
     A[:, :n, n:] = np.eye(n)
-    fd = plant.forward_dynamics
-    for k in range(T):
-        q, tau = x[k, :n], u[k]
-        for j in range(dim):
-            d = 1e-6 * max(1.0, abs(x[k, j]))
-            up, dn = x[k].copy(), x[k].copy()
-            up[j] += d
-            dn[j] -= d
-            A[k, n:, j] = (fd(up[:n], up[n:], tau, payload) - fd(dn[:n], dn[n:], tau, payload)) / (2 * d)
-        B[k, n:] = np.linalg.inv(plant.mass_matrix(q, payload))
+    step = 1e-6 * np.maximum(1.0, np.abs(x))
+    shifted = np.repeat(x[None], 2 * dim, axis=0)  # (2 dim, T, dim): +step_j, then -step_j, per j
+    for j in range(dim):
+        shifted[2 * j, :, j] += step[:, j]
+        shifted[2 * j + 1, :, j] -= step[:, j]
+    flat = shifted.reshape(-1, dim)
+    acc = forward_dynamics_many(plant, flat[:, :n], flat[:, n:], np.tile(u, (2 * dim, 1)), payload)
+    acc = acc.reshape(2 * dim, T, n)
+    for j in range(dim):
+        A[:, n:, j] = (acc[2 * j] - acc[2 * j + 1]) / (2 * step[:, j : j + 1])
+    B[:, n:] = np.linalg.inv(mass_matrices(plant, x[:, :n], payload))
     return A, B
 
 
@@ -246,12 +248,11 @@ def table_gains(table: GainTable, x: np.ndarray) -> np.ndarray:
     law = controller_law(table)
     model = independent_plant(table.robot)
     K = np.zeros((len(table.time), n, 2 * n))
-    exact = table.coordinates == "error" and table.value_matrix(0) is not None
+    if table.coordinates == "error" and table.value_matrix(0) is not None:
+        D = mass_matrices(model, x[:, :n], table.payload_kg)
+        P = np.stack([table.value_matrix(k)[n:] for k in range(len(table.time))])
+        return -table.sign * (table.R_inverse @ np.linalg.solve(D, P))
     for k, tk in enumerate(table.time):
-        if exact:
-            D = model.mass_matrix(x[k, :n], table.payload_kg)
-            K[k] = -table.sign * (table.R_inverse @ np.linalg.solve(D, table.value_matrix(k)[n:]))
-            continue
         for j in range(2 * n):
             d = 1e-6 * max(1.0, abs(x[k, j]))
             up, dn = x[k].copy(), x[k].copy()

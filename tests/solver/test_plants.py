@@ -137,3 +137,49 @@ def test_2r_hold_integrator_equals_pinocchio_held_torque_runs():
         assert mine.shape == (4, 4)
         assert rel_err(mine, theirs) < REL
         assert rel_err(mine[-1], x) > 1e-6  # the hold moved the arm
+
+
+def test_batched_dynamics_equal_row_by_row(case):
+    """``mass_matrices`` / ``forward_dynamics_many`` (one vectorised pass on the closed-form arm)
+    give each row's ``mass_matrix`` / ``forward_dynamics``, bit for bit on the same formulas."""
+    from app.solver.plants import forward_dynamics_many, mass_matrices
+
+    _, _, plant, _ = case
+    n = plant.dof
+    rows = list(states(n, count=12))
+    q, qd, tau = (np.array([r[i] for r in rows]) for i in range(3))
+    mp = 1.3
+    D = mass_matrices(plant, q, mp)
+    acc = forward_dynamics_many(plant, q, qd, tau, mp)
+    assert D.shape == (12, n, n) and acc.shape == (12, n)
+    for k in range(12):
+        np.testing.assert_allclose(D[k], plant.mass_matrix(q[k], mp), rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(acc[k], plant.forward_dynamics(q[k], qd[k], tau[k], mp), rtol=1e-12, atol=1e-12)
+
+
+def test_linearised_plant_matches_pinocchio_aba_derivatives():
+    """The verification's linearisation (central differences of the closed-form 2R arm, all
+    samples in one pass) against pinocchio's analytic ABA derivatives of the same arm built as a
+    planar chain (another library, no finite differences)."""
+    import pinocchio as pin
+
+    from app.solver.plants import _planar_pinocchio
+    from app.solver.sampled import linearised_plant
+
+    doc = robot_doc("seed-harmonic.json")
+    closed = independent_plant(doc)
+    links = [(float(k["length"]), float(k["com"]), float(k["mass"]), float(k["inertia"])) for k in doc["links"]]
+    chain = _planar_pinocchio(links, float(doc.get("gravity", 9.81)), np.zeros(2))
+    mp = 0.8
+    chain._set_payload(mp)
+    rng = np.random.default_rng(11)
+    x = np.column_stack([rng.uniform(-3, 3, (30, 2)), rng.uniform(-4, 4, (30, 2))])
+    u = rng.uniform(-20, 20, (30, 2))
+    A, B = linearised_plant(closed, mp, x, u)
+    for k in range(30):
+        cfg, vel = chain._config(x[k, :2], x[k, 2:])
+        pin.computeABADerivatives(chain.model, chain.data, cfg, vel, u[k])
+        np.testing.assert_allclose(A[k, 2:, :2], chain.data.ddq_dq, rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(A[k, 2:, 2:], chain.data.ddq_dv, rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(B[k, 2:], np.asarray(chain.data.Minv), rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(A[k, :2], np.hstack([np.zeros((2, 2)), np.eye(2)]))
