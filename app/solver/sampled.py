@@ -79,13 +79,14 @@ def _guide(table: GainTable) -> np.ndarray | None:
 
 
 def _too_far(table: GainTable, guide: np.ndarray | None, t: float, x: np.ndarray) -> bool:
-    if not float(np.max(np.abs(x))) <= DIVERGED_STATE:  # also NaN
+    # checked at every tick: the ndarray methods skip np.max's dispatch (a third of this check)
+    if not float(abs(x).max()) <= DIVERGED_STATE:  # also NaN
         return True
     if guide is None:
         return False
     far = max(10.0 * (table.tolerance or 0.1), 1.0)
     k = min(max(int(round((t - table.time[0]) * table.rate_hz)), 0), len(table.time) - 1)
-    return float(np.max(np.abs(x[: table.dof] - guide[k]))) > far
+    return float(abs(x[: table.dof] - guide[k]).max()) > far
 
 
 def rk4_hold(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray, h: float, steps: int) -> np.ndarray:
