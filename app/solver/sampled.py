@@ -246,13 +246,12 @@ def table_gains(table: GainTable, x: np.ndarray) -> np.ndarray:
     Error-coordinate quadratic tables (``u = u_ff + s R^-1 D(q)^-1 (P z)_velocity``): exactly
     ``-s R^-1 D(q_ref)^-1 P[n:, :]`` at ``z = 0``; other tables by central differences."""
     n = table.dof
-    law = controller_law(table)
-    model = independent_plant(table.robot)
-    K = np.zeros((len(table.time), n, 2 * n))
     if table.coordinates == "error" and table.value_matrix(0) is not None:
-        D = mass_matrices(model, x[:, :n], table.payload_kg)
+        D = mass_matrices(independent_plant(table.robot), x[:, :n], table.payload_kg)
         P = np.stack([table.value_matrix(k)[n:] for k in range(len(table.time))])
         return -table.sign * (table.R_inverse @ np.linalg.solve(D, P))
+    law = controller_law(table)
+    K = np.zeros((len(table.time), n, 2 * n))
     for k, tk in enumerate(table.time):
         for j in range(2 * n):
             d = 1e-6 * max(1.0, abs(x[k, j]))
