@@ -18,7 +18,7 @@ import numpy as np
 from app.schemas import HjbTrackingController
 from app.solver.basis import quadratic_basis
 from app.solver.gains import GainTable, as_stored
-from app.solver.plants import Plant, independent_plant
+from app.solver.plants import Plant, independent_plant, mass_matrices
 from app.solver.problem import Problem
 from app.solver.riccati import (
     cap_poles,
@@ -174,9 +174,8 @@ def _common(problem: Problem, payload: float, rate_hz: float, controller: str) -
 def smallest_inertia(plant: Plant, payload: float, x_ref: np.ndarray, stride: int = 10) -> np.ndarray:
     """Per joint, the smallest effective inertia ``1 / (D^-1)_jj`` (kg m^2) along the motion: the
     inertia a joint's loop sees with the other joints free (smaller than ``D_jj`` when coupled)."""
-    n = plant.dof
-    rows = x_ref[::stride]
-    return np.min([1.0 / np.diag(np.linalg.inv(plant.mass_matrix(x[:n], payload))) for x in rows], axis=0)
+    D_inv = np.linalg.inv(mass_matrices(plant, x_ref[::stride, : plant.dof], payload))
+    return np.min(1.0 / np.diagonal(D_inv, axis1=1, axis2=2), axis=0)
 
 
 def tracking_table(

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from app.solver.parallel import forked_map
-from app.solver.plants import independent_plant
+from app.solver.plants import forward_dynamics_many, independent_plant, mass_matrices
 from app.solver.problem import Problem
 from app.solver.robots import PlanarArm
 from app.solver.verification import verify_table
@@ -215,11 +215,8 @@ def plant_inverse_dynamics(robot_doc: dict):
         if key not in plants:
             plants[key] = independent_plant(robot_doc, link_mass_factor=s.link_mass_factor, com_shift=s.com_shift)
         plant = plants[key]
-        out = np.empty_like(a)
-        for i in range(len(q)):  # tau = D (qdd - fd(q, qd, 0))
-            D = plant.mass_matrix(q[i], payload)
-            out[i] = D @ (a[i] - plant.forward_dynamics(q[i], qd[i], np.zeros(len(a[i])), payload))
-        return out
+        free = a - forward_dynamics_many(plant, q, qd, np.zeros_like(a), payload)  # tau = D (qdd - fd(q, qd, 0))
+        return (mass_matrices(plant, q, payload) @ free[:, :, None])[:, :, 0]
 
     return inverse_dynamics
 
