@@ -64,8 +64,11 @@ def _dlcc(*args: str) -> list[str]:
     return [sys.executable, "-c", "import sys; from app.cli import main; sys.argv[0] = 'dlcc'; main()", *args]
 
 
-def independent(body: dict, tmp: Path) -> tuple[float, list[float | None]]:
-    """The study's points as separate ``dlcc solve --json`` runs, one after the other."""
+def independent(body: dict, tmp: Path) -> tuple[float, list[float | None], dict[str, float]]:
+    """The study's points as separate ``dlcc solve --json`` runs, one after the other; the wall
+    time, the capacities and where the runs' time went (summed from their result documents:
+    ``nlp`` the IPOPT solves, ``verify`` the verification simulations, ``other`` the rest of
+    the pipeline; the process start-up is the wall time less all three)."""
     sys.path.insert(0, str(REPO))
     from app.schemas.study import StudyRequest
     from app.services.studies import expand
@@ -73,13 +76,19 @@ def independent(body: dict, tmp: Path) -> tuple[float, list[float | None]]:
 
     points = expand(StudyRequest.model_validate(body), Settings(data_dir=tmp))
     caps = []
+    spent = {"nlp": 0.0, "verify": 0.0, "other": 0.0}
     t0 = time.perf_counter()
     for i, p in enumerate(points):
         path = tmp / f"point-{i}.json"
         path.write_text(json.dumps(p.document))
         out = subprocess.run(_dlcc("solve", str(path), "--json"), cwd=REPO, capture_output=True, text=True)
-        caps.append(json.loads(out.stdout).get("dlcc_kg") if out.returncode == 0 else None)
-    return time.perf_counter() - t0, caps
+        result = json.loads(out.stdout) if out.returncode == 0 else {}
+        caps.append(result.get("dlcc_kg"))
+        nlp = sum(float(s.get("seconds") or 0.0) for s in result.get("stages") or [])
+        spent["nlp"] += nlp
+        spent["verify"] += float(result.get("verify_seconds") or 0.0)
+        spent["other"] += float(result.get("solve_seconds") or 0.0) - nlp
+    return time.perf_counter() - t0, caps, spent
 
 
 def local_study(body: dict, tmp: Path, workers: int) -> float:
@@ -114,9 +123,15 @@ def main() -> None:
     cpu["local"] = children_cpu() - c0
     print(f"  dlcc study --workers 1:          {local:7.1f} s wall, {cpu['local']:6.1f} s CPU")
     c0 = children_cpu()
-    alone, caps = independent(body, tmp)
+    alone, caps, spent = independent(body, tmp)
     cpu["alone"] = children_cpu() - c0
     print(f"  {args.points} independent dlcc solve runs: {alone:7.1f} s wall, {cpu['alone']:6.1f} s CPU")
+    start_up = alone - sum(spent.values())
+    print(f"    of which IPOPT solves {spent['nlp']:.1f} s, verification {spent['verify']:.1f} s, the rest of the"
+          f" pipeline {spent['other']:.1f} s, process start-up {start_up:.1f} s")
+    floor = (spent["nlp"] + spent["verify"]) / alone
+    print(f"  floor: the points' own IPOPT solves + verification / independent runs = {floor:.2f} (a study that"
+          " shared all the rest would still take this)")
     if "service1" in cpu:
         print(f"  CPU ratio service study (1 worker) / independent runs = {cpu['service1'] / cpu['alone']:.2f}")
     print(f"  CPU ratio dlcc study --workers 1 / independent runs     = {cpu['local'] / cpu['alone']:.2f}")

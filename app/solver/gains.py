@@ -95,6 +95,10 @@ class GainTable:
                     P[:, a, b] += 0.5 * self.coefficients[:, j]
                     P[:, b, a] += 0.5 * self.coefficients[:, j]
             self._P = P
+            # what the law interpolates at every tick, one row per sample: u_ff, x_ref and the
+            # velocity rows of P (the only ones the bracket uses), so one interpolation serves all
+            n = self.dof
+            self._law_rows = np.hstack([self.u_ff, self.x_ref, P[:, n:, :].reshape(len(self.time), -1)])
 
     @property
     def R_inverse(self) -> np.ndarray:
@@ -141,12 +145,18 @@ class GainTable:
     ) -> np.ndarray:
         """Joint torques (N m). ``D_inv_times(q, v)`` must return ``D(q)^-1 v`` for the arm the
         controller runs on (the law needs ``g(x)``, i.e. the plant's own inertia matrix)."""
+        n = self.dof
         i, w = self._interp(t)
         j = min(i + 1, len(self.time) - 1)
-        uff = (1 - w) * self.u_ff[i] + w * self.u_ff[j]
-        v = self.bracket(t, x)
-        q = x[: self.dof]
-        return uff + self.sign * 0.5 * (self._Rinv @ D_inv_times(q, v))
+        if self._quadratic:  # the same arithmetic as bracket(), on the stacked rows (per-tick cost)
+            row = (1 - w) * self._law_rows[i] + w * self._law_rows[j]
+            uff = row[:n]
+            z = x - row[n : 3 * n] if self.coordinates == "error" else x
+            v = 2.0 * (row[3 * n :].reshape(n, 2 * n) @ z)
+        else:
+            uff = (1 - w) * self.u_ff[i] + w * self.u_ff[j]
+            v = self.bracket(t, x)
+        return uff + self.sign * 0.5 * (self._Rinv @ D_inv_times(x[:n], v))
 
     # ------------------------------------------------------------------ export
     def to_document(self) -> dict[str, Any]:

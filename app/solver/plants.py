@@ -59,6 +59,8 @@ class ClosedForm2R:
     g: float
     friction: np.ndarray = field(default_factory=lambda: np.zeros(2))
     dof: int = 2
+    # (a1..a5, g, b1, b2) as Python floats per payload, for the per-tick float paths
+    _floats: dict[float, tuple[float, ...]] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def _a(self, mp: float) -> tuple[float, float, float, float, float]:
         a1 = self.i1 + self.m1 * self.lc1**2 + (self.m2 + mp) * self.l1**2
@@ -99,14 +101,33 @@ class ClosedForm2R:
         formulas broadcast, so the rows go through them as columns in one pass."""
         return self.forward_dynamics(q.T, qdot.T, tau.T, payload_kg).T
 
+    def _float_constants(self, payload_kg: float) -> tuple[float, ...]:
+        """``(a1, ..., a5, g, b1, b2)`` at ``payload_kg`` as Python floats (cached)."""
+        key = float(payload_kg)
+        got = self._floats.get(key)
+        if got is None:
+            a = tuple(float(v) for v in self._a(key))
+            got = self._floats[key] = (*a, float(self.g), float(self.friction[0]), float(self.friction[1]))
+        return got
+
+    def mass_solve(self, q: np.ndarray, payload_kg: float, v: np.ndarray) -> np.ndarray:
+        """``D(q)^-1 v`` (2,) by the 2x2 inverse on Python floats, the same formula as
+        :meth:`forward_dynamics`' (the controller evaluates it at every tick, where
+        ``np.linalg.solve`` costs ~4x this; equal to rounding, tests/solver/test_plants.py)."""
+        a1, a2, a3 = self._float_constants(payload_kg)[:3]
+        c2 = math.cos(float(q[1]))
+        d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+        det = d11 * d22 - d12 * d12
+        v1, v2 = float(v[0]), float(v[1])
+        return np.array([(d22 * v1 - d12 * v2) / det, (d11 * v2 - d12 * v1) / det])
+
     def rk4_hold(self, payload_kg: float, x: np.ndarray, tau: np.ndarray, h: float, steps: int) -> np.ndarray:
         """``steps`` classical RK4 steps of size ``h`` (s) from ``x = (q, qdot)`` with ``tau`` (N m)
         held: the states after each step, (steps, 4). The same equations as
         :meth:`forward_dynamics` on Python floats (a hold integrated step by step is dominated by
         numpy's per-call cost on 2-vectors: this is ~5x faster, equal to rounding; see
         tests/solver/test_plants.py)."""
-        a1, a2, a3, a4, a5 = (float(a) for a in self._a(payload_kg))
-        g, b1, b2 = float(self.g), float(self.friction[0]), float(self.friction[1])
+        a1, a2, a3, a4, a5, g, b1, b2 = self._float_constants(payload_kg)
         t1, t2 = float(tau[0]), float(tau[1])
         cos, sin = math.cos, math.sin
 
@@ -201,6 +222,15 @@ def mass_matrices(plant: Plant, q: np.ndarray, payload_kg: float) -> np.ndarray:
     if many is not None:
         return many(q, payload_kg)
     return np.stack([plant.mass_matrix(qk, payload_kg) for qk in q]).reshape(len(q), plant.dof, plant.dof)
+
+
+def solve_mass(plant: Plant, q: np.ndarray, payload_kg: float, v: np.ndarray) -> np.ndarray:
+    """``D(q)^-1 v`` (n,): by the plant's own closed form where it has one (the 2R arm), else by
+    ``np.linalg.solve`` on :meth:`Plant.mass_matrix`."""
+    own = getattr(plant, "mass_solve", None)
+    if own is not None:
+        return own(q, payload_kg, v)
+    return np.linalg.solve(plant.mass_matrix(q, payload_kg), v)
 
 
 def forward_dynamics_many(

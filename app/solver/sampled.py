@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 
 from app.solver.actuators import Actuator, envelope, violation
 from app.solver.gains import GainTable
-from app.solver.plants import Plant, forward_dynamics_many, independent_plant, mass_matrices
+from app.solver.plants import Plant, forward_dynamics_many, independent_plant, mass_matrices, solve_mass
 
 DIVERGED_STATE = 1e3  # rad or rad/s
 SUBSTEPS = 4  # RK4 steps per tick
@@ -63,7 +63,7 @@ def controller_law(table: GainTable) -> Callable[[float, np.ndarray], np.ndarray
     m = table.payload_kg
 
     def d_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return np.linalg.solve(model.mass_matrix(q, m), v)
+        return solve_mass(model, q, m, v)
 
     return lambda t, x: table.torque(t, x, d_inv)
 
@@ -78,15 +78,24 @@ def _guide(table: GainTable) -> np.ndarray | None:
     return None
 
 
-def _too_far(table: GainTable, guide: np.ndarray | None, t: float, x: np.ndarray) -> bool:
-    # checked at every tick: the ndarray methods skip np.max's dispatch (a third of this check)
-    if not float(abs(x).max()) <= DIVERGED_STATE:  # also NaN
-        return True
-    if guide is None:
-        return False
+def _divergence_check(table: GainTable, guide: np.ndarray | None) -> Callable[[float, np.ndarray], bool]:
+    """``(t, x) -> bool``: the run has diverged (a state beyond :data:`DIVERGED_STATE`, or NaN) or
+    left the guide (the angles more than ``max(10 tolerance, 1)`` rad from it at the nearest
+    table sample). Checked at every tick, so its constants are fixed here once."""
+    n = table.dof
     far = max(10.0 * (table.tolerance or 0.1), 1.0)
-    k = min(max(int(round((t - table.time[0]) * table.rate_hz)), 0), len(table.time) - 1)
-    return float(abs(x[: table.dof] - guide[k]).max()) > far
+    t0, rate, last = float(table.time[0]), float(table.rate_hz), len(table.time) - 1
+
+    def too_far(t: float, x: np.ndarray) -> bool:
+        # ndarray methods: np.max's dispatch is a third of this check
+        if not float(abs(x).max()) <= DIVERGED_STATE:  # also NaN
+            return True
+        if guide is None:
+            return False
+        k = min(max(int(round((t - t0) * rate)), 0), last)
+        return float(abs(x[:n] - guide[k]).max()) > far
+
+    return too_far
 
 
 def rk4_hold(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray, h: float, steps: int) -> np.ndarray:
@@ -128,35 +137,38 @@ def simulate_zoh(
     """Run the table as deployed (see the module docstring) from ``x0`` for ``duration`` s."""
     rate = float(rate_hz or table.rate_hz)
     law = controller_law(table)
-    guide = _guide(table)
+    too_far = _divergence_check(table, _guide(table))
     n = plant.dof
     ticks = int(np.ceil(duration * rate - 1e-9))
     total = ticks * substeps + 1
+    tick = np.arange(ticks + 1) / rate
+    tick[-1] = min(tick[-1], duration)  # the last tick's hold ends at the duration
+    steps = np.arange(1, substeps + 1)
     t = np.empty(total)
+    t[0] = 0.0
+    t[1:] = (tick[:-1, None] + (tick[1:] - tick[:-1])[:, None] * steps[None, :] / substeps).ravel()
     X = np.empty((total, 2 * n))
     U_end = np.empty((total, n))  # torque held over the step ending at each point
     U_start = np.empty((total, n))  # torque held over the step starting at each point
-    t[0], X[0] = 0.0, x0
+    X[0] = x0
     x = np.asarray(x0, dtype=float).copy()
     pending = None
     ok, message, last = True, "", 0
     for k in range(ticks):
-        tk = k / rate
+        tk, t_next = float(tick[k]), float(tick[k + 1])
         computed = law(tk, x)
         if delay == 0:
             u = computed
         else:
             u = computed if pending is None else pending
             pending = computed
-        t_next = min((k + 1) / rate, duration)
         i0 = k * substeps
         X[i0 + 1 : i0 + substeps + 1] = rk4_hold(plant, plant_payload, x, u, (t_next - tk) / substeps, substeps)
-        t[i0 + 1 : i0 + substeps + 1] = tk + (t_next - tk) * np.arange(1, substeps + 1) / substeps
         U_start[i0 : i0 + substeps] = u
         U_end[i0 + 1 : i0 + substeps + 1] = u
         x = X[i0 + substeps].copy()
         last = i0 + substeps
-        if _too_far(table, guide, t_next, x):
+        if too_far(t_next, x):
             ok, message = False, f"the closed loop diverged at t = {t_next:.4g} s"
             break
     U_end[0] = U_start[0]
@@ -187,7 +199,7 @@ def simulate_continuous(
     """Diagnostic: the law re-evaluated at every instant (solve_ivp RK45), figures at ``t_out``."""
     n = plant.dof
     law = controller_law(table)
-    guide = _guide(table)
+    too_far = _divergence_check(table, _guide(table))
     count = [0]
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
@@ -197,7 +209,7 @@ def simulate_continuous(
         return np.concatenate([x[n:], plant.forward_dynamics(x[:n], x[n:], law(t, x), plant_payload)])
 
     def stop(t: float, x: np.ndarray) -> float:
-        return -1.0 if _too_far(table, guide, t, x) else 1.0
+        return -1.0 if too_far(t, x) else 1.0
 
     stop.terminal = True  # type: ignore[attr-defined]
     try:

@@ -183,3 +183,18 @@ def test_linearised_plant_matches_pinocchio_aba_derivatives():
         np.testing.assert_allclose(A[k, 2:, 2:], chain.data.ddq_dv, rtol=1e-6, atol=1e-5)
         np.testing.assert_allclose(B[k, 2:], np.asarray(chain.data.Minv), rtol=1e-9, atol=1e-12)
         np.testing.assert_array_equal(A[k, :2], np.hstack([np.zeros((2, 2)), np.eye(2)]))
+
+
+def test_mass_solve_equals_a_linear_solve_of_the_mass_matrix(case):
+    """``solve_mass`` (the controller's ``D(q)^-1 v`` at every tick: the 2R arm's closed-form
+    2x2 inverse on floats, other plants ``np.linalg.solve``) against ``np.linalg.solve`` on
+    pinocchio's / the plant's mass matrix, to rounding."""
+    from app.solver.plants import solve_mass
+
+    _, _, plant, _ = case
+    n = plant.dof
+    for q, _, tau, mp in states(n, count=20, seed=8):
+        want = np.linalg.solve(plant.mass_matrix(q, mp), tau)
+        got = solve_mass(plant, q, mp, tau)
+        assert got.shape == (n,)
+        assert rel_err(got, want) < 1e-12
