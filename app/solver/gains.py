@@ -96,7 +96,8 @@ class GainTable:
                     P[:, b, a] += 0.5 * self.coefficients[:, j]
             self._P = P
             # what the law interpolates at every tick, one row per sample: u_ff, x_ref and the
-            # velocity rows of P (the only ones the bracket uses), so one interpolation serves all
+            # velocity rows of P (the only ones the bracket uses), so one interpolation serves all;
+            # like P, fixed at construction (tables are not changed in place; replace() rebuilds)
             n = self.dof
             self._law_rows = np.hstack([self.u_ff, self.x_ref, P[:, n:, :].reshape(len(self.time), -1)])
 
