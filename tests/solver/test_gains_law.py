@@ -45,7 +45,8 @@ def random_table(coordinates: str, seed: int = 4, samples: int = 21, rate_hz: fl
     )
 
 
-def law_by_definition(table: GainTable, t: float, x: np.ndarray, D: np.ndarray) -> np.ndarray:
+def law_by_definition(table: GainTable, t: float, x: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(u, the feedback part of u) at ``(t, x)``."""
     s = np.clip((t - table.time[0]) * table.rate_hz, 0.0, len(table.time) - 1.0)
     i = min(int(s), len(table.time) - 2)
     w = s - i
@@ -63,7 +64,8 @@ def law_by_definition(table: GainTable, t: float, x: np.ndarray, D: np.ndarray) 
                 reduced = list(e)
                 reduced[2 + k] -= 1
                 grad[k] += cj * p * np.prod(z ** np.array(reduced))
-    return lerp(table.u_ff) + table.sign * 0.5 * np.linalg.solve(table.R, np.linalg.solve(D, grad))
+    feedback = table.sign * 0.5 * np.linalg.solve(table.R, np.linalg.solve(D, grad))
+    return lerp(table.u_ff) + feedback, feedback
 
 
 @pytest.mark.parametrize("coordinates", ["error", "state"])
@@ -77,6 +79,6 @@ def test_quadratic_law_equals_its_definition(coordinates: str) -> None:
         x = rng.normal(size=4)
         D = oracle.mass_matrix(x[:2], table.payload_kg)
         got = table.torque(t, x, lambda q, v: solve_mass(plant, q, table.payload_kg, v))
-        want = law_by_definition(table, t, x, D)
+        want, feedback = law_by_definition(table, t, x, D)
         np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11)
-        assert np.max(np.abs(got - table.u_ff[0])) > 1e-3  # the feedback is not zero here
+        assert np.max(np.abs(feedback)) > 1e-2  # the feedback part is really compared
