@@ -131,33 +131,29 @@ class GainTable:
 
     def bracket(self, t: float, x: np.ndarray) -> np.ndarray:
         """``sum_j c_j(t) dphi_j/dz`` restricted to its velocity block (dof,)."""
+        return self._feedforward_and_bracket(t, x)[1]
+
+    def _feedforward_and_bracket(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_ff(t), bracket(t, x))``, both from one interpolation of the samples."""
+        n = self.dof
         i, w = self._interp(t)
         j = min(i + 1, len(self.time) - 1)
+        if self._quadratic:  # one interpolation of the stacked rows (the per-tick cost)
+            row = (1 - w) * self._law_rows[i] + w * self._law_rows[j]
+            z = x - row[n : 3 * n] if self.coordinates == "error" else x
+            return row[:n], 2.0 * (row[3 * n :].reshape(n, 2 * n) @ z)
         xr = (1 - w) * self.x_ref[i] + w * self.x_ref[j]
         z = x - xr if self.coordinates == "error" else x
-        if self._quadratic:
-            P = (1 - w) * self._P[i] + w * self._P[j]
-            return 2.0 * (P[self.dof :] @ z)
         c = (1 - w) * self.coefficients[i] + w * self.coefficients[j]
-        return self._W(z) @ c
+        return (1 - w) * self.u_ff[i] + w * self.u_ff[j], self._W(z) @ c
 
     def torque(
         self, t: float, x: np.ndarray, D_inv_times: Callable[[np.ndarray, np.ndarray], np.ndarray]
     ) -> np.ndarray:
         """Joint torques (N m). ``D_inv_times(q, v)`` must return ``D(q)^-1 v`` for the arm the
         controller runs on (the law needs ``g(x)``, i.e. the plant's own inertia matrix)."""
-        n = self.dof
-        i, w = self._interp(t)
-        j = min(i + 1, len(self.time) - 1)
-        if self._quadratic:  # the same arithmetic as bracket(), on the stacked rows (per-tick cost)
-            row = (1 - w) * self._law_rows[i] + w * self._law_rows[j]
-            uff = row[:n]
-            z = x - row[n : 3 * n] if self.coordinates == "error" else x
-            v = 2.0 * (row[3 * n :].reshape(n, 2 * n) @ z)
-        else:
-            uff = (1 - w) * self.u_ff[i] + w * self.u_ff[j]
-            v = self.bracket(t, x)
-        return uff + self.sign * 0.5 * (self._Rinv @ D_inv_times(x[:n], v))
+        uff, v = self._feedforward_and_bracket(t, x)
+        return uff + self.sign * 0.5 * (self._Rinv @ D_inv_times(x[: self.dof], v))
 
     # ------------------------------------------------------------------ export
     def to_document(self) -> dict[str, Any]:
