@@ -6,6 +6,12 @@ the oldest job's wait is printed and bounded.
 
 ``DLCC_SOAK_JOBS`` lowers the job count for a try on a loaded machine; CI runs the 200.
 
+Time is judged by progress, not by a fixed deadline: the run fails when no job has ended for
+``STALL`` s (a stuck queue, a lost job) or after ``CAP`` s in all. A fixed 900 s deadline was
+met in 4-7 min on an idle 2-core machine (402 s on 2026-12-21) but missed on one with a third of its CPU stolen
+(tiny jobs took 10-18 s each under 4 workers and the kills), where nothing was wrong but speed;
+speed is not what this test is about.
+
 The services are private (their own PostgreSQL cluster and Redis server on free ports), so that
 stopping them disturbs nothing else on the machine."""
 
@@ -36,7 +42,10 @@ WORKERS = 4
 SUBMIT_EVERY = 0.45  # s between submissions
 PG_DOWN_AT, PG_DOWN_FOR = 25.0, 15.0  # s after the start
 REDIS_RESTART_AT = 60.0
-DEADLINE = 900.0  # s for the whole run (about 4 min on an idle 2-core machine)
+STALL = 300.0  # s without any job ending (a kill, the outage and a restart together take < 60 s)
+CAP = 2700.0  # s for the whole run (4-7 min on an idle 2-core machine, 15+ min on a slow one)
+PROGRESS_EVERY = 10.0  # s between counts of ended jobs
+ENDED = ("succeeded", "failed", "infeasible", "cancelled")
 
 
 def tiny_job(i: int) -> dict[str, Any]:
@@ -90,6 +99,25 @@ class Submitter(threading.Thread):
                 time.sleep(SUBMIT_EVERY)
 
 
+class Progress:
+    """Counts ended jobs every ``PROGRESS_EVERY`` s while PostgreSQL is up; knows when the last
+    count rose (s, monotonic clock)."""
+
+    def __init__(self, url: str, t0: float) -> None:
+        self.url, self.ended, self.last_rise, self.last_check = url, 0, t0, t0
+
+    def check(self, now: float, pg_up: bool) -> None:
+        if not pg_up or now - self.last_check < PROGRESS_EVERY:
+            return
+        self.last_check = now
+        try:
+            ended = sum(r.status in ENDED for r in _rows(self.url))
+        except Exception:  # the database restarting: count again next time
+            return
+        if ended > self.ended:
+            self.ended, self.last_rise = ended, now
+
+
 def _rows(url: str) -> list[Any]:
     engine = create_engine(url)
     try:
@@ -124,7 +152,7 @@ def _all_logs(svc: Service) -> str:
 
 @pytest.mark.slow
 @pytest.mark.services
-@pytest.mark.timeout(DEADLINE + 120)
+@pytest.mark.timeout(CAP + 300)
 def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     service_factory, private_services: tuple[PrivatePostgres, PrivateRedis]
 ) -> None:
@@ -142,10 +170,14 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
     kills, next_kill = 0, t0 + rng.uniform(5, 10)
     pg_down = pg_done = redis_done = False
     health_during_outage: list[int] = []
+    progress = Progress(pg.url, t0)
     with svc.client() as c:
         while True:
             now = time.monotonic()
-            assert now - t0 < DEADLINE, f"not done after {DEADLINE} s\n{_all_logs(svc)[-4000:]}"
+            progress.check(now, pg_up=not pg_down or pg_done)
+            stalled, ended = now - progress.last_rise, progress.ended
+            assert stalled < STALL, f"no job ended for {stalled:.0f} s ({ended} ended)\n{_all_logs(svc)[-4000:]}"
+            assert now - t0 < CAP, f"not done after {CAP} s ({ended} ended)\n{_all_logs(svc)[-4000:]}"
             if not pg_down and now - t0 >= PG_DOWN_AT:
                 pg.stop()
                 pg_down = True
@@ -167,7 +199,7 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
                 next_kill = now + rng.uniform(5, 10)
             if pg_done and not submitter.is_alive() and len(submitter.ids) == JOBS:
                 rows = _rows(pg.url)
-                if rows and all(r.status in ("succeeded", "failed", "infeasible", "cancelled") for r in rows):
+                if rows and all(r.status in ENDED for r in rows):
                     break
             time.sleep(0.5)
     duration = time.monotonic() - t0
