@@ -35,6 +35,12 @@ def _pin_q(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def _flat(a: object) -> np.ndarray:
+    """A CasADi DM (or array) as a flat float array, converted first: numpy functions applied to a
+    DM itself are deprecated in CasADi 3.8."""
+    return np.asarray(a, dtype=float).ravel()
+
+
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-12))
 
@@ -70,7 +76,7 @@ def test_library_arm_dynamics_equal_pinocchio(name: str) -> None:
             q, qd, qdd = (rng.uniform(-2, 2, arm.dof) for _ in range(3))
             M, tau = _pin_terms(model, q, qd, qdd)
             worst = max(
-                worst, _rel(arm.mass_matrix(q, 0.0), M), _rel(np.ravel(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau)
+                worst, _rel(arm.mass_matrix(q, 0.0), M), _rel(_flat(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau)
             )
     assert worst < 1e-10
 
@@ -92,10 +98,10 @@ def test_tool_link_choice_prunes_what_lies_beyond() -> None:
         q, qd, qdd = (rng.uniform(-2, 2, 7) for _ in range(3))
         M, tau = _pin_terms(oracle, q, qd, qdd)
         assert _rel(arm_from_spec(hand).mass_matrix(q, 0.0), M) < 1e-10
-        assert _rel(np.ravel(arm_from_spec(hand).inverse_dynamics(q, qd, qdd, 0.0)), tau) < 1e-10
+        assert _rel(_flat(arm_from_spec(hand).inverse_dynamics(q, qd, qdd, 0.0)), tau) < 1e-10
     q = np.array([0.0, 0.5, 0.0, -1.5, 0.0, 1.5, 0.0])
-    g_hand = np.ravel(arm_from_spec(hand).gravity_torque(q, 0.0))
-    g_flange = np.ravel(arm_from_spec(flange).gravity_torque(q, 0.0))
+    g_hand = _flat(arm_from_spec(hand).gravity_torque(q, 0.0))
+    g_flange = _flat(arm_from_spec(flange).gravity_torque(q, 0.0))
     assert abs(g_hand[1] - g_flange[1]) > 1.0  # the 0.73 kg hand, about 0.5 m out from joint 2
     with pytest.raises(SpecError) as exc:
         library_robot(LibraryRobotSpec(type="library", name="panda", tool_link="nope"))

@@ -34,6 +34,12 @@ def _pin_q(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def _flat(a: object) -> np.ndarray:
+    """A CasADi DM (or array) as a flat float array, converted first: numpy functions applied to a
+    DM itself are deprecated in CasADi 3.8."""
+    return np.asarray(a, dtype=float).ravel()
+
+
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-12))
 
@@ -65,14 +71,14 @@ def test_dynamics_match_pinocchio(
         C = pin.rnea(model, data, pq, qd, np.zeros(n)) - G
         tau = pin.rnea(model, data, pq, qd, qdd)
         assert _rel(arm.mass_matrix(q, mp), M) < 1e-8
-        assert _rel(np.ravel(arm.coriolis(q, qd, mp)), C) < 1e-8
-        assert _rel(np.ravel(arm.gravity_torque(q, mp)), G) < 1e-8
-        assert _rel(np.ravel(arm.inverse_dynamics(q, qd, qdd, mp)), tau) < 1e-8
-        assert _rel(np.ravel(arm.forward_dynamics(q, qd, tau, mp)), qdd) < 1e-8
+        assert _rel(_flat(arm.coriolis(q, qd, mp)), C) < 1e-8
+        assert _rel(_flat(arm.gravity_torque(q, mp)), G) < 1e-8
+        assert _rel(_flat(arm.inverse_dynamics(q, qd, qdd, mp)), tau) < 1e-8
+        assert _rel(_flat(arm.forward_dynamics(q, qd, tau, mp)), qdd) < 1e-8
         pin.forwardKinematics(model, data, pq)
         pin.updateFramePlacements(model, data)
         p = data.oMf[model.getFrameId(tool)].act(offset)
-        assert _rel(np.ravel(arm.tool_position(q)), p) < 1e-8
+        assert _rel(_flat(arm.tool_position(q)), p) < 1e-8
 
 
 def test_seed_2r_urdf_matches_planar_model() -> None:
@@ -85,7 +91,7 @@ def test_seed_2r_urdf_matches_planar_model() -> None:
         assert _rel(urdf.mass_matrix(q, m), np.asarray(planar.mass_matrix(q, m))) < 1e-10
         assert _rel(urdf.coriolis(q, qd, m), np.asarray(planar.coriolis(q, qd, m))) < 1e-10
         assert _rel(urdf.gravity_torque(q, m), np.asarray(planar.gravity_torque(q, m))) < 1e-10
-        assert _rel(np.ravel(urdf.tool_position(q))[:2], np.ravel(planar.tool_position(q))) < 1e-12
+        assert _rel(_flat(urdf.tool_position(q))[:2], _flat(planar.tool_position(q))) < 1e-12
 
 
 def _seed_doc() -> dict:
@@ -211,7 +217,7 @@ def test_spatial_ik_position_orientation_and_branches() -> None:
     assert np.allclose(H2, H, atol=1e-7)
     # another branch (the other elbow) from another seed reaches the same position
     q_other = solve_ik(arm, H[:3, 3], None, seed=np.array([0.3, 2.0, -0.5, 0.0, 0.5, 0.0]))
-    assert np.allclose(np.ravel(arm.tool_position(q_other)), H[:3, 3], atol=1e-7)
+    assert np.allclose(_flat(arm.tool_position(q_other)), H[:3, 3], atol=1e-7)
     with pytest.raises(SpecError, match="no joint angles"):
         solve_ik(arm, [3.0, 0.0, 0.0], None, field="trajectory.goal")
 
