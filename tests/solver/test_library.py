@@ -14,6 +14,7 @@ from app.schemas import JobDocument, LibraryRobotSpec
 from app.solver import library
 from app.solver.errors import SpecError
 from app.solver.models import arm_from_spec, library_robot, resolve_robot
+from tests.solver.pin_oracle import flat, pin_q, rel
 
 pin = pytest.importorskip("pinocchio")
 
@@ -28,26 +29,9 @@ ROOT = Path(__file__).resolve().parents[2]
 NOTHING_BEYOND_TOOL = ("ur3", "ur5", "ur10", "kinova", "xarm7", "so101")
 
 
-def _pin_q(model: pin.Model, q: np.ndarray) -> np.ndarray:
-    out = []
-    for j, qi in zip(list(model.joints)[1:], q, strict=True):
-        out += [np.cos(qi), np.sin(qi)] if j.nq == 2 else [qi]  # continuous joints: (cos, sin)
-    return np.array(out)
-
-
-def _flat(a: object) -> np.ndarray:
-    """A CasADi DM (or array) as a flat float array, converted first: numpy functions applied to a
-    DM itself are deprecated in CasADi 3.8."""
-    return np.asarray(a, dtype=float).ravel()
-
-
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-12))
-
-
 def _pin_terms(model: pin.Model, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     data = model.createData()
-    pq = _pin_q(model, q)
+    pq = pin_q(model, q)
     M = pin.crba(model, data, pq)
     return np.triu(M) + np.triu(M, 1).T, pin.rnea(model, data, pq, qd, qdd)
 
@@ -76,7 +60,7 @@ def test_library_arm_dynamics_equal_pinocchio(name: str) -> None:
             q, qd, qdd = (rng.uniform(-2, 2, arm.dof) for _ in range(3))
             M, tau = _pin_terms(model, q, qd, qdd)
             worst = max(
-                worst, _rel(arm.mass_matrix(q, 0.0), M), _rel(_flat(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau)
+                worst, rel(arm.mass_matrix(q, 0.0), M), rel(flat(arm.inverse_dynamics(q, qd, qdd, 0.0)), tau)
             )
     assert worst < 1e-10
 
@@ -97,11 +81,11 @@ def test_tool_link_choice_prunes_what_lies_beyond() -> None:
     for _ in range(5):
         q, qd, qdd = (rng.uniform(-2, 2, 7) for _ in range(3))
         M, tau = _pin_terms(oracle, q, qd, qdd)
-        assert _rel(arm_from_spec(hand).mass_matrix(q, 0.0), M) < 1e-10
-        assert _rel(_flat(arm_from_spec(hand).inverse_dynamics(q, qd, qdd, 0.0)), tau) < 1e-10
+        assert rel(arm_from_spec(hand).mass_matrix(q, 0.0), M) < 1e-10
+        assert rel(flat(arm_from_spec(hand).inverse_dynamics(q, qd, qdd, 0.0)), tau) < 1e-10
     q = np.array([0.0, 0.5, 0.0, -1.5, 0.0, 1.5, 0.0])
-    g_hand = _flat(arm_from_spec(hand).gravity_torque(q, 0.0))
-    g_flange = _flat(arm_from_spec(flange).gravity_torque(q, 0.0))
+    g_hand = flat(arm_from_spec(hand).gravity_torque(q, 0.0))
+    g_flange = flat(arm_from_spec(flange).gravity_torque(q, 0.0))
     assert abs(g_hand[1] - g_flange[1]) > 1.0  # the 0.73 kg hand, about 0.5 m out from joint 2
     with pytest.raises(SpecError) as exc:
         library_robot(LibraryRobotSpec(type="library", name="panda", tool_link="nope"))
@@ -210,7 +194,7 @@ def test_puma560_regrouped_inertials_are_physical_and_leave_the_dynamics_unchang
         q, qd, qdd = (rng.uniform(-3, 3, 6) for _ in range(3))
         Ma, ta = _pin_terms(a, q, qd, qdd)
         Mb, tb = _pin_terms(b, q, qd, qdd)
-        assert _rel(Ma, Mb) < 1e-12 and _rel(ta, tb) < 1e-12
+        assert rel(Ma, Mb) < 1e-12 and rel(ta, tb) < 1e-12
 
 
 def test_missing_extra_is_one_field_named_line(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -14,6 +14,7 @@ from app.solver.errors import SpecError
 from app.solver.models import arm_from_spec, resolve_robot
 from app.solver.spatial_ik import solve_ik
 from app.solver.urdf import urdf_arm
+from tests.solver.pin_oracle import flat, pin_q, rel
 
 pin = pytest.importorskip("pinocchio")
 
@@ -25,23 +26,6 @@ SHIPPED = [
     ("ur5", SIX, "tool0", (0.0, 0.0, -9.81)),
     ("seed2r", ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0)),
 ]
-
-
-def _pin_q(model: pin.Model, q: np.ndarray) -> np.ndarray:
-    out = []
-    for j, qi in zip(list(model.joints)[1:], q, strict=True):
-        out += [np.cos(qi), np.sin(qi)] if j.nq == 2 else [qi]  # continuous joints: (cos, sin)
-    return np.array(out)
-
-
-def _flat(a: object) -> np.ndarray:
-    """A CasADi DM (or array) as a flat float array, converted first: numpy functions applied to a
-    DM itself are deprecated in CasADi 3.8."""
-    return np.asarray(a, dtype=float).ravel()
-
-
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-12))
 
 
 @pytest.mark.parametrize("backend", ["rnea", "adam"])
@@ -64,21 +48,21 @@ def test_dynamics_match_pinocchio(
     n = len(joints)
     for _ in range(20):
         q, qd, qdd = (rng.uniform(-3, 3, n) for _ in range(3))
-        pq = _pin_q(model, q)
+        pq = pin_q(model, q)
         M = pin.crba(model, data, pq)
         M = np.triu(M) + np.triu(M, 1).T
         G = pin.computeGeneralizedGravity(model, data, pq)
         C = pin.rnea(model, data, pq, qd, np.zeros(n)) - G
         tau = pin.rnea(model, data, pq, qd, qdd)
-        assert _rel(arm.mass_matrix(q, mp), M) < 1e-8
-        assert _rel(_flat(arm.coriolis(q, qd, mp)), C) < 1e-8
-        assert _rel(_flat(arm.gravity_torque(q, mp)), G) < 1e-8
-        assert _rel(_flat(arm.inverse_dynamics(q, qd, qdd, mp)), tau) < 1e-8
-        assert _rel(_flat(arm.forward_dynamics(q, qd, tau, mp)), qdd) < 1e-8
+        assert rel(arm.mass_matrix(q, mp), M) < 1e-8
+        assert rel(flat(arm.coriolis(q, qd, mp)), C) < 1e-8
+        assert rel(flat(arm.gravity_torque(q, mp)), G) < 1e-8
+        assert rel(flat(arm.inverse_dynamics(q, qd, qdd, mp)), tau) < 1e-8
+        assert rel(flat(arm.forward_dynamics(q, qd, tau, mp)), qdd) < 1e-8
         pin.forwardKinematics(model, data, pq)
         pin.updateFramePlacements(model, data)
         p = data.oMf[model.getFrameId(tool)].act(offset)
-        assert _rel(_flat(arm.tool_position(q)), p) < 1e-8
+        assert rel(flat(arm.tool_position(q)), p) < 1e-8
 
 
 def test_seed_2r_urdf_matches_planar_model() -> None:
@@ -88,10 +72,10 @@ def test_seed_2r_urdf_matches_planar_model() -> None:
     for _ in range(20):
         q, qd = rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2)
         m = float(rng.uniform(0, 5))
-        assert _rel(urdf.mass_matrix(q, m), np.asarray(planar.mass_matrix(q, m))) < 1e-10
-        assert _rel(urdf.coriolis(q, qd, m), np.asarray(planar.coriolis(q, qd, m))) < 1e-10
-        assert _rel(urdf.gravity_torque(q, m), np.asarray(planar.gravity_torque(q, m))) < 1e-10
-        assert _rel(_flat(urdf.tool_position(q))[:2], _flat(planar.tool_position(q))) < 1e-12
+        assert rel(urdf.mass_matrix(q, m), np.asarray(planar.mass_matrix(q, m))) < 1e-10
+        assert rel(urdf.coriolis(q, qd, m), np.asarray(planar.coriolis(q, qd, m))) < 1e-10
+        assert rel(urdf.gravity_torque(q, m), np.asarray(planar.gravity_torque(q, m))) < 1e-10
+        assert rel(flat(urdf.tool_position(q))[:2], flat(planar.tool_position(q))) < 1e-12
 
 
 def _seed_doc() -> dict:
@@ -217,7 +201,7 @@ def test_spatial_ik_position_orientation_and_branches() -> None:
     assert np.allclose(H2, H, atol=1e-7)
     # another branch (the other elbow) from another seed reaches the same position
     q_other = solve_ik(arm, H[:3, 3], None, seed=np.array([0.3, 2.0, -0.5, 0.0, 0.5, 0.0]))
-    assert np.allclose(_flat(arm.tool_position(q_other)), H[:3, 3], atol=1e-7)
+    assert np.allclose(flat(arm.tool_position(q_other)), H[:3, 3], atol=1e-7)
     with pytest.raises(SpecError, match="no joint angles"):
         solve_ik(arm, [3.0, 0.0, 0.0], None, field="trajectory.goal")
 
@@ -249,8 +233,8 @@ def test_an_axis_without_xyz_is_the_urdf_default_on_both_backends(dynamics: str)
     a = urdf_arm(bare, ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0), backend=dynamics)
     b = urdf_arm(explicit, ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0), backend="rnea")
     q = np.array([0.3, -0.7])
-    assert _rel(a.mass_matrix(q, 1.0), np.asarray(b.mass_matrix(q, 1.0))) < 1e-12
-    assert _rel(a.gravity_torque(q, 1.0), np.asarray(b.gravity_torque(q, 1.0))) < 1e-12
+    assert rel(a.mass_matrix(q, 1.0), np.asarray(b.mass_matrix(q, 1.0))) < 1e-12
+    assert rel(a.gravity_torque(q, 1.0), np.asarray(b.gravity_torque(q, 1.0))) < 1e-12
 
 
 def test_a_moving_link_without_mass_or_inertia_is_refused_naming_its_joint() -> None:
