@@ -33,6 +33,7 @@ import httpx
 import pytest
 from sqlalchemy import create_engine, text
 
+from app.db.models import TERMINAL_STATUSES
 from tests.api.harness import AUTH, Service, quick_job
 from tests.conftest import require
 from tests.worker.private_services import PrivatePostgres, PrivateRedis, available
@@ -45,7 +46,6 @@ REDIS_RESTART_AT = 60.0
 STALL = 300.0  # s without any job ending (a kill, the outage and a restart together take < 60 s)
 CAP = 2700.0  # s for the whole run (4-7 min on an idle 2-core machine, 15+ min on a slow one)
 PROGRESS_EVERY = 10.0  # s between counts of ended jobs
-ENDED = ("succeeded", "failed", "infeasible", "cancelled")
 
 
 def tiny_job(i: int) -> dict[str, Any]:
@@ -111,7 +111,7 @@ class Progress:
             return
         self.last_check = now
         try:
-            ended = sum(r.status in ENDED for r in _rows(self.url))
+            ended = sum(r.status in TERMINAL_STATUSES for r in _rows(self.url))
         except Exception:  # the database restarting: count again next time
             return
         if ended > self.ended:
@@ -199,7 +199,7 @@ def test_soak_200_jobs_through_kills_a_database_outage_and_a_redis_restart(
                 next_kill = now + rng.uniform(5, 10)
             if pg_done and not submitter.is_alive() and len(submitter.ids) == JOBS:
                 rows = _rows(pg.url)
-                if rows and all(r.status in ENDED for r in rows):
+                if rows and all(r.status in TERMINAL_STATUSES for r in rows):
                     break
             time.sleep(0.5)
     duration = time.monotonic() - t0
