@@ -48,6 +48,13 @@ class Collocation:
         return C
 
     @cached_property
+    def leading(self) -> np.ndarray:
+        """L[r]: the tau^K coefficient of ``sum_r L[r] x_r`` is zero exactly when the element
+        polynomial has degree < K (the Lagrange basis' leading coefficients, scaled to max 1)."""
+        lead = np.array([p.coeffs[0] for p in self._polys])
+        return lead / np.max(np.abs(lead))
+
+    @cached_property
     def end(self) -> np.ndarray:
         """D[r] = ell_r(1): x(element end) = sum_r D[r] x_r."""
         return np.array([p(1.0) for p in self._polys])

@@ -16,7 +16,7 @@ Decision variables, per element i and node j = 0..K (tau_0 = 0 and the K colloca
   Eq. 12, ``u = +1/2 R^-1 g(x)^T sum c_j dphi_j/dx``.
 
 Constraints: collocation of ``D(q) qdd + C + G = u`` at the roots, ``q' = qdot`` at the roots
-and element starts (so everywhere), continuity of states and of
+and no tau^K term in ``qdot`` (so ``q' = qdot`` everywhere), continuity of states and of
 the control/coefficient polynomials at element boundaries, ``x(0) = x_0``, optional final state,
 joint limits, torque envelope ``-tau_s (1 - margin) <= u + k qdot <= tau_s (1 - margin)`` at every
 node and between nodes, tolerance ``|q - q_d| <= eps (1 - margin)`` at every node and midpoint
@@ -219,15 +219,16 @@ class Transcription:
                 d_roots[i * K + j, i * K1 : (i + 1) * K1] = col.derivative[:, j] / h
         d_roots = d_roots.tocsr()
         iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        # q' = qdot also at element starts: q' (degree K - 1) = qdot (degree K) at K + 1 points,
-        # i.e. everywhere (without it they disagreed by up to ~1 rad/s between roots on a bound)
-        starts = np.arange(N) * K1
-        d_start = sps.lil_matrix((N, ncol))
-        d0 = col.basis_derivative_at(np.array([0.0]))[0] / h
+        # q' = qdot everywhere, not only at the roots (there they disagreed by up to ~1 rad/s
+        # between roots on a bound): q' has degree K - 1, so with the K root equations it is
+        # enough that qdot has no tau^K term (one row per element). The same motions as
+        # q' = qdot also at the element start, whose row (~1/h, nearly a combination of the
+        # root rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44.
+        lead = sps.lil_matrix((N, ncol))
         for i in range(N):
-            d_start[i, i * K1 : (i + 1) * K1] = d0
-        d_kin = sps.vstack([d_roots, d_start.tocsr()]).tocsr()
-        sel_kin = sps.vstack([sel_roots, select_columns(starts, ncol)]).tocsr()
+            lead[i, i * K1 : (i + 1) * K1] = col.leading
+        d_kin = sps.vstack([d_roots, sps.csr_matrix((N, ncol))]).tocsr()
+        sel_kin = sps.vstack([sel_roots, lead.tocsr()]).tocsr()
         kin = affine(self._group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
         dyn_parts = [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones_column(NK), imp)]
         dyn = self._group("dyn", sym.F_dyn, dyn_parts, NK)

@@ -53,7 +53,7 @@ def bound():
 
 def test_q_polynomial_derivative_is_the_qdot_polynomial_everywhere(bound) -> None:
     # q' = qdot only at the roots let a maximising solution's q and qdot polynomials disagree
-    # between them (by ~1 rad/s on the 3-joint bench arm); with q' = qdot also at element starts
+    # between them (by ~1 rad/s on the 3-joint bench arm); with no tau^K term in qdot as well
     # they are one motion.
     p, _, r = bound
     n, h = p.dof, p.grid.h
