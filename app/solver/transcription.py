@@ -223,10 +223,12 @@ class Transcription:
         # between roots on a bound): q' has degree K - 1, so with the K root equations it is
         # enough that qdot has no tau^K term (one row per element). The same motions as
         # q' = qdot also at the element start, whose row (~1/h, nearly a combination of the
-        # root rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44.
+        # root rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44. Scaled by
+        # 1/h like the root rows: unscaled, IPOPT's restoration phase took ~2x longer to prove a
+        # stage infeasible (bisection, halved margins).
         lead = sps.lil_matrix((N, ncol))
         for i in range(N):
-            lead[i, i * K1 : (i + 1) * K1] = col.leading
+            lead[i, i * K1 : (i + 1) * K1] = col.leading / h
         d_kin = sps.vstack([d_roots, sps.csr_matrix((N, ncol))]).tocsr()
         sel_kin = sps.vstack([sel_roots, lead.tocsr()]).tocsr()
         kin = affine(self._group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
