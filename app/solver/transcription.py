@@ -222,8 +222,8 @@ class Transcription:
         # q' = qdot everywhere, not only at the roots (there they disagreed by up to ~1 rad/s
         # between roots on a bound): q' has degree K - 1, so with the K root equations it is
         # enough that qdot has no tau^K term (one row per element). The same motions as
-        # q' = qdot also at the element start, whose row (~1/h, nearly a combination of the
-        # root rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44. Scaled by
+        # q' = qdot also at the element start, whose row (nearly a combination of the root
+        # rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44. Scaled by
         # 1/h like the root rows: unscaled, IPOPT's restoration phase took ~2x longer to prove a
         # stage infeasible (bisection, halved margins).
         lead = sps.lil_matrix((N, ncol))
