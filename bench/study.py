@@ -4,7 +4,7 @@ locally with ``dlcc study --workers 1``, and against the same points as independ
 ``dlcc solve`` runs one after the other (one worker). Target: study on one worker <= 0.6x the
 independent runs.
 
-    python bench/study.py [--points 40] [--coarse] [--workers 1,2,4]
+    python bench/study.py [--points 40] [--coarse] [--workers 1,2,4] [--repeat 1]
 
 ``--coarse``: 10 elements, a 200 Hz controller and no robustness runs (the test suite's case),
 for a quick look. Wall times depend on the machine's other load: the load average is printed
@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -100,19 +101,12 @@ def local_study(body: dict, tmp: Path, workers: int) -> float:
     return time.perf_counter() - t0
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--points", type=int, default=40)
-    ap.add_argument("--coarse", action="store_true")
-    ap.add_argument("--workers", default="1,2,4")
-    args = ap.parse_args()
-    body = study_body(args.points, args.coarse)
-    tmp = Path(tempfile.mkdtemp(prefix="dlcc-bench-study-"))
-    print(f"{os.cpu_count()} CPUs, load average before: {os.getloadavg()[0]:.2f}")
-    variant = "coarse" if args.coarse else "as in examples/"
-    print(f"{args.points} points of the seed harmonic duration study ({variant})")
+def one_run(body: dict, workers: list[int], tmp: Path) -> dict[str, float]:
+    """One measurement: the service study with each worker count, ``dlcc study --workers 1``
+    and the independent runs, printed; returns its ratios (``service``, ``local``, ``floor``,
+    ``own``, ``speedup{w}``)."""
     service, cpu = {}, {}
-    for w in [int(x) for x in args.workers.split(",")]:
+    for w in workers:
         c0 = children_cpu()
         service[w], study = through_service(body, w)
         cpu[f"service{w}"] = children_cpu() - c0
@@ -125,22 +119,52 @@ def main() -> None:
     c0 = children_cpu()
     alone, caps, spent = independent(body, tmp)
     cpu["alone"] = children_cpu() - c0
-    print(f"  {args.points} independent dlcc solve runs: {alone:7.1f} s wall, {cpu['alone']:6.1f} s CPU")
+    print(f"  {len(caps)} independent dlcc solve runs: {alone:7.1f} s wall, {cpu['alone']:6.1f} s CPU")
     start_up = alone - sum(spent.values())
     print(f"    of which IPOPT solves {spent['nlp']:.1f} s, verification {spent['verify']:.1f} s, the rest of the"
           f" pipeline {spent['other']:.1f} s, process start-up {start_up:.1f} s")
-    floor = (spent["nlp"] + spent["verify"]) / alone
-    print(f"  floor: the points' own IPOPT solves + verification / independent runs = {floor:.2f} (a study that"
-          " shared all the rest would still take this)")
-    if "service1" in cpu:
+    ratios = {"local": local / alone, "floor": (spent["nlp"] + spent["verify"]) / alone,
+              "own": sum(spent.values()) / alone}  # fmt: skip
+    print(f"  floor: the points' own IPOPT solves + verification / independent runs = {ratios['floor']:.2f}")
+    print(f"  the points' own pipeline work (IPOPT, verification, transcription, Riccati sweep, table, report)"
+          f" / independent runs = {ratios['own']:.2f} (a study that shares only the process start-up lands"
+          " near this)")
+    if 1 in service:
+        ratios["service"] = service[1] / alone
         print(f"  CPU ratio service study (1 worker) / independent runs = {cpu['service1'] / cpu['alone']:.2f}")
     print(f"  CPU ratio dlcc study --workers 1 / independent runs     = {cpu['local'] / cpu['alone']:.2f}")
     if 1 in service:
-        print(f"  ratio service study (1 worker) / independent runs = {service[1] / alone:.2f} (target <= 0.60)")
-    print(f"  ratio dlcc study --workers 1 / independent runs     = {local / alone:.2f}")
+        print(f"  ratio service study (1 worker) / independent runs = {ratios['service']:.2f} (target <= 0.60)")
+    print(f"  ratio dlcc study --workers 1 / independent runs     = {ratios['local']:.2f}")
     for w in sorted(service):
         if w != 1 and 1 in service:
-            print(f"  speed-up with {w} workers: {service[1] / service[w]:.2f}x")
+            ratios[f"speedup{w}"] = service[1] / service[w]
+            print(f"  speed-up with {w} workers: {ratios[f'speedup{w}']:.2f}x")
+    return ratios
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=40)
+    ap.add_argument("--coarse", action="store_true")
+    ap.add_argument("--workers", default="1,2,4")
+    ap.add_argument("--repeat", type=int, default=1, help="measurements; medians printed when > 1")
+    args = ap.parse_args()
+    body = study_body(args.points, args.coarse)
+    tmp = Path(tempfile.mkdtemp(prefix="dlcc-bench-study-"))
+    print(f"{os.cpu_count()} CPUs, load average before: {os.getloadavg()[0]:.2f}")
+    variant = "coarse" if args.coarse else "as in examples/"
+    print(f"{args.points} points of the seed harmonic duration study ({variant})")
+    runs = []
+    for k in range(args.repeat):
+        if args.repeat > 1:
+            print(f"run {k + 1} of {args.repeat}")
+        runs.append(one_run(body, [int(x) for x in args.workers.split(",")], tmp))
+    if args.repeat > 1:
+        print(f"medians of {args.repeat} runs:")
+        for key in runs[0]:
+            values = [r[key] for r in runs]
+            print(f"  {key}: {statistics.median(values):.2f}  ({', '.join(f'{v:.2f}' for v in values)})")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

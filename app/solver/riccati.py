@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
 
 from app.schemas import FeedbackWeights
@@ -212,6 +211,8 @@ def _implicit_sweep(
     A_all: np.ndarray, B_all: np.ndarray, Rinv: np.ndarray, Q: np.ndarray, S_f: np.ndarray, t: np.ndarray
 ) -> np.ndarray:
     """Last resort for a very stiff sweep (e.g. a huge terminal weight): LSODA (switches to BDF)."""
+    from scipy.integrate import solve_ivp  # here: importing it is ~0.3 s of every process start-up
+
     m, dim = len(t), Q.shape[0]
     th = np.linspace(t[0], t[-1], 2 * m - 1)
 

@@ -29,7 +29,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from app.solver.actuators import Actuator, envelope, violation
 from app.solver.gains import GainTable
@@ -197,6 +196,8 @@ def simulate_continuous(
     rtol: float = 1e-8,
 ) -> Simulation:
     """Diagnostic: the law re-evaluated at every instant (solve_ivp RK45), figures at ``t_out``."""
+    from scipy.integrate import solve_ivp  # here: importing it is ~0.3 s of every process start-up
+
     n = plant.dof
     law = controller_law(table)
     too_far = _divergence_check(table, _guide(table))
