@@ -70,7 +70,6 @@ def independent(body: dict, tmp: Path) -> tuple[float, list[float | None], dict[
     time, the capacities and where the runs' time went (summed from their result documents:
     ``nlp`` the IPOPT solves, ``verify`` the verification simulations, ``other`` the rest of
     the pipeline; the process start-up is the wall time less all three)."""
-    sys.path.insert(0, str(REPO))
     from app.schemas.study import StudyRequest
     from app.services.studies import expand
     from app.settings import Settings
