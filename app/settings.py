@@ -124,6 +124,9 @@ class Settings(BaseSettings):
     auth_failures_per_minute: int = Field(
         20, ge=1, description="401s one client address may get per minute before it is answered 429."
     )
+    max_heavy_reads: int = Field(
+        2, ge=1, le=64, description="Large renders (gain-table downloads, overlay plots) one API process runs at once."
+    )
 
     @field_validator("serial_allowlist", "allowed_hosts", mode="before")
     @classmethod

@@ -6,7 +6,11 @@ still finishes while
   numerical IK a check may do) to ``POST /submit`` without a token
   (each with a valid page session and CSRF token: only the token is missing), from their own
   loopback address 127.0.0.2 (so the per-address 401 budget throttles them, not the others), and
-- 4 more send it to ``POST /api/v1/jobs`` with the token (every one is checked in full).
+- 4 more send it to ``POST /api/v1/jobs`` with the token (every one is checked in full),
+- 8 clients post 786 kB bodies to ``POST /api/v1/jobs`` without a token (issue 28, item 1: a
+  write is refused from its headers, before its body is read), from 127.0.0.3, and
+- 8 clients download, over and over, the gain table (CSV and JSON) and an overlay plot of a job
+  solved at 20 kHz (a ~7 MB table; issue 28, item 2: rendered once, then streamed from disk).
 
 Real processes on loopback (an API and one worker on a temporary SQLite directory), bounded
 loops (``--seconds``). The normal job is submitted as the attack starts (so it is not queued
@@ -54,6 +58,46 @@ def api_attacker(base: str, doc: dict, end: float, codes: Counter[str], ids: lis
             if r.status_code == 202:
                 ids.append(r.json()["id"])
                 took.append(time.perf_counter() - t0)
+
+
+BIG_BODY_BYTES = 786_000
+BODY_ADDRESS = "127.0.0.3"  # the tokenless big-body clients' own (loopback) address
+
+
+def body_attacker(base: str, body: bytes, end: float, codes: Counter[str]) -> None:
+    transport = httpx.HTTPTransport(local_address=BODY_ADDRESS)
+    with httpx.Client(base_url=base, timeout=60, transport=transport) as c:
+        while time.monotonic() < end:
+            r = c.post("/api/v1/jobs", content=body, headers={"Content-Type": "application/json"})
+            codes[f"big tokenless body {r.status_code}"] += 1
+
+
+def download_attacker(base: str, job_id: str, end: float, codes: Counter[str]) -> None:
+    paths = [
+        (f"/api/v1/jobs/{job_id}/gains", {"format": "csv"}),
+        (f"/api/v1/jobs/{job_id}/gains", {}),
+        ("/api/v1/compare/plots/angles.png", {"ids": job_id}),
+    ]
+    with httpx.Client(base_url=base, timeout=60) as c:
+        k = 0
+        while time.monotonic() < end:
+            path, params = paths[k % len(paths)]
+            k += 1
+            r = c.get(path, params=params)
+            codes[f"download {path.rsplit('/', 1)[-1]} {r.status_code}"] += 1
+
+
+def big_table_job(svc, api: httpx.Client) -> str:
+    """A job whose gain table is sampled at 20 kHz (~7 MB of JSON), solved before the attack."""
+    doc = quick_job("20 kHz gain table")
+    doc["controller"]["rate_hz"] = 20_000.0
+    job = svc.submit(api, doc)
+    done = svc.wait_status(api, job["id"], {"succeeded", "failed", "infeasible"}, timeout=300)
+    if done["status"] != "succeeded":
+        raise SystemExit(f"the 20 kHz job ended {done['status']}: {done.get('error')}")
+    size = len(api.get(f"/jobs/{job['id']}/gains").content)
+    print(f"download target: job {job['id']}, gain table {size / 1e6:.1f} MB of JSON")
+    return job["id"]
 
 
 def prober(base: str, end: float, out: multiprocessing.Queue) -> None:
@@ -108,6 +152,9 @@ def main() -> None:
     took: list[float] = []
     try:
         with svc.client() as api:
+            big_job = big_table_job(svc, api)
+            big_body = json.dumps(doc).encode()
+            big_body += b" " * max(0, BIG_BODY_BYTES - len(big_body))
             end = time.monotonic() + args.seconds
             normal = svc.submit(api, quick_job("normal job under attack"))
             t_normal = time.perf_counter()
@@ -118,6 +165,9 @@ def main() -> None:
                 threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
                 for _ in range(4)
             ]
+            for _ in range(8):
+                threads.append(threading.Thread(target=body_attacker, args=(svc.base, big_body, end, codes)))
+                threads.append(threading.Thread(target=download_attacker, args=(svc.base, big_job, end, codes)))
             results: multiprocessing.Queue = multiprocessing.Queue()
             probe = multiprocessing.get_context("fork").Process(target=prober, args=(svc.base, end, results))
             probe.start()

@@ -179,9 +179,11 @@ class Worker:
                 return
             log.info("job %s: attempt %d started", job_id, claim.attempt)
             t0 = time.monotonic()
-            outcome = Attempt(self.store, self.settings, claim, self.stop_now, self.spares).run()
+            attempt = Attempt(self.store, self.settings, claim, self.stop_now, self.spares)
+            outcome = attempt.run()
             log.info("job %s: attempt %d -> %s", job_id, claim.attempt, outcome)
             metrics.attempt_ended(outcome, time.monotonic() - t0)
+            attempt.write_downloads()
             if outcome == "released":
                 self._enqueue_quietly(job_id, front=True)
         except Exception:

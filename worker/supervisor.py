@@ -23,6 +23,7 @@ from typing import Any
 
 from app.db.models import JobStatus
 from app.db.repo import Claim, JobStore
+from app.services import downloads
 from app.settings import Settings
 from worker.backoff import Backoff
 from worker.child import is_memory_failure
@@ -55,6 +56,7 @@ class Attempt:
         self.started_solver = False  # the child got through its imports ("ready")
         self.beats = Backoff(f"job {claim.job_id}: heartbeat", log, maximum=settings.heartbeat_backoff_max)
         self._beat_delay = settings.heartbeat_interval  # s until the next try after a failed heartbeat
+        self.stored: dict[str, Any] | None = None  # the result this attempt wrote, for its downloads
 
     # ------------------------------------------------------------------ child process
     def _spawn(self) -> None:
@@ -229,7 +231,17 @@ class Attempt:
     def _finish(
         self, status: str, result: dict[str, Any] | None, error: str | None, message: str | None = None
     ) -> bool:
-        return write_final(self.store, self.settings, self.claim, (status, result, error), message, self.stop_now)
+        written = write_final(self.store, self.settings, self.claim, (status, result, error), message, self.stop_now)
+        if written:  # only the attempt whose result was stored may write its downloads
+            self.stored = result
+        return written
+
+    def write_downloads(self) -> None:
+        """The downloads of the result this attempt stored (:func:`app.services.downloads.prerender`);
+        called once the outcome is logged, so that nothing delays the log line."""
+        if self.stored is not None:
+            downloads.prerender(self.settings.data_dir, self.claim.job_id, self.stored)
+            self.stored = None
 
     def _memory_reason(self) -> str:
         limit = self.settings.job_memory_limit

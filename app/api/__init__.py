@@ -25,8 +25,10 @@ from app.api.health import HealthMonitor
 from app.api.limits import BodySizeLimit
 from app.api.security import AuthFailures, HttpGuard, session_secret
 from app.api.views import API_PREFIX
+from app.api.write_gate import WriteGate
 from app.db.engine import is_sqlite
 from app.db.repo import JobStore
+from app.services.file_cache import HeavyReads
 from app.settings import Settings, get_settings
 from worker.queue import JobQueue
 
@@ -99,8 +101,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.checker = DocumentChecker(settings)
     app.state.auth_failures = AuthFailures(settings.auth_failures_per_minute)
     app.state.session_secret = session_secret(settings)
+    app.state.heavy_reads = HeavyReads(settings.max_heavy_reads)
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(WriteGate, settings=settings, failures=app.state.auth_failures)  # before any body is read
     app.add_middleware(HttpGuard, settings=settings)
 
     # Imported here: the routers import app.api.deps, which imports this package first.

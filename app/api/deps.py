@@ -1,9 +1,10 @@
 """FastAPI dependencies: settings, store, queue, bearer-token auth, and page auth.
 
-Two rules serve every caller: :func:`token_matches` (the one comparison with
+Two rules serve every caller: :func:`app.api.security.token_matches` (the one comparison with
 ``DLCC_API_TOKEN``, constant time; the public development default never matches) and
 :func:`same_origin` (a browser's ``Origin``, when it sends one, must be an allowed host). API
-writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`); reads are open unless
+writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`; checked first, before the body
+is read, by :class:`app.api.write_gate.WriteGate`); reads are open unless
 ``DLCC_PROTECT_READS`` (:data:`ReadAuth`). A client address past its 401 budget
 (:class:`app.api.security.AuthFailures`) is answered 429 with ``Retry-After``. Our own pages use
 :class:`PageAuth` (per-session CSRF token), which never lets the browser hold the server's token.
@@ -12,14 +13,22 @@ writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`); reads are ope
 from __future__ import annotations
 
 import asyncio
-import hmac
 from typing import Annotated
 from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from app.api.security import CSRF_FIELD, CSRF_HEADER, AuthFailures, client_address, csrf_ok
+from app.api.security import (
+    CSRF_FIELD,
+    CSRF_HEADER,
+    THROTTLED_DELAY_S,
+    AuthFailures,
+    client_address,
+    csrf_ok,
+    token_matches,
+)
+from app.api.write_gate import refusal_detail
 from app.db.repo import JobStore
 from app.settings import Settings
 from worker.queue import JobQueue
@@ -46,13 +55,6 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 QueueDep = Annotated[JobQueue, Depends(get_queue)]
 
 
-def token_matches(settings: Settings, presented: str | None) -> bool:
-    """Whether ``presented`` is the server's token (never true when either is empty)."""
-    if not settings.api_token_accepted or not presented:
-        return False
-    return hmac.compare_digest(str(presented).encode(), settings.api_token.encode())
-
-
 def same_origin(request: Request) -> bool:
     """No ``Origin`` header (not a cross-site browser request), or one naming an allowed host
     that is also this request's ``Host``."""
@@ -68,9 +70,6 @@ def same_origin(request: Request) -> bool:
 
 def _failures(request: Request) -> AuthFailures:
     return request.app.state.auth_failures
-
-
-THROTTLED_DELAY_S = 1.0  # a throttled client waits this long for its 429: a guessing loop slows down
 
 
 async def refuse_if_throttled(request: Request) -> None:
@@ -96,10 +95,7 @@ async def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -
     settings: Settings = request.app.state.settings
     await refuse_if_throttled(request)
     if not token_matches(settings, None if creds is None else creds.credentials):
-        detail = "missing or invalid bearer token (Authorization: Bearer <DLCC_API_TOKEN>)"
-        if not settings.api_token_accepted:
-            detail += "; the JSON API accepts no token until DLCC_API_TOKEN is set to a secret"
-        raise unauthorized(request, detail, {"WWW-Authenticate": "Bearer"})
+        raise unauthorized(request, refusal_detail(settings), {"WWW-Authenticate": "Bearer"})
 
 
 async def require_token(

@@ -18,6 +18,7 @@ from fastapi import APIRouter, Body, Query
 from app.api.deps import ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.errors import ErrorBody, ValidationErrorBody, validation_response
 from app.api.jobs import JobId
+from app.api.offloop_body import OffLoopBodyRoute
 from app.schemas.gateway import (
     DEFAULT_BAUDRATE,
     DeploymentList,
@@ -31,7 +32,7 @@ from app.schemas.gateway import (
 )
 from app.services import deploy, devices
 
-router = APIRouter(tags=["gateway"])
+router = APIRouter(tags=["gateway"], route_class=OffLoopBodyRoute)
 
 Baudrate = Annotated[int, Query(ge=1200, le=20_000_000)]
 DeviceId = Annotated[int, Query(ge=0, le=252)]

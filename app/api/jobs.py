@@ -11,18 +11,19 @@ from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
-from fastapi.responses import JSONResponse, StreamingResponse
+from fastapi.responses import FileResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.examples import JOB_EXAMPLES
+from app.api.offloop_body import OffLoopBodyRoute
 from app.api.views import API_PREFIX, JobList, JobView, job_view, responses
 from app.db.models import TERMINAL_STATUSES as TERMINAL
 from app.schemas import JobDocument, JobStatus, ResultDocument
-from app.services import jobs
+from app.services import downloads, jobs
 from app.services.errors import Conflict
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=OffLoopBodyRoute)
 
 JobId = Annotated[str, Path(description="Job id (UUID).", pattern=r"^[0-9A-Za-z-]{1,64}$")]
 
@@ -150,7 +151,7 @@ def _chunks(text: str) -> Iterator[bytes]:
     dependencies=[ReadAuth],
     response_model=dict[str, Any],
     responses={
-        **responses(401, 404, 409, 422),
+        **responses(401, 404, 409, 422, 503),
         200: {
             "description": "The gain table (JSON), or CSV with `?format=csv`.",
             "content": {"application/json": {}, "text/csv": {"schema": {"type": "string"}}},
@@ -159,15 +160,22 @@ def _chunks(text: str) -> Iterator[bytes]:
     summary="Gain table (JSON or CSV)",
 )
 def get_gains(
-    job_id: JobId, store: StoreDep, format: Annotated[Literal["json", "csv"], Query()] = "json"
+    job_id: JobId,
+    request: Request,
+    store: StoreDep,
+    settings: SettingsDep,
+    format: Annotated[Literal["json", "csv"], Query()] = "json",
 ) -> Response:
+    """Streamed from a file rendered once per job (:mod:`app.services.downloads`), never parsed
+    per request."""
+    path = downloads.gains_file(store, settings.data_dir, request.app.state.heavy_reads, job_id, format)
     if format == "csv":
-        return Response(
-            jobs.gains_csv(store, job_id),
+        return FileResponse(
+            path,
             media_type="text/csv; charset=utf-8",
             headers={"Content-Disposition": f'attachment; filename="gains-{job_id}.csv"'},
         )
-    return JSONResponse(jobs.gains(store, job_id))
+    return FileResponse(path, media_type="application/json")
 
 
 @router.post(

@@ -39,11 +39,24 @@ SECURITY_HEADERS = [
 ]
 
 
-async def _send_json(send: Send, status: int, detail: str) -> None:
+THROTTLED_DELAY_S = 1.0  # a throttled client waits this long for its 429: a guessing loop slows down
+
+
+async def send_json(send: Send, status: int, detail: str, extra: list[tuple[bytes, str]] | None = None) -> None:
+    """Answer ``{"detail": detail}`` with ``status`` straight from ASGI (the security headers
+    included, ``extra`` headers added)."""
     raw = json.dumps({"detail": detail}).encode()
     headers = [(b"content-type", b"application/json"), (b"content-length", str(len(raw)).encode())]
+    headers += [(name, value.encode("latin-1")) for name, value in extra or []]
     await send({"type": "http.response.start", "status": status, "headers": headers + SECURITY_HEADERS})
     await send({"type": "http.response.body", "body": raw})
+
+
+def token_matches(settings: Settings, presented: str | None) -> bool:
+    """Whether ``presented`` is the server's token (never true when either is empty); constant time."""
+    if not settings.api_token_accepted or not presented:
+        return False
+    return hmac.compare_digest(str(presented).encode(), settings.api_token.encode())
 
 
 class HttpGuard:
@@ -59,11 +72,11 @@ class HttpGuard:
             return
         host = dict(scope.get("headers") or []).get(b"host", b"").decode("latin-1")
         if not self.settings.host_allowed(host):
-            await _send_json(send, 400, "this service does not answer for that Host (DLCC_ALLOWED_HOSTS)")
+            await send_json(send, 400, "this service does not answer for that Host (DLCC_ALLOWED_HOSTS)")
             return
         server = scope.get("server")
         if self.settings.development and server and server[0] and not is_loopback(str(server[0])):
-            await _send_json(send, 403, "development mode serves loopback addresses only")
+            await send_json(send, 403, "development mode serves loopback addresses only")
             return
 
         async def send_with_headers(message: Message) -> None:

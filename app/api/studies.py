@@ -13,12 +13,13 @@ from fastapi import APIRouter, Path, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
+from app.api.offloop_body import OffLoopBodyRoute
 from app.api.views import API_PREFIX, responses
 from app.db.studies import StudyStore
 from app.schemas.study import StudyList, StudyRequest, StudyView
 from app.services import studies
 
-router = APIRouter(prefix="/studies", tags=["studies"])
+router = APIRouter(prefix="/studies", tags=["studies"], route_class=OffLoopBodyRoute)
 
 StudyId = Annotated[str, Path(description="Study id (UUID).", pattern=r"^[0-9A-Za-z-]{1,64}$")]
 

@@ -108,7 +108,7 @@ def cancel(store: JobStore, job_id: str) -> Job:
     return store.request_cancel(job_id) or job
 
 
-def _finished(store: JobStore, job_id: str) -> Job:
+def finished(store: JobStore, job_id: str) -> Job:
     """The job (its result summary, not its result); :class:`NotFound`, or :class:`Conflict`
     while there is no result."""
     job = store.get_summary(job_id)
@@ -126,7 +126,7 @@ def result_text(store: JobStore, job_id: str) -> str:
     a message carrying exception text is replaced by its reason (then the document is parsed).
 
     Raises :class:`NotFound`, or :class:`Conflict` while there is no result."""
-    job = _finished(store, job_id)
+    job = finished(store, job_id)
     message = job.result_summary.get("message") if isinstance(job.result_summary, dict) else None
     if isinstance(message, str) and public_error(message) != message:
         return json.dumps(result(store, job_id), allow_nan=False)
@@ -142,7 +142,7 @@ def result(store: JobStore, job_id: str) -> dict[str, Any]:
     Raises :class:`NotFound`, or :class:`Conflict` while there is no result."""
     job = get(store, job_id, full=True)
     if job.result is None:
-        _finished(store, job_id)
+        finished(store, job_id)
         raise Conflict(f"job is {job.status}; no result yet")
     message = job.result.get("message") if isinstance(job.result, dict) else None
     if isinstance(message, str) and public_error(message) != message:
@@ -153,18 +153,11 @@ def result(store: JobStore, job_id: str) -> dict[str, Any]:
 def gains(store: JobStore, job_id: str) -> dict[str, Any]:
     """The gain-table document of a finished job, read alone (not the rest of the result).
     Raises :class:`NotFound` or :class:`Conflict`."""
-    _finished(store, job_id)
+    finished(store, job_id)
     table = store.result_part(job_id, "gains")
     if not table:
         raise Conflict("this job has no gain table")
     return table
-
-
-def gains_csv(store: JobStore, job_id: str) -> str:
-    """The gain table as CSV (:meth:`app.solver.gains.GainTable.to_csv`)."""
-    from app.solver.gains import GainTable
-
-    return GainTable.from_document(gains(store, job_id)).to_csv()
 
 
 def result_document(job: Job) -> ResultDocument | None:

@@ -8,9 +8,7 @@ Every plot is drawn from the stored result document only (``series``, ``gains``,
 
 from __future__ import annotations
 
-import fcntl
 import io
-import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from app.db.summary import result_parts
+from app.services.file_cache import HeavyReads, cached_file
 from app.web.plot_tube import draw_tube, tube_data
 
 RENDERS: dict[str, int] = {}  # renders per plot name in this process (tests, diagnostics)
@@ -457,24 +456,15 @@ def cache_path(data_dir: Path, job_id: str, name: str, fmt: str) -> Path:
     return Path(data_dir) / "plots" / job_id / f"{VERSION}-{name}.{fmt}"
 
 
-def cached_plot(data_dir: Path, job_id: str, result: dict[str, Any], name: str, fmt: str) -> Path:
-    """The plot file, rendered on first request (atomic write, so concurrent readers never see
-    half a file). Concurrent first requests render it once: the renderer holds an exclusive
-    ``flock`` on ``<file>.lock`` (threads and processes alike) and the others find the file."""
-    path = cache_path(data_dir, job_id, name, fmt)
-    if path.exists():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path.with_suffix(f".{fmt}.lock"), os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        if path.exists():  # rendered while we waited
-            return path
+def cached_plot(
+    data_dir: Path, job_id: str, result: dict[str, Any], name: str, fmt: str, heavy: HeavyReads | None = None
+) -> Path:
+    """The plot file, rendered once on first request (:func:`app.services.file_cache.cached_file`:
+    atomic write, concurrent first requests render it once; in a ``heavy`` slot when given)."""
+
+    def draw() -> bytes:
         data = render(result, name, fmt)
-        tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
         RENDERS[name] = RENDERS.get(name, 0) + 1
-    finally:
-        os.close(fd)
-    return path
+        return data
+
+    return cached_file(cache_path(data_dir, job_id, name, fmt), draw, heavy)

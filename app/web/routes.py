@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import re
 from pathlib import Path
@@ -35,11 +36,12 @@ from starlette.concurrency import run_in_threadpool
 from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.api.security import page_csrf, set_session_cookie
 from app.api.views import API_PREFIX, form_body, job_view, page_responses, responses
-from app.db.models import Job
+from app.db.models import TERMINAL_STATUSES, Job
 from app.db.repo import LARGE_PARTS, JobStore
 from app.services import deploy as deploy_service
 from app.services import jobs
 from app.services.errors import Conflict, NotFound
+from app.services.file_cache import cached_file
 from app.web import as_deployed, deploy, explain, forms, plot_overlay, plots
 
 log = logging.getLogger("dlcc.web")
@@ -296,21 +298,44 @@ def _wanted(ids: list[str] | None) -> list[str]:
 )
 def get_overlay_plot(
     filename: Annotated[str, PathParam(pattern=r"^[a-z]+\.(png|svg)$")],
+    request: Request,
     store: StoreDep,
+    settings: SettingsDep,
     ids: Annotated[list[str] | None, Query(max_length=MAX_IDS_PARAMS)] = None,
 ) -> Response:
+    """Drawn from each job's result summary and series (never its gain table); rendered once and kept on disk
+    when every job named has ended (their results can no longer change)."""
     name, _, fmt = filename.partition(".")
     if name not in plot_overlay.OVERLAYS:
         known = ", ".join(plot_overlay.OVERLAYS)
         raise HTTPException(status_code=404, detail=f"no overlay plot '{name}'; plots: {known}")
-    found = [job for i in dict.fromkeys(_wanted(ids)) if JOB_ID.fullmatch(i) and (job := store.get(i, full=True))]
+    wanted = [i for i in dict.fromkeys(_wanted(ids)) if JOB_ID.fullmatch(i)]
+    found = [job for i in wanted if (job := store.get_summary(i))]
     if not found:
         raise HTTPException(status_code=404, detail="none of the requested jobs was found")
     names = plot_overlay.labels([j.name or "" for j in found], [j.id for j in found])
-    try:
-        data = plot_overlay.render_overlay([(n, j.result or {}) for n, j in zip(names, found, strict=True)], name, fmt)
-    except plots.PlotUnavailable as exc:
-        raise Conflict(str(exc)) from exc
+    heavy = request.app.state.heavy_reads
+
+    def draw() -> bytes:
+        runs = [
+            (n, {**j.result_summary, "series": store.result_part(j.id, "series")} if j.result_summary else {})
+            for n, j in zip(names, found, strict=True)
+        ]
+        try:
+            return plot_overlay.render_overlay(runs, name, fmt)
+        except plots.PlotUnavailable as exc:
+            raise Conflict(str(exc)) from exc
+
+    if all(j.status in TERMINAL_STATUSES for j in found):
+        key = hashlib.sha256("\n".join([name, fmt, *(j.id for j in found)]).encode()).hexdigest()[:32]
+        path = settings.data_dir / "plots" / "compare" / f"{plots.VERSION}-{key}.{fmt}"
+        return FileResponse(
+            cached_file(path, draw, heavy),
+            media_type=plots.FORMATS[fmt],
+            headers={"Cache-Control": "private, max-age=60"},
+        )
+    with heavy.slot():
+        data = draw()
     return Response(data, media_type=plots.FORMATS[fmt], headers={"Cache-Control": "private, max-age=60"})
 
 
@@ -327,6 +352,7 @@ def get_overlay_plot(
 def get_plot(
     job_id: JobId,
     filename: Annotated[str, PathParam(pattern=r"^[a-z]+\.(png|svg)$")],
+    request: Request,
     store: StoreDep,
     settings: SettingsDep,
 ) -> FileResponse:
@@ -337,7 +363,7 @@ def get_plot(
     if not path.exists():
         result = _plot_data(store, job_id)
         try:
-            path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt)
+            path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt, request.app.state.heavy_reads)
         except plots.PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
     cache = "private, max-age=86400" if settings.protect_reads else "public, max-age=86400"

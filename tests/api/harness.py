@@ -157,8 +157,15 @@ class Service:
         path = self.data_dir / name
         return path.read_text(errors="replace")[-6000:] if path.exists() else ""
 
-    def worker_logs(self) -> str:
-        return "\n".join(self.log(f"worker-{i}.log") for i in range(len(self.workers)))
+    def worker_logs(self, until: str | None = None, timeout: float = 15.0) -> str:
+        """The workers' logs; with ``until``, read again (up to ``timeout`` s) until that text is
+        in them: a worker logs an attempt's outcome just after the database has it."""
+        deadline = time.monotonic() + timeout
+        while True:
+            logs = "\n".join(self.log(f"worker-{i}.log") for i in range(len(self.workers)))
+            if until is None or until in logs or time.monotonic() > deadline:
+                return logs
+            time.sleep(0.1)
 
     def stop(self) -> None:
         procs = [p for p in [self.api, *self.workers] if p is not None]

@@ -141,3 +141,56 @@ def test_the_large_parts_are_served_by_their_own_routes(site) -> None:
     assert gains == big["gains"]
     plot = client.get(f"/api/v1/jobs/{ids['big']}/plots/{plots.available(big)[0]}.png")
     assert plot.status_code == 200 and plot.content[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _resampled(table: dict[str, Any], rate_hz: float) -> dict[str, Any]:
+    """``table`` on a finer uniform grid (rows linearly interpolated: the law's own rule)."""
+    import numpy as np
+
+    t = np.asarray(table["time"], dtype=float)
+    fine = np.linspace(t[0], t[-1], int(round((t[-1] - t[0]) * rate_hz)) + 1)
+    out = dict(table, time=fine.tolist(), rate_hz=rate_hz)
+    for key in ("coefficients", "u_ff", "x_ref", "q_d"):
+        rows = np.asarray(table[key], dtype=float)
+        out[key] = np.column_stack([np.interp(fine, t, rows[:, j]) for j in range(rows.shape[1])]).tolist()
+    return out
+
+
+def test_gain_table_downloads_are_rendered_once_then_streamed(site, tmp_path_factory) -> None:
+    """Issue 28, item 2: a 20 kHz gain table (~7 MB of JSON) is read from the database and
+    converted once per format; every later JSON or CSV download reads only the job's light
+    columns (a few kB) and answers the same bytes; the overlay plot never reads the table.
+    Oracles: the stored table itself and its own CSV writer."""
+    from app.solver.gains import GainTable
+
+    client, d = site
+    result = json.loads(json.dumps(d["result"]))
+    result["gains"] = _resampled(result["gains"], 20_000.0)
+    app_store = client.app.state.store
+    job = json.loads((DATA / "seed-harmonic-continuous.job.json").read_text())
+    row, _ = app_store.create(job, name="20 kHz table")
+    claim = app_store.claim(row.id, "test-worker")
+    assert claim is not None and app_store.finish(claim, "succeeded", result, None)
+    table_bytes = len(json.dumps(result["gains"]))
+    assert table_bytes > 7_000_000
+    url = f"/api/v1/jobs/{row.id}/gains"
+    first, fetched_first, _ = fetched_by(lambda: client.get(url, params={"format": "csv"}))
+    assert first.status_code == 200 and first.headers["content-type"].startswith("text/csv")
+    assert fetched_first > table_bytes / 2  # the table was read once, to render the file
+    assert first.text == GainTable.from_document(result["gains"]).to_csv()
+    first_json, fetched_first, _ = fetched_by(lambda: client.get(url))  # no worker here to prerender it
+    assert json.loads(first_json.content) == result["gains"] and fetched_first > table_bytes / 2
+    for fmt in ("csv", "json", "csv", "json"):
+        again, fetched, sql = fetched_by(lambda f=fmt: client.get(url, params={"format": f}))
+        assert again.status_code == 200
+        assert fetched < 100_000, f"a repeated {fmt} download fetched {fetched} bytes"
+        assert not any(re.search(r"jobs\.result\b(?!_)", s) for s in sql), sql
+        if fmt == "csv":
+            assert again.content == first.content
+        else:
+            assert json.loads(again.content) == result["gains"]
+    overlay, fetched, _ = fetched_by(lambda: client.get("/api/v1/compare/plots/angles.png", params={"ids": row.id}))
+    assert overlay.status_code == 200 and overlay.content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert fetched < table_bytes / 4, f"the overlay fetched {fetched} bytes: it read the gain table"
+    cached, fetched, _ = fetched_by(lambda: client.get("/api/v1/compare/plots/angles.png", params={"ids": row.id}))
+    assert cached.content == overlay.content and fetched < 100_000  # a finished job's overlay is kept

@@ -49,7 +49,7 @@ def test_sigkill_mid_solve_then_fresh_worker_finishes_exactly_once(service_facto
         assert done["status"] in ("succeeded", "infeasible"), done
         assert done["attempts"] == 2
         assert c.get(f"/jobs/{job['id']}/result").status_code == 200
-        logs = svc.worker_logs()
+        logs = svc.worker_logs(until=f"job {job['id']}: attempt 2 -> ")
         assert logs.count(f"job {job['id']}: attempt 2 started") == 1
         assert logs.count(f"job {job['id']}: attempt 2 -> ") == 1
         assert f"job {job['id']}: attempt 1 -> " not in logs  # the killed attempt never wrote
@@ -84,6 +84,7 @@ def test_cancel_of_running_solve_ends_within_2s(service_factory) -> None:
         )
 
 
+@pytest.mark.full  # make test-all only: a long durability run
 @pytest.mark.slow
 def test_api_restart_loses_no_job(service_factory) -> None:
     svc: Service = service_factory()

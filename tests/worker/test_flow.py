@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import csv
 import io
+import time
 
+from app.services import downloads
 from tests.api.harness import AUTH, Service, small_job
 
 
@@ -25,10 +27,18 @@ def test_submit_solve_fetch_result_and_gains(service_factory) -> None:
         assert result["status"] == "succeeded" and result["dlcc_kg"] == done["dlcc_kg"]
         assert "verification" in result and "bounds" in result
 
+        # the worker writes the JSON download once the outcome is logged: the API streams that file
+        written = downloads.gains_path(svc.data_dir, job["id"], "json")
+        svc.worker_logs(until=f"job {job['id']}: attempt 1 -> succeeded")
+        deadline = time.monotonic() + 10
+        while not written.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert written.exists()
         gains = c.get(f"/jobs/{job['id']}/gains")
         assert gains.status_code == 200 and gains.headers["content-type"].startswith("application/json")
         table = gains.json()
-        assert table["coefficients"] and table["time"]
+        assert table["coefficients"] and table["time"] and gains.content == written.read_bytes()
+        assert table == result["gains"]
 
         as_csv = c.get(f"/jobs/{job['id']}/gains", params={"format": "csv"})
         assert as_csv.status_code == 200 and as_csv.headers["content-type"].startswith("text/csv")
