@@ -1,10 +1,10 @@
-# dlcc: make install | make test | make run | make bench
+# dlcc: make install | make test | make test-all | make run | make bench
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test run demo bench lint clean
+.PHONY: install test test-all run demo bench lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,9 +17,18 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# Two processes (pytest-xdist), whole test files kept together (their module fixtures start a
+# service or solve a job once). `make test`: the fast suite, every test not marked `full`;
+# `make test-all` (what CI runs): everything, the soak, fuzzing, studies flows and every arm too.
+XDIST := -n 2 --dist loadfile
+
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest $(XDIST) -m "not full" $(PYTEST_ARGS)
+
+test-all: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS)
 
 # Solve the seed example once (prints the verified summary), then serve the API, the pages and
 # two workers on 127.0.0.1:8000 (migrations are applied by `dlcc serve`).

@@ -78,3 +78,40 @@ def chromium_path() -> str:
     path = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
     require(path is not None, "chromium (/usr/bin/chromium)")
     return path  # type: ignore[return-value]
+
+
+# The heaviest files first (seconds of test time each, 2-core machine): pytest-xdist hands whole
+# files (``--dist loadfile``) to its processes as they free up, so a heavy file collected last
+# would run alone at the end. The `full` ones lead for `make test-all`. Order within a file is kept.
+HEAVY_FIRST = (
+    "tests/studies/test_studies_flow.py",
+    "tests/api/test_schemathesis.py",
+    "tests/worker/test_soak.py",
+    "tests/solver/test_pipeline.py",
+    "tests/solver/test_robust_capacity.py",
+    "tests/worker/test_durability.py",
+    "tests/studies/test_studies_scale_out.py",
+    "tests/api/test_robots.py",
+    "tests/worker/test_serve.py",
+    "tests/solver/test_between_nodes.py",
+    "tests/web/test_study_page.py",
+    "tests/worker/test_faults.py",
+    "tests/web/test_browser.py",
+    "tests/worker/test_scale_out.py",
+    "tests/web/test_browser_arms.py",
+    "tests/solver/test_deployed_oracle.py",
+    "tests/gateway/test_as_deployed.py",
+    "tests/api/test_documents_hardening.py",
+    "tests/web/test_arms_3d.py",
+    "tests/api/test_security.py",
+    "tests/api/test_gateway_api.py",
+    "tests/api/test_under_attack.py",
+    "tests/web/test_deploy_page.py",
+    "tests/worker/test_flow.py",
+    "tests/worker/test_child.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {path: i for i, path in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))

@@ -64,6 +64,7 @@ def worker_service(tmp_path: Path) -> Iterator[Service]:
     svc.stop()
 
 
+@pytest.mark.full  # make test-all only: a library arm solved through the service
 def test_library_robot_job_solves_end_to_end(worker_service: Service) -> None:
     svc = worker_service
     svc.start_api()

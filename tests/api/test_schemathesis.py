@@ -31,6 +31,8 @@ from schemathesis.checks import (
 
 from tests.api.harness import API, AUTH, TOKEN, Service
 
+pytestmark = pytest.mark.full  # make test-all only: fuzzing
+
 CSRF = re.compile(r'name="dlcc-csrf" content="([0-9a-f]+)"')
 
 EXAMPLES = int(os.environ.get("DLCC_SCHEMATHESIS_EXAMPLES", "50"))

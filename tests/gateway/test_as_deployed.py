@@ -39,7 +39,11 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CASES = {"seed-harmonic": 20, "puma560": 10}  # example -> collocation elements (coarse: fast)
 
 
-@pytest.fixture(scope="module", params=sorted(CASES))
+# the 6-joint arm is one of the multi-arm runs kept for `make test-all`
+PARAMS = [pytest.param(n, marks=pytest.mark.full) if n == "puma560" else n for n in sorted(CASES)]
+
+
+@pytest.fixture(scope="module", params=PARAMS)
 def solved(request: pytest.FixtureRequest) -> tuple[str, dict[str, Any]]:
     from app.solver.pipeline import solve_job
 

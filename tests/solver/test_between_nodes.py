@@ -31,6 +31,7 @@ def test_state_polynomial_stays_in_the_tolerance_band_between_nodes(name: str, e
     assert worst <= 1.015 * p.tolerance
 
 
+@pytest.mark.full  # make test-all only: a chain of infeasible solves
 def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> None:
     # The AX-12A datasheet arm barely follows its path unloaded: a 0.8 % torque margin leaves no
     # feasible motion, 0.6 % does. Attempt 2 (of 3) doubles 0.4 % to 0.8 %; the attempt must then

@@ -190,6 +190,7 @@ def pinocchio_puma(g: dict, mp: float):
     return D, qdd, model
 
 
+@pytest.mark.full  # make test-all only: the 6-joint arm
 @pytest.mark.slow
 def test_puma560_as_deployed_matches_the_solver() -> None:
     r = solve_job(load("puma560.json", 10))

@@ -50,6 +50,7 @@ def test_default_controller_verifies_and_stays_below_the_open_loop_bound(harmoni
     assert r["solve_seconds"] > 0 and r["verify_seconds"] > 0
 
 
+@pytest.mark.full  # make test-all only: a bisection of full solves
 def test_maximize_and_bisection_agree() -> None:
     nlp = solve_job(load("seed-harmonic.json", controller={"type": "open-loop"}))
     bis = solve_job(

@@ -20,6 +20,8 @@ from app.solver.models import PRESETS
 from app.solver.pipeline import solve_job
 from tests.solver.test_deployed_oracle import Law, paper_2r, run_deployed
 
+pytestmark = pytest.mark.full  # make test-all only: every uncertainty corner re-solved and re-simulated
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SET = {"payload": 0.05, "link_mass": 0.05, "initial_angle": 0.01}
 

@@ -21,7 +21,7 @@ from tests.studies.cases import (
     wait_finished,
 )
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
+pytestmark = [pytest.mark.full, pytest.mark.slow, pytest.mark.timeout(2400)]  # make test-all only: studies flows
 
 
 @pytest.fixture

@@ -9,7 +9,8 @@ import pytest
 from tests.api.harness import Service, assert_each_succeeded_once
 from tests.studies.cases import duration_study, submit, wait_finished
 
-pytestmark = [pytest.mark.slow, pytest.mark.services, pytest.mark.timeout(2400)]
+# make test-all only: studies flows
+pytestmark = [pytest.mark.full, pytest.mark.slow, pytest.mark.services, pytest.mark.timeout(2400)]
 
 
 def test_forty_point_study_over_four_workers_on_redis_and_postgres(scale_out_service: Service) -> None:

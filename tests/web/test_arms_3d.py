@@ -60,6 +60,7 @@ def test_guided_form_refuses_joint_paths_for_library_robots() -> None:
     assert "trajectory.type" in read.errors
 
 
+@pytest.mark.full  # make test-all only: a library arm solved and drawn
 def test_arm_3d_projections_of_a_solved_library_job() -> None:
     from app.solver.models import arm_from_spec
     from app.solver.pipeline import solve_job

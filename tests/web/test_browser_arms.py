@@ -23,6 +23,7 @@ except SpecError:  # pragma: no cover - the extra is part of dev
     pytest.skip("example-robot-data (dlcc[robots]) is not installed", allow_module_level=True)
 
 
+@pytest.mark.full  # make test-all only: a library arm solved and drawn
 def test_library_robot_form_and_3d_drawing(browser_page: tuple[Any, ConsoleLog], api: httpx.Client) -> None:
     page, log = browser_page
     page.goto("/")

@@ -15,7 +15,7 @@ from tests.api.harness import Service
 from tests.studies.cases import duration_study, goal_grid_study, submit, wait_finished
 from tests.web.conftest import ConsoleLog
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(1800)]
+pytestmark = [pytest.mark.full, pytest.mark.browser, pytest.mark.timeout(1800)]  # make test-all only: studies flows
 
 
 def _plot_loaded(page: Any) -> list[int]:

@@ -8,6 +8,8 @@ import pytest
 
 from tests.api.harness import Service, assert_each_succeeded_once, quick_job
 
+pytestmark = pytest.mark.full  # make test-all only: multi-worker scale-out
+
 
 @pytest.mark.slow
 @pytest.mark.services

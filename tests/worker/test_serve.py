@@ -102,6 +102,7 @@ def test_serve_workers_zero_is_api_only(service_factory) -> None:
             proc.kill()
 
 
+@pytest.mark.full  # make test-all only: a long process-control run
 @pytest.mark.slow
 def test_serve_second_sigint_stops_now_and_hands_the_job_back(service_factory) -> None:
     svc: Service = service_factory()

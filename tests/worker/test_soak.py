@@ -38,6 +38,8 @@ from tests.api.harness import AUTH, Service, quick_job
 from tests.conftest import require
 from tests.worker.private_services import PrivatePostgres, PrivateRedis, available
 
+pytestmark = pytest.mark.full  # make test-all only: a long soak
+
 JOBS = int(os.environ.get("DLCC_SOAK_JOBS", "200"))  # fewer only to try it on a busy machine
 WORKERS = 4
 SUBMIT_EVERY = 0.45  # s between submissions
