@@ -33,8 +33,9 @@ Layout (little-endian; ``n = dof``, ``m = n_basis``, ``T = n_samples``; normativ
                          padding to a multiple of 4
 
 A planar arm is carried by its ``links`` rows (``model_bytes = 0``; slots written before the
-blob existed read unchanged); any other robot (a URDF arm) by the blob, so the device can build
-the plant and the law's ``D(q)`` from the table alone. The slot CRC-32 covers every byte.
+blob existed read unchanged), and by the blob as well when it carries a payload body
+(``payload_body``, which the rows cannot hold); any other robot (a URDF arm) by the blob, so the
+device can build the plant and the law's ``D(q)`` from the table alone. The slot CRC-32 covers every byte.
 """
 
 from __future__ import annotations
@@ -257,15 +258,21 @@ def _robot_model(robot: dict[str, Any], n: int) -> tuple[np.ndarray, float, byte
             rows = np.asarray([[lk["length"], lk["com"], lk["mass"], lk["inertia"]] for lk in links], dtype=float)
         except (KeyError, TypeError, ValueError) as exc:
             raise SlotFormatError(f"robot links are incomplete or malformed: {exc}") from exc
-        return rows, float(robot.get("gravity", 9.81)), b""
+        return rows, float(robot.get("gravity", 9.81)), _blob(robot) if robot.get("payload_body") else b""
     if kind != "urdf":
         raise SlotFormatError("the gain table's robot must be a planar or urdf document (presets resolved)")
     _check_urdf_document(robot, n)
+    blob = _blob(robot)
+    gravity = float(np.linalg.norm(np.asarray(robot.get("gravity", (0.0, 0.0, -9.81)), dtype=float)))
+    return np.zeros((n, 4)), gravity, blob
+
+
+def _blob(robot: dict[str, Any]) -> bytes:
+    """The compressed robot document of the model blob."""
     blob = zlib.compress(json.dumps(robot, separators=(",", ":"), sort_keys=True).encode(), 9)
     if len(blob) > MAX_MODEL_BYTES:
         raise SlotFormatError(f"the robot model takes {len(blob)} bytes compressed, at most {MAX_MODEL_BYTES}")
-    gravity = float(np.linalg.norm(np.asarray(robot.get("gravity", (0.0, 0.0, -9.81)), dtype=float)))
-    return np.zeros((n, 4)), gravity, blob
+    return blob
 
 
 def _check_urdf_document(robot: dict[str, Any], n: int) -> None:

@@ -22,7 +22,9 @@ from app.schemas.gateway import (
 )
 from app.schemas.job import (
     ActuatorSpec,
+    BoxShape,
     ControllerSpec,
+    CylinderShape,
     DiscretizationSpec,
     ExpressionTrajectory,
     FeedbackWeights,
@@ -39,6 +41,7 @@ from app.schemas.job import (
     MaximizePayload,
     NonNegative,
     OpenLoopController,
+    PayloadBodySpec,
     PayloadSpec,
     PlanarRobotSpec,
     PointToPointTrajectory,
@@ -46,6 +49,7 @@ from app.schemas.job import (
     Positive,
     PresetRobotSpec,
     RobotSpec,
+    SphereShape,
     StrictInt,
     TrajectorySpec,
     UncertaintySpec,
@@ -73,6 +77,8 @@ from app.schemas.result import (
 
 __all__ = [
     "ActuatorSpec",
+    "BoxShape",
+    "CylinderShape",
     "ControllerSpec",
     "DiscretizationSpec",
     "ExpressionTrajectory",
@@ -90,6 +96,7 @@ __all__ = [
     "MaximizePayload",
     "NonNegative",
     "OpenLoopController",
+    "PayloadBodySpec",
     "PayloadSpec",
     "PlanarRobotSpec",
     "PointToPointTrajectory",
@@ -97,6 +104,7 @@ __all__ = [
     "Positive",
     "PresetRobotSpec",
     "RobotSpec",
+    "SphereShape",
     "StrictInt",
     "TrajectorySpec",
     "UncertaintySpec",

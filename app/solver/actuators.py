@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.schemas.job import DEFAULT_COULOMB_WIDTH
+
 # The one envelope rule (issue 11): a commanded torque may leave the envelope by at most this
 # fraction of the largest joint stall torque, i.e. numerical noise. Solver verification, the
 # tests' independent re-simulation and the gateway's device model all use it.
@@ -20,9 +22,22 @@ ENVELOPE_ALLOWANCE = 1e-6
 
 @dataclass(frozen=True)
 class Actuator:
+    """A DC actuator and the friction of its joint.
+
+    Friction, at the joint (N m), opposing the joint speed ``qdot`` (rad/s):
+    ``tau_f = viscous * qdot + coulomb * tanh(qdot / coulomb_width)``. It is part of the torque
+    the motor delivers, ``tau = D qdd + C + G + tau_f``, which is what the envelope bounds."""
+
     stall_torque: float  # N m at the motor
     no_load_speed: float  # rad/s at the motor
     gear_ratio: float = 1.0
+    viscous: float = 0.0  # N m s/rad at the joint, >= 0
+    coulomb: float = 0.0  # N m at the joint, >= 0
+    coulomb_width: float = DEFAULT_COULOMB_WIDTH  # rad/s, > 0: the tanh smoothing speed of the Coulomb term
+
+    @property
+    def has_friction(self) -> bool:
+        return self.viscous > 0 or self.coulomb > 0
 
     @property
     def joint_stall_torque(self) -> float:

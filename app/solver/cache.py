@@ -4,7 +4,8 @@ A :class:`~app.solver.transcription.Transcription` (the CasADi functions of ever
 group, the structured Jacobian and Hessian, the IPOPT instance) depends on the robot, the
 actuators, the reference motion, the weights, the mesh and the controller's hold, but not on
 what reaches it only through the bounds of a stage (:func:`app.solver.stage_bounds.stage_bounds`
-reads ``tolerance``, ``final_state`` and the payload from ``tr.p`` at every solve). So two jobs
+reads ``tolerance``, ``final_state`` and the payload mass from ``tr.p`` at every solve; the
+payload body is part of the model, so of the key). So two jobs
 that differ only there (a ``tolerance`` or ``payload.mass`` axis, or the same document twice)
 share one transcription: on a hit it is rebound to the new job's problem and solved as built.
 Every solve passes its own start point and multipliers, so a reused transcription gives the
@@ -37,9 +38,12 @@ _counts = {"hits": 0, "builds": 0}
 
 def key(problem: Problem, family: str, time_limit: float, hold_seconds: float) -> tuple:
     """What the transcription of ``problem`` is built from: the job document without
-    :data:`BOUND_ONLY_FIELDS`, the family, the IPOPT wall-time limit and the hold (s)."""
+    :data:`BOUND_ONLY_FIELDS`, the payload body (per kg, which the model's dynamics carry; the
+    payload's mass is a bound), the family, the IPOPT wall-time limit and the hold (s)."""
     spec = problem.spec.model_dump(mode="json", exclude=set(BOUND_ONLY_FIELDS))
-    return (json.dumps(spec, sort_keys=True), family, float(time_limit), float(hold_seconds))
+    body = problem.robot_document().get("payload_body")
+    return (json.dumps(spec, sort_keys=True), json.dumps(body, sort_keys=True), family, float(time_limit),
+            float(hold_seconds))  # fmt: skip
 
 
 def transcription(problem: Problem, family: str, time_limit: float = 600.0, hold_seconds: float = 0.0) -> Transcription:

@@ -303,7 +303,7 @@ def open_loop_table(problem: Problem, design: NlpResult, rate_hz: float) -> Gain
         **_common(problem, design.payload, rate_hz, "open-loop"),
     )
     hold, delay = _sampling(problem)
-    plant = independent_plant(problem.robot_document())
+    plant = independent_plant(problem.robot_document(), actuators=problem.actuator_documents())
     radii = table_spectral_radii(table, plant, design.payload, hold=hold, delay=delay)
     table.max_spectral_radius = float(np.max(radii))
     return table

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.schemas import ActuatorSpec, LibraryRobotSpec, PlanarRobotSpec, PresetRobotSpec, UrdfRobotSpec
+from app.schemas import (
+    ActuatorSpec,
+    FixedPayload,
+    LibraryRobotSpec,
+    MaximizePayload,
+    PlanarRobotSpec,
+    PresetRobotSpec,
+    UrdfRobotSpec,
+)
 from app.solver.actuators import Actuator
 from app.solver.errors import SpecError
-from app.solver.robots import ArmFunctions, JointLimits, Link, PlanarArm
+from app.solver.robots import ArmFunctions, JointFriction, JointLimits, Link, PayloadBody, PlanarArm
 
 # Table I of the paper: the simulated arm.
 _SEED_2R = {
@@ -183,8 +191,15 @@ def _resolve_urdf(
     return robot, list(actuators), " ".join(notes)
 
 
-def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | LibraryRobotSpec | dict[str, Any]) -> ArmFunctions:
-    """The arm model of a robot document: a :class:`PlanarArm` or a (cached) ``UrdfArm``."""
+def arm_from_spec(
+    spec: PlanarRobotSpec | UrdfRobotSpec | LibraryRobotSpec | dict[str, Any],
+    actuators: list[ActuatorSpec] | list[dict[str, Any]] | list[Actuator] | None = None,
+) -> ArmFunctions:
+    """The arm model of a robot document: a :class:`PlanarArm` or a (cached) ``UrdfArm``, with the
+    joint friction of ``actuators`` (:func:`joint_friction`; none without actuators) and the
+    payload body of the document's ``payload_body`` (per kg; absent: a point mass at the tool
+    point)."""
+    friction = joint_friction(actuators)
     if isinstance(spec, dict):
         kinds = {"urdf": UrdfRobotSpec, "library": LibraryRobotSpec}
         spec = kinds.get(spec.get("type"), PlanarRobotSpec).model_validate(spec)
@@ -201,12 +216,52 @@ def arm_from_spec(spec: PlanarRobotSpec | UrdfRobotSpec | LibraryRobotSpec | dic
             tuple(spec.payload_offset or (0.0, 0.0, 0.0)),
             tuple(spec.armature or ()),
             backend=spec.dynamics,
+            friction=friction,
+            payload=_body(spec, planar=False),
         )
     links = tuple(Link(lk.length, lk.com, lk.mass, lk.inertia) for lk in spec.links)
     limits: tuple[JointLimits, ...] = ()
     if spec.joint_limits:
         limits = tuple(JointLimits(jl.position, jl.velocity) for jl in spec.joint_limits)
-    return PlanarArm(links=links, gravity=spec.gravity, limits=limits)
+    return PlanarArm(links=links, gravity=spec.gravity, limits=limits, friction=friction, payload=_body(spec, True))
+
+
+def _body(spec: PlanarRobotSpec | UrdfRobotSpec, planar: bool) -> PayloadBody:
+    doc = spec.payload_body.model_dump() if spec.payload_body is not None else None
+    return PayloadBody.from_document(doc, planar)
+
+
+def payload_body(payload: MaximizePayload | FixedPayload, planar: bool) -> PayloadBody:
+    """The job's payload body per kg (:class:`PayloadBody`) from ``payload.com`` and
+    ``payload.inertia`` or ``payload.shape`` (whose uniform-density inertia per kg follows in
+    closed form, centred on ``com``). Planar arms (``planar``) take ``com`` ``[x, y]`` and a scalar
+    ``inertia`` (izz); urdf and library arms ``[x, y, z]`` and six values. The shapes' axes are the
+    tool frame's: for a planar arm only their izz (about the axis normal to the plane, the tool
+    frame's z) acts. Raises :class:`SpecError` naming the field for a form that does not fit the
+    robot."""
+    com = payload.com
+    if com is not None and len(com) != (2 if planar else 3):
+        want = "[x, y] in the last link's frame for planar robots" if planar else "[x, y, z] in the tool link's frame"
+        raise SpecError("payload.com", f"{len(com)} values given; expected {want} (m)")
+    inertia = payload.inertia
+    if planar and isinstance(inertia, list):
+        raise SpecError("payload.inertia", "planar robots take one number: izz per kg about the centre of mass (m^2)")
+    if not planar and inertia is not None and not isinstance(inertia, list):
+        raise SpecError(
+            "payload.inertia", "urdf and library robots take six values [ixx, iyy, izz, ixy, ixz, iyz] per kg (m^2)"
+        )
+    if payload.shape is not None:
+        six = payload.shape.inertia_per_kg()
+    elif isinstance(inertia, list):
+        six = tuple(float(v) for v in inertia)
+    else:
+        six = (0.0, 0.0, float(inertia or 0.0), 0.0, 0.0, 0.0)
+    c = [float(v) for v in com or ()]
+    if planar:
+        c = (c + [0.0, 0.0])[:2]
+        return PayloadBody.planar(c[0], c[1], six[2])
+    return PayloadBody(tuple((c + [0.0, 0.0, 0.0])[:3]), six)  # type: ignore[arg-type]
+
 
 
 def actuators_from_spec(specs: list[ActuatorSpec] | list[dict[str, Any]]) -> list[Actuator]:
@@ -214,5 +269,20 @@ def actuators_from_spec(specs: list[ActuatorSpec] | list[dict[str, Any]]) -> lis
     for s in specs:
         if isinstance(s, dict):
             s = ActuatorSpec.model_validate(s)
-        out.append(Actuator(s.stall_torque, s.no_load_speed, s.gear_ratio))
+        out.append(Actuator(s.stall_torque, s.no_load_speed, s.gear_ratio, s.viscous, s.coulomb, s.coulomb_width))
     return out
+
+
+def joint_friction(actuators: list[ActuatorSpec] | list[dict[str, Any]] | list[Actuator] | None) -> JointFriction:
+    """The joints' friction of the NLP's model (:class:`JointFriction`) from the actuators' ``viscous``,
+    ``coulomb`` and ``coulomb_width``; no actuators or none with friction: no friction term."""
+    if not actuators:
+        return JointFriction()
+    acts = [a if isinstance(a, Actuator) else actuators_from_spec([a])[0] for a in actuators]
+    if not any(a.has_friction for a in acts):
+        return JointFriction()
+    return JointFriction(
+        tuple(float(a.viscous) for a in acts),
+        tuple(float(a.coulomb) for a in acts),
+        tuple(float(a.coulomb_width) for a in acts),
+    )

@@ -10,10 +10,18 @@ The controller is verified on a plant built independently of the equations the N
 Conventions (the same physical model as the job document, DESIGN section 4):
 
 * ``q`` (rad), ``qdot`` (rad/s), ``tau`` (N m) at the joints, base to tool;
-  ``D(q) qddot + h(q, qdot) + b qdot = tau`` with ``h`` the Coriolis, centrifugal and gravity
-  torques and ``b`` the (unmodelled) viscous friction (N m s/rad, >= 0);
-* the payload (kg) is a point mass with no rotational inertia: at the far end of the last link
-  for planar arms, at the tool link's origin plus ``payload_offset`` (m, tool frame) for URDF arms;
+  ``D(q) qddot + h(q, qdot) + b qdot + fc tanh(qdot / w) = tau`` with ``h`` the Coriolis,
+  centrifugal and gravity torques, ``b`` the viscous friction (N m s/rad, >= 0: the actuators'
+  ``viscous`` plus any unmodelled ``viscous_friction`` of a robustness case), ``fc`` the Coulomb
+  friction (N m, >= 0, the actuators' ``coulomb``) and ``w`` its smoothing speed (rad/s, > 0,
+  ``coulomb_width``): the same smoothing as the NLP's model, so the nominal plant and model agree;
+  friction opposes the motion, so ``tau`` is the torque the motors deliver;
+* the payload (kg) is a rigid body fixed to the last link (the robot document's ``payload_body``,
+  per kg: ``com`` (m) from the tool point in the tool frame, ``inertia`` about that centre of mass
+  in the tool frame's axes, m^2 per kg); without it a point mass at the tool point. The tool
+  point is the far end of the last link for planar arms (tool frame: x along the last link, y
+  normal to it in the plane), the tool link's origin plus ``payload_offset`` (m, tool link
+  frame) for URDF arms;
 * ``armature`` in the robot document (kg m^2, the reflected rotor inertia gear_ratio^2 x
   rotor_inertia) is added to the diagonal of ``D``;
 * perturbations for robustness checks: every link mass and rotational inertia x
@@ -31,6 +39,8 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
+from app.schemas.job import DEFAULT_COULOMB_WIDTH
+
 
 class Plant(Protocol):
     dof: int
@@ -46,7 +56,12 @@ class Plant(Protocol):
 
 @dataclass
 class ClosedForm2R:
-    """The 2-link arm of the paper, Eq. 24 with the coefficients a1..a5 of Eq. 25."""
+    """The 2-link arm of the paper, Eq. 24 with the coefficients a1..a5 of Eq. 25, the payload
+    body taken as part of link 2 (its mass, first moment and inertia about joint 2 by the
+    parallel-axis theorem). A centre of mass off the link's line (``body[1]``) adds the
+    coefficients ``a6 = l1 m_p y`` and ``a7 = m_p y``: ``D11 = a1 + a2 + 2 (a3 c2 - a6 s2)``,
+    ``D12 = a2 + a3 c2 - a6 s2``, the Coriolis factor ``a3 s2 + a6 c2`` and gravity
+    ``g (a5 c12 - a7 s12)``; with ``a6 = a7 = 0`` the formulas are Eq. 24 exactly."""
 
     l1: float
     lc1: float
@@ -57,42 +72,75 @@ class ClosedForm2R:
     m2: float
     i2: float
     g: float
-    friction: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    friction: np.ndarray = field(default_factory=lambda: np.zeros(2))  # viscous b (N m s/rad)
+    coulomb: np.ndarray = field(default_factory=lambda: np.zeros(2))  # fc (N m)
+    coulomb_width: np.ndarray = field(default_factory=lambda: np.ones(2))  # w (rad/s)
+    # the payload body per kg: com (m) from the tool point along link 2 (x) and normal to it in
+    # the plane (y), inertia about it normal to the plane (m^2 per kg); zeros: a point mass
+    body: tuple[float, float, float] = (0.0, 0.0, 0.0)
     dof: int = 2
-    # (a1..a5, g, b1, b2) as Python floats per payload, for the per-tick float paths
+    # (a1..a7, g, b1, b2) as Python floats per payload, for the per-tick float paths
     _floats: dict[float, tuple[float, ...]] = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    def _a(self, mp: float) -> tuple[float, float, float, float, float]:
+    def _a(self, mp: float) -> tuple[float, float, float, float, float, float, float]:
+        """``(a1, ..., a7)``: Eq. 25 with the payload body part of link 2 (see the class)."""
+        x, y, izz = self.body
+        if x or y or izz:
+            a2 = self.i2 + self.m2 * self.lc2**2 + mp * ((self.l2 + x) ** 2 + y * y + izz)
+            first = self.m2 * self.lc2 + mp * (self.l2 + x)
+            a6, a7 = self.l1 * mp * y, mp * y
+        else:
+            a2 = self.i2 + self.m2 * self.lc2**2 + mp * self.l2**2
+            first = self.m2 * self.lc2 + mp * self.l2
+            a6 = a7 = 0.0
         a1 = self.i1 + self.m1 * self.lc1**2 + (self.m2 + mp) * self.l1**2
-        a2 = self.i2 + self.m2 * self.lc2**2 + mp * self.l2**2
-        a3 = self.l1 * (self.m2 * self.lc2 + mp * self.l2)
+        a3 = self.l1 * first
         a4 = self.m1 * self.lc1 + self.l1 * (self.m2 + mp)
-        a5 = self.m2 * self.lc2 + mp * self.l2
-        return a1, a2, a3, a4, a5
+        return a1, a2, a3, a4, first, a6, a7
 
     def mass_matrix(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
-        a1, a2, a3, _, _ = self._a(payload_kg)
+        a1, a2, a3, _, _, a6, _ = self._a(payload_kg)
         c2 = np.cos(q[1])
+        if a6:
+            beta = a3 * c2 - a6 * np.sin(q[1])
+            return np.array([[a1 + a2 + 2 * beta, a2 + beta], [a2 + beta, a2]])
         return np.array([[a1 + a2 + 2 * a3 * c2, a2 + a3 * c2], [a2 + a3 * c2, a2]])
 
     def forward_dynamics(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
-        a1, a2, a3, a4, a5 = self._a(payload_kg)
+        a1, a2, a3, a4, a5, a6, a7 = self._a(payload_kg)
         c2, s2 = np.cos(q[1]), np.sin(q[1])
         c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
         x3, x4 = qdot[0], qdot[1]
-        d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
-        r1 = tau[0] + a3 * s2 * (2 * x3 * x4 + x4 * x4) - self.g * (a4 * c1 + a5 * c12) - self.friction[0] * x3
-        r2 = tau[1] - a3 * s2 * x3 * x3 - self.g * a5 * c12 - self.friction[1] * x4
+        if a6:
+            beta, hh = a3 * c2 - a6 * s2, a3 * s2 + a6 * c2
+            d11, d12, d22 = a1 + a2 + 2 * beta, a2 + beta, a2
+        else:
+            hh = a3 * s2
+            d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+        r1 = tau[0] + hh * (2 * x3 * x4 + x4 * x4) - self.g * (a4 * c1 + a5 * c12) - self.friction[0] * x3
+        r2 = tau[1] - hh * x3 * x3 - self.g * a5 * c12 - self.friction[1] * x4
+        if a6:  # the body's first moment normal to link 2: gravity -g a7 s12 on both joints
+            lift = self.g * a7 * np.sin(q[0] + q[1])
+            r1, r2 = r1 + lift, r2 + lift
+        if np.any(self.coulomb):
+            fc, w = self.coulomb, self.coulomb_width
+            r1 = r1 - fc[0] * np.tanh(x3 / w[0])
+            r2 = r2 - fc[1] * np.tanh(x4 / w[1])
         det = d11 * d22 - d12 * d12
         return np.array([(d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det])
 
     def mass_matrices(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
         """:meth:`mass_matrix` at every row of ``q`` (T, 2): (T, 2, 2), the same formulas."""
-        a1, a2, a3, _, _ = self._a(payload_kg)
+        a1, a2, a3, _, _, a6, _ = self._a(payload_kg)
         c2 = np.cos(q[:, 1])
         D = np.empty((len(q), 2, 2))
-        D[:, 0, 0] = a1 + a2 + 2 * a3 * c2
-        D[:, 0, 1] = D[:, 1, 0] = a2 + a3 * c2
+        if a6:
+            beta = a3 * c2 - a6 * np.sin(q[:, 1])
+            D[:, 0, 0] = a1 + a2 + 2 * beta
+            D[:, 0, 1] = D[:, 1, 0] = a2 + beta
+        else:
+            D[:, 0, 0] = a1 + a2 + 2 * a3 * c2
+            D[:, 0, 1] = D[:, 1, 0] = a2 + a3 * c2
         D[:, 1, 1] = a2
         return D
 
@@ -102,7 +150,7 @@ class ClosedForm2R:
         return self.forward_dynamics(q.T, qdot.T, tau.T, payload_kg).T
 
     def _float_constants(self, payload_kg: float) -> tuple[float, ...]:
-        """``(a1, ..., a5, g, b1, b2)`` at ``payload_kg`` as Python floats (cached)."""
+        """``(a1, ..., a7, g, b1, b2)`` at ``payload_kg`` as Python floats (cached)."""
         key = float(payload_kg)
         got = self._floats.get(key)
         if got is None:
@@ -114,9 +162,13 @@ class ClosedForm2R:
         """``D(q)^-1 v`` (2,) by the 2x2 inverse on Python floats, the same formula as
         :meth:`forward_dynamics`' (the controller evaluates it at every tick, where
         ``np.linalg.solve`` costs ~4x this; equal to rounding, tests/solver/test_plants.py)."""
-        a1, a2, a3 = self._float_constants(payload_kg)[:3]
+        a1, a2, a3, _, _, a6, _ = self._float_constants(payload_kg)[:7]
         c2 = math.cos(float(q[1]))
-        d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+        if a6:
+            beta = a3 * c2 - a6 * math.sin(float(q[1]))
+            d11, d12, d22 = a1 + a2 + 2 * beta, a2 + beta, a2
+        else:
+            d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
         det = d11 * d22 - d12 * d12
         v1, v2 = float(v[0]), float(v[1])
         return np.array([(d22 * v1 - d12 * v2) / det, (d11 * v2 - d12 * v1) / det])
@@ -127,16 +179,32 @@ class ClosedForm2R:
         :meth:`forward_dynamics` on Python floats (a hold integrated step by step is dominated by
         numpy's per-call cost on 2-vectors: this is ~5x faster, equal to rounding; see
         tests/solver/test_plants.py)."""
-        a1, a2, a3, a4, a5, g, b1, b2 = self._float_constants(payload_kg)
+        a1, a2, a3, a4, a5, a6, a7, g, b1, b2 = self._float_constants(payload_kg)
         t1, t2 = float(tau[0]), float(tau[1])
-        cos, sin = math.cos, math.sin
+        cos, sin, tanh = math.cos, math.sin, math.tanh
+        fc1, fc2 = float(self.coulomb[0]), float(self.coulomb[1])
+        cw1, cw2 = float(self.coulomb_width[0]), float(self.coulomb_width[1])
+        coulomb = bool(fc1 or fc2)
+
+        offaxis = bool(a6)  # a centre of mass off link 2's line
 
         def acc(q1: float, q2: float, x3: float, x4: float) -> tuple[float, float]:
             c2, s2 = cos(q2), sin(q2)
             c1, c12 = cos(q1), cos(q1 + q2)
-            d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
-            r1 = t1 + a3 * s2 * (2 * x3 * x4 + x4 * x4) - g * (a4 * c1 + a5 * c12) - b1 * x3
-            r2 = t2 - a3 * s2 * x3 * x3 - g * a5 * c12 - b2 * x4
+            if offaxis:
+                beta, hh = a3 * c2 - a6 * s2, a3 * s2 + a6 * c2
+                d11, d12, d22 = a1 + a2 + 2 * beta, a2 + beta, a2
+            else:
+                hh = a3 * s2
+                d11, d12, d22 = a1 + a2 + 2 * a3 * c2, a2 + a3 * c2, a2
+            r1 = t1 + hh * (2 * x3 * x4 + x4 * x4) - g * (a4 * c1 + a5 * c12) - b1 * x3
+            r2 = t2 - hh * x3 * x3 - g * a5 * c12 - b2 * x4
+            if offaxis:
+                lift = g * a7 * sin(q1 + q2)
+                r1, r2 = r1 + lift, r2 + lift
+            if coulomb:
+                r1 -= fc1 * tanh(x3 / cw1)
+                r2 -= fc2 * tanh(x4 / cw2)
             det = d11 * d22 - d12 * d12
             return (d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det
 
@@ -158,9 +226,11 @@ class ClosedForm2R:
 
 
 class PinocchioPlant:
-    """A pinocchio model with a point payload on ``payload_joint`` at ``payload_point`` (m, in
-    that joint's frame); ``q_index`` maps our joints to pinocchio's (continuous joints take
-    ``(cos, sin)`` in pinocchio's configuration)."""
+    """A pinocchio model with the payload body on ``payload_joint``: its centre of mass at
+    ``payload_point`` (m, in that joint's frame) and, for ``m_p`` kg, the inertia
+    ``m_p payload_inertia`` about it (``payload_inertia`` per kg, m^2, that joint frame's axes;
+    ``None``: a point mass), added to the joint's body as ``pin.Inertia``; ``q_index`` maps our
+    joints to pinocchio's (continuous joints take ``(cos, sin)`` in pinocchio's configuration)."""
 
     def __init__(
         self,
@@ -169,6 +239,9 @@ class PinocchioPlant:
         payload_joint: int,
         payload_point: np.ndarray,
         friction: np.ndarray,
+        coulomb: np.ndarray | None = None,
+        coulomb_width: np.ndarray | None = None,
+        payload_inertia: np.ndarray | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -177,14 +250,17 @@ class PinocchioPlant:
         self._v_index = np.array([jm.idx_v for jm in self._joints])
         self._payload_joint = payload_joint
         self._payload_point = np.asarray(payload_point, dtype=float)
+        self._payload_inertia = np.zeros((3, 3)) if payload_inertia is None else np.asarray(payload_inertia, float)
         self._base_inertia = model.inertias[payload_joint].copy()
         self._payload = None
-        self.friction = friction
+        self.friction = friction  # viscous b (N m s/rad)
+        self.coulomb = np.zeros(self.dof) if coulomb is None else np.asarray(coulomb, dtype=float)  # fc (N m)
+        self.coulomb_width = np.ones(self.dof) if coulomb_width is None else np.asarray(coulomb_width, dtype=float)
         self._set_payload(0.0)
 
     def _set_payload(self, mp: float) -> None:
         if mp != self._payload:
-            point = pin.Inertia(float(mp), self._payload_point, np.zeros((3, 3)))
+            point = pin.Inertia(float(mp), self._payload_point, float(mp) * self._payload_inertia)
             self.model.inertias[self._payload_joint] = self._base_inertia + point
             self._payload = mp
 
@@ -211,7 +287,10 @@ class PinocchioPlant:
         self._set_payload(payload_kg)
         cfg, vel = self._config(q, qdot)
         t = np.zeros(self.model.nv)
-        t[self._v_index] = np.asarray(tau, dtype=float) - self.friction * np.asarray(qdot, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        t[self._v_index] = np.asarray(tau, dtype=float) - self.friction * qdot
+        if np.any(self.coulomb):
+            t[self._v_index] -= self.coulomb * np.tanh(qdot / self.coulomb_width)
         return pin.aba(self.model, self.data, cfg, vel, t)[self._v_index].copy()
 
 
@@ -251,14 +330,23 @@ def independent_plant(
     link_mass_factor: float = 1.0,
     com_shift: float = 0.0,
     viscous_friction: float | list[float] = 0.0,
+    actuators: list[dict[str, Any]] | None = None,
 ) -> Plant:
     """The verification plant of a robot document (``Problem.robot_document()`` /
-    gain table ``robot``): planar (``type`` ``"planar"``) or URDF (``type`` ``"urdf"``)."""
-    if robot_doc.get("type") == "urdf":
-        n = len(robot_doc["joints"])
-        return _urdf_plant(robot_doc, link_mass_factor, com_shift, _friction(viscous_friction, n))
+    gain table ``robot``): planar (``type`` ``"planar"``) or URDF (``type`` ``"urdf"``).
+
+    ``actuators`` (``Problem.actuator_documents()`` / gain table ``actuators``) give the joints'
+    nominal friction (``viscous``, ``coulomb``, ``coulomb_width``; absent: none);
+    ``viscous_friction`` (N m s/rad, per joint or one number) is an unmodelled viscous friction
+    added on top of it (a robustness case)."""
+    urdf = robot_doc.get("type") == "urdf"
+    n = len(robot_doc["joints"]) if urdf else len(robot_doc["links"])
+    b0, fc, w = _nominal_friction(actuators, n)
+    b = b0 + _friction(viscous_friction, n)
+    com, inertia = _payload_body(robot_doc.get("payload_body"), planar=not urdf)
+    if urdf:
+        return _urdf_plant(robot_doc, link_mass_factor, com_shift, b, fc, w, com, inertia)
     links = robot_doc["links"]
-    b = _friction(viscous_friction, len(links))
     gravity = float(robot_doc.get("gravity", 9.81))
     scaled = [
         (float(lk["length"]), float(lk["com"]) + com_shift, float(lk["mass"]) * link_mass_factor,
@@ -267,8 +355,26 @@ def independent_plant(
     ]  # fmt: skip
     if len(scaled) == 2:
         (l1, c1, m1, i1), (l2, c2, m2, i2) = scaled
-        return ClosedForm2R(l1, c1, m1, i1, l2, c2, m2, i2, gravity, b)
-    return _planar_pinocchio(scaled, gravity, b)
+        return ClosedForm2R(l1, c1, m1, i1, l2, c2, m2, i2, gravity, b, fc, w, (com[0], com[1], inertia[2, 2]))
+    return _planar_pinocchio(scaled, gravity, b, fc, w, com, inertia)
+
+
+def _payload_body(doc: dict[str, Any] | None, planar: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(com (3,), inertia (3, 3))`` per kg of the robot document's ``payload_body`` (tool frame;
+    planar: ``com`` [x, y], ``inertia`` izz), zeros without one (a point mass at the tool point)."""
+    com, inertia = np.zeros(3), np.zeros((3, 3))
+    if not doc:
+        return com, inertia
+    c = [float(v) for v in doc.get("com") or ()]
+    com[: len(c)] = c
+    value = doc.get("inertia")
+    if planar:
+        com[2] = 0.0
+        inertia[2, 2] = float(value or 0.0)
+    elif value:
+        ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in value)
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return com, inertia
 
 
 def _friction(value: float | list[float], n: int) -> np.ndarray:
@@ -278,7 +384,34 @@ def _friction(value: float | list[float], n: int) -> np.ndarray:
     return b
 
 
-def _planar_pinocchio(links: list[tuple[float, float, float, float]], gravity: float, b: np.ndarray) -> PinocchioPlant:
+def _nominal_friction(actuators: list[dict[str, Any]] | None, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(b, fc, w)`` (n,) each: the actuators' ``viscous`` (N m s/rad), ``coulomb`` (N m) and
+    ``coulomb_width`` (rad/s, default :data:`DEFAULT_COULOMB_WIDTH`); zeros without actuators."""
+    b, fc, w = np.zeros(n), np.zeros(n), np.full(n, DEFAULT_COULOMB_WIDTH)
+    if not actuators:
+        return b, fc, w
+    if len(actuators) != n:
+        raise ValueError(f"{len(actuators)} actuators for {n} joints")
+    for i, a in enumerate(actuators):
+        b[i] = float(a.get("viscous", 0.0))
+        fc[i] = float(a.get("coulomb", 0.0))
+        w[i] = float(a.get("coulomb_width", DEFAULT_COULOMB_WIDTH))
+    if np.any(b < 0) or np.any(fc < 0) or np.any(w <= 0):
+        raise ValueError("actuator friction needs viscous >= 0, coulomb >= 0 and coulomb_width > 0")
+    return b, fc, w
+
+
+def _planar_pinocchio(
+    links: list[tuple[float, float, float, float]],
+    gravity: float,
+    b: np.ndarray,
+    fc: np.ndarray | None = None,
+    w: np.ndarray | None = None,
+    body_com: np.ndarray | None = None,
+    body_inertia: np.ndarray | None = None,
+) -> PinocchioPlant:
+    """Planar arm in pinocchio; the payload body (per kg, last link frame: ``body_com`` from the
+    tool point, ``body_inertia`` about it) on the last joint."""
     model = pin.Model()
     parent, offset, ids = 0, 0.0, []
     for k, (length, com, mass, inertia) in enumerate(links):
@@ -290,10 +423,22 @@ def _planar_pinocchio(links: list[tuple[float, float, float, float]], gravity: f
         parent, offset = jid, length
         ids.append(jid)
     model.gravity.linear = np.array([0.0, -gravity, 0.0])
-    return PinocchioPlant(model, ids, ids[-1], np.array([links[-1][0], 0.0, 0.0]), b)
+    point = np.array([links[-1][0], 0.0, 0.0]) + (np.zeros(3) if body_com is None else body_com)
+    return PinocchioPlant(model, ids, ids[-1], point, b, fc, w, body_inertia)
 
 
-def _urdf_plant(doc: dict[str, Any], factor: float, com_shift: float, b: np.ndarray) -> PinocchioPlant:
+def _urdf_plant(
+    doc: dict[str, Any],
+    factor: float,
+    com_shift: float,
+    b: np.ndarray,
+    fc: np.ndarray | None = None,
+    w: np.ndarray | None = None,
+    body_com: np.ndarray | None = None,
+    body_inertia: np.ndarray | None = None,
+) -> PinocchioPlant:
+    """URDF arm in pinocchio; the payload body (per kg, tool link frame: ``body_com`` from the tool
+    point, ``body_inertia`` about it) moved into the tool link's parent joint frame."""
     model = pin.buildModelFromXML(doc["urdf"])
     names = list(doc["joints"])
     ids = []
@@ -315,13 +460,19 @@ def _urdf_plant(doc: dict[str, Any], factor: float, com_shift: float, b: np.ndar
         raise ValueError(f"no link named '{tool}' in the URDF")
     frame = model.frames[model.getFrameId(tool)]
     offset = np.asarray(doc.get("payload_offset") or (0.0, 0.0, 0.0), dtype=float)
+    if body_com is not None:
+        offset = offset + body_com
     point = frame.placement.act(offset)
+    inertia = None
+    if body_inertia is not None and np.any(body_inertia):
+        R = frame.placement.rotation
+        inertia = R @ body_inertia @ R.T
     armature = doc.get("armature")
     if armature:
         for jid, a in zip(ids, armature, strict=True):
             model.armature[model.joints[jid].idx_v] = float(a)
     model.gravity.linear = np.asarray(doc.get("gravity", (0.0, 0.0, -9.81)), dtype=float)
-    return PinocchioPlant(model, ids, frame.parentJoint, point, b)
+    return PinocchioPlant(model, ids, frame.parentJoint, point, b, fc, w, inertia)
 
 
 def _link_direction(model: pin.Model, jid: int, doc: dict[str, Any]) -> np.ndarray | None:

@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from app.schemas import JobDocument, PlanarRobotSpec, UrdfRobotSpec
+from app.schemas import JobDocument, PayloadBodySpec, PlanarRobotSpec, UrdfRobotSpec
 from app.solver.actuators import Actuator, envelope
 from app.solver.collocation import Collocation, Grid
 from app.solver.errors import SpecError
-from app.solver.models import actuators_from_spec, arm_from_spec, resolve_robot
+from app.solver.models import actuators_from_spec, arm_from_spec, payload_body, resolve_robot
 from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
 
@@ -57,13 +57,24 @@ class Problem:
         return envelope(self.actuators, qdot)
 
     def robot_document(self) -> dict[str, Any]:
+        """The resolved robot as the gain table carries it (presets and library arms as planar and
+        urdf documents), with the payload body per kg as ``payload_body`` when the job gives one
+        (absent for a point payload at the tool point), so every model rebuilt from it (the
+        verification plant, the law's ``D(q)``, the device) carries the body."""
         return self.robot_spec.model_dump(mode="json", exclude_none=True)
 
     def actuator_documents(self) -> list[dict[str, Any]]:
-        return [
-            {"stall_torque": a.stall_torque, "no_load_speed": a.no_load_speed, "gear_ratio": a.gear_ratio}
-            for a in self.actuators
-        ]
+        """The actuators as the gain table carries them: the envelope's parameters and, for a
+        joint with friction, its ``viscous`` (N m s/rad), ``coulomb`` (N m) and ``coulomb_width``
+        (rad/s), from which the verification plant and the device's arm rebuild it."""
+        out = []
+        for a in self.actuators:
+            doc: dict[str, Any] = {"stall_torque": a.stall_torque, "no_load_speed": a.no_load_speed,
+                                   "gear_ratio": a.gear_ratio}  # fmt: skip
+            if a.has_friction:
+                doc.update(viscous=a.viscous, coulomb=a.coulomb, coulomb_width=a.coulomb_width)
+            out.append(doc)
+        return out
 
 
 def _diag(value: float | list[float], size: int, field: str) -> np.ndarray:
@@ -75,8 +86,17 @@ def _diag(value: float | list[float], size: int, field: str) -> np.ndarray:
 
 
 def build_problem(spec: JobDocument) -> Problem:
+    if getattr(spec.robot, "payload_body", None) is not None:
+        raise SpecError(
+            "robot.payload_body",
+            "is filled in from the job's payload (com, inertia or shape) for the gain table; give the body there",
+        )
     planar, act_specs, note = resolve_robot(spec.robot, spec.actuators)
-    arm = arm_from_spec(planar)
+    body = payload_body(spec.payload, isinstance(planar, PlanarRobotSpec))
+    if not body.is_point:
+        doc = body.document(isinstance(planar, PlanarRobotSpec))
+        planar = planar.model_copy(update={"payload_body": PayloadBodySpec.model_validate(doc)})
+    arm = arm_from_spec(planar, act_specs)
     n = arm.dof
     if isinstance(planar, UrdfRobotSpec):
         _check_dynamics(arm, np.zeros(n))

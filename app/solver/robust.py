@@ -7,7 +7,9 @@ says, and it starts a little off the path. The job field ``uncertainty`` describ
 * ``link_mass`` (fraction): every link mass and rotational inertia x ``1 -/+ link_mass``;
 * ``com`` (m): every link's centre of mass moved ``-/+ com`` along its link;
 * ``initial_angle`` (rad): the arm starts at ``q_d(0) -/+ initial_angle`` (every joint);
-* ``viscous_friction`` (N m s/rad, >= 0): unmodelled joint friction ``b qdot``, in ``[0, b]``;
+* ``viscous_friction`` (N m s/rad, >= 0): unmodelled joint friction ``b qdot``, in ``[0, b]``, on
+  top of the actuators' nominal friction (``ActuatorSpec.viscous``, ``coulomb``), which the NLP's
+  model, the plants and the feedforward all carry;
 * ``samples``: random plants drawn uniformly inside that box (``seed``), besides the corners.
 
 Corners are the combinations of the extreme values of the parameters that are non-zero
@@ -20,9 +22,10 @@ plants it must serve, and the real payload may be ``1 + p`` times the rating::
     robust_bound_kg = min over plant corners (link mass, com, initial angle) of the open-loop
                       bound, / (1 + p).
 
-(The friction corners are left out of the bound: the NLP model has no friction term; so are
-centre-of-mass shifts of URDF arms, which the NLP's URDF model cannot move. Leaving corners out
-only makes the minimum larger, so it stays a valid upper bound.)
+(The friction corners are left out of the bound: the NLP model carries the actuators' nominal
+friction, not this unmodelled friction on top of it; so are centre-of-mass shifts of URDF arms,
+which the NLP's URDF model cannot move. Leaving corners out only makes the minimum larger, so it
+stays a valid upper bound.)
 
 **Robust design** (:mod:`tracking`): the same design loop as the nominal controller, with torque
 margins sized from the worst-case torque change along the motion (:func:`torque_sensitivity`:
@@ -205,15 +208,18 @@ def perturbed_problem(problem: Problem, s: Scenario) -> Problem:
     return replace(problem, arm=arm, reference=reference)
 
 
-def plant_inverse_dynamics(robot_doc: dict):
+def plant_inverse_dynamics(robot_doc: dict, actuators: list[dict] | None = None):
     """``(scenario, q, qdot, qddot, payload) -> tau`` (arrays (T, n), N m) of the independent plant
-    of each scenario (no friction: :func:`torque_sensitivity` adds it), for the design margins."""
+    of each scenario, with the joints' nominal friction of ``actuators`` (the scenario's
+    unmodelled friction is not in it: :func:`torque_sensitivity` adds it), for the design margins."""
     plants: dict = {}
 
     def inverse_dynamics(s: Scenario, q: np.ndarray, qd: np.ndarray, a: np.ndarray, payload: float) -> np.ndarray:
         key = (s.link_mass_factor, s.com_shift)
         if key not in plants:
-            plants[key] = independent_plant(robot_doc, link_mass_factor=s.link_mass_factor, com_shift=s.com_shift)
+            plants[key] = independent_plant(
+                robot_doc, actuators=actuators, link_mass_factor=s.link_mass_factor, com_shift=s.com_shift
+            )
         plant = plants[key]
         free = a - forward_dynamics_many(plant, q, qd, np.zeros_like(a), payload)  # tau = D (qdd - fd(q, qd, 0))
         return (mass_matrices(plant, q, payload) @ free[:, :, None])[:, :, 0]

@@ -160,8 +160,8 @@ class RobustDesign(TrackingDesign):
         n = problem.dof
         x = bound.X[:-1]
         a = problem.grid.interpolate_derivative(bound.X, problem.grid.node_times[:-1])[:, n:]
-        self.sensitivity = torque_sensitivity(plant_inverse_dynamics(problem.robot_document()), x, a,
-                                              bound.payload, u, n)  # fmt: skip
+        model = plant_inverse_dynamics(problem.robot_document(), problem.actuator_documents())
+        self.sensitivity = torque_sensitivity(model, x, a, bound.payload, u, n)
         self.tolerance_margins = np.minimum(
             MAX_TOLERANCE_MARGIN, self.tolerance_margins + u.initial_angle / problem.tolerance
         )

@@ -7,13 +7,22 @@ Conventions:
   every other joint of the URDF must be fixed (branches of fixed links are carried as mass).
 * ``gravity`` is the gravity acceleration vector (m/s^2) in the URDF root frame, e.g.
   ``(0, 0, -9.81)``.
-* The payload ``m_p`` (kg) is a point mass at the tool link's origin plus an optional offset
-  ``payload_offset`` given in the tool frame (m). With ``p(q)`` that point and ``J = dp/dq``:
-  ``D += m_p J'J``, ``C += m_p J' (dJ/dt) qd``, ``G += -m_p J' g``: affine in ``m_p``.
+* The tool point is the tool link's origin plus an optional offset ``payload_offset`` given in
+  the tool link's frame (m). The payload ``m_p`` (kg) is a rigid body fixed to the tool link
+  (:class:`app.solver.robots.PayloadBody`, ``payload``): its centre of mass at ``com`` (m, tool
+  link axes) from the tool point, its inertia about that centre ``m_p I`` with ``I`` the per-kg
+  inertia in the tool link's axes; default a point mass at the tool point. With ``p(q)`` the
+  centre of mass, ``Jv = dp/dq``, ``Jw`` the tool link's angular-velocity Jacobian (root frame),
+  ``w = Jw qd`` and ``I_w = R I R'`` (``R`` the tool link's orientation): ``D += m_p (Jv'Jv +
+  Jw' I_w Jw)``, ``C += m_p (Jv' (dJv/dt) qd + Jw' (I_w (dJw/dt) qd + w x I_w w))``,
+  ``G += -m_p Jv' g``: affine in ``m_p`` (the rnea backend adds the same body to the last body's
+  Newton-Euler balance).
 * ``armature`` (kg m^2, at the joint) is the reflected rotor inertia ``gear_ratio^2 x
   rotor_inertia`` per joint, added to the diagonal of ``D``.
+* ``friction`` (:class:`app.solver.robots.JointFriction`, from the actuators) is the joint
+  friction ``F(qd) = b qd + fc tanh(qd / w)`` (N m), opposing the motion.
 
-``D(q) qdd + C(q, qd) + G(q) = tau`` as for the planar model. The URDF is parsed and checked by
+``D(q) qdd + C(q, qd) + G(q) + F(qd) = tau`` as for the planar model. The URDF is parsed and checked by
 :mod:`app.solver.urdf_parse` (clear :class:`SpecError` for anything unsupported) before adam sees it.
 """
 
@@ -30,7 +39,7 @@ import casadi as ca
 import numpy as np
 
 from app.solver.errors import SpecError
-from app.solver.robots import ArmFunctions, JointLimits, function_table
+from app.solver.robots import ArmFunctions, JointFriction, JointLimits, PayloadBody, function_table
 from app.solver.urdf_parse import INERTIA_ATTRIBUTES, UrdfChain, UrdfJoint, inertia_matrix, parse_chain, scale_inertials
 
 __all__ = ["UrdfArm", "UrdfChain", "UrdfJoint", "parse_chain", "rigid_bodies", "rnea", "scale_inertials", "urdf_arm"]
@@ -49,6 +58,8 @@ class UrdfArm(ArmFunctions):
     limits: tuple[JointLimits, ...] = field(default=())
     mass_factor: float = 1.0
     backend: str = "rnea"
+    friction: JointFriction = field(default=JointFriction())
+    payload: PayloadBody = field(default=PayloadBody())
     chain: UrdfChain = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -63,6 +74,10 @@ class UrdfArm(ArmFunctions):
                 )
         if self.armature and len(self.armature) != len(self.joint_names):
             raise SpecError("robot.armature", f"{len(self.armature)} entries; expected {len(self.joint_names)}")
+        try:
+            self.friction.check(len(self.joint_names))
+        except ValueError as exc:
+            raise SpecError("actuators", str(exc)) from None
 
     @property
     def dof(self) -> int:
@@ -81,7 +96,8 @@ class UrdfArm(ArmFunctions):
         return tuple(out)
 
     def scaled(self, mass_factor: float = 1.0) -> UrdfArm:
-        """Every link mass and inertia x ``mass_factor`` (armature is the motor's: unchanged)."""
+        """Every link mass and inertia x ``mass_factor`` (armature and friction are the motor's and
+        the joint's, the payload body is per kg: unchanged)."""
         return urdf_arm(
             self.urdf,
             self.joint_names,
@@ -91,6 +107,8 @@ class UrdfArm(ArmFunctions):
             self.armature,
             self.mass_factor * mass_factor,
             self.backend,
+            self.friction,
+            self.payload,
         )
 
     # ------------------------------------------------------------------ symbolic core
@@ -120,14 +138,17 @@ class UrdfArm(ArmFunctions):
             h = C + G
         else:
             bodies, T_tool = rigid_bodies(self.urdf, self.chain, self.tool, self.mass_factor)
-            point = T_tool[:3, :3] @ np.asarray(self.payload_offset, dtype=float) + T_tool[:3, 3]
+            com = np.asarray(self.payload_offset, dtype=float) + np.asarray(self.payload.com, dtype=float)
+            point = T_tool[:3, :3] @ com + T_tool[:3, 3]
+            Rt = T_tool[:3, :3]
+            Ib = _clean(Rt @ self.payload.inertia_matrix @ Rt.T) if any(self.payload.inertia) else None
             arm_ = self.armature
             zero = ca.SX.zeros(n)
-            ID = rnea(bodies, arm_, self.gravity, point, q, qd, a, mp)
-            h = rnea(bodies, arm_, self.gravity, point, q, qd, zero, mp)
-            G = rnea(bodies, arm_, self.gravity, point, q, zero, zero, mp)
-            C = rnea(bodies, arm_, (0.0, 0.0, 0.0), point, q, qd, zero, mp)
-            D = ca.jacobian(rnea(bodies, arm_, (0.0, 0.0, 0.0), point, q, zero, a, mp), a)
+            ID = rnea(bodies, arm_, self.gravity, point, q, qd, a, mp, Ib)
+            h = rnea(bodies, arm_, self.gravity, point, q, qd, zero, mp, Ib)
+            G = rnea(bodies, arm_, self.gravity, point, q, zero, zero, mp, Ib)
+            C = rnea(bodies, arm_, (0.0, 0.0, 0.0), point, q, qd, zero, mp, Ib)
+            D = ca.jacobian(rnea(bodies, arm_, (0.0, 0.0, 0.0), point, q, zero, a, mp, Ib), a)
             D = 0.5 * (D + D.T)
             Ht = ca.SX.eye(4)
             for i, b in enumerate(bodies):
@@ -136,6 +157,9 @@ class UrdfArm(ArmFunctions):
             Ht = Ht @ ca.DM(T_tool)
         tool = Ht[:3, 3] + Ht[:3, :3] @ ca.DM(self.payload_offset)
         J = ca.jacobian(tool, q)
+        F = self.friction.torque(qd)
+        if F is not None:
+            ID, h = ID + F, h + F
         qdd = ca.solve(D, tau - h)
         pts = [ca.DM.zeros(3)]
         if self.backend == "adam":
@@ -150,14 +174,14 @@ class UrdfArm(ArmFunctions):
                 T = T @ ca.vertcat(ca.horzcat(Rq, ca.DM.zeros(3, 1)), ca.DM([[0, 0, 0, 1]]))
             pts.append((T @ ca.DM(T_tool))[:3, 3])
         pts.append(tool)
-        table = function_table(q, qd, a, tau, mp, D=D, C=C, G=G, ID=ID, qdd=qdd, tool=tool, J=J)
+        table = function_table(q, qd, a, tau, mp, D=D, C=C, G=G, ID=ID, qdd=qdd, tool=tool, J=J, F=F)
         table["tool_pose"] = ca.Function("tool_pose", [q], [Ht], ["q"], ["H"])
         table["points"] = ca.Function("points", [q], [ca.horzcat(*pts).T], ["q"], ["points"])
         return table
 
     def _adam_terms(self, q: ca.SX, qd: ca.SX, mp: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
         """D, C, G and the tool pose from adam (CRBA and RNEA of its floating-base model with the
-        base fixed at the identity; joint blocks), plus the payload and armature terms."""
+        base fixed at the identity; joint blocks), plus the payload body's and armature terms."""
         kd = self._kindyn
         H = ca.SX.eye(4)
         zero6 = ca.SX.zeros(6)
@@ -168,11 +192,23 @@ class UrdfArm(ArmFunctions):
         Cb = kd.coriolis_term_fun()(H, q, zero6, qd)[6:]
         Gb = kd.gravity_term_fun()(H, q)[6:]
         Ht = kd.forward_kinematics_fun(self.tool)(H, q)
-        tool = Ht[:3, 3] + Ht[:3, :3] @ ca.DM(self.payload_offset)
-        J = ca.jacobian(tool, q)
+        com = np.asarray(self.payload_offset, dtype=float) + np.asarray(self.payload.com, dtype=float)
+        point = Ht[:3, 3] + Ht[:3, :3] @ ca.DM(com)
+        J = ca.jacobian(point, q)
         Jdqd = ca.jacobian(J @ qd, q) @ qd
         g = ca.DM(self.gravity)
-        return M + mp * (J.T @ J), Cb + mp * (J.T @ Jdqd), Gb - mp * (J.T @ g), Ht
+        D, C, G = M + mp * (J.T @ J), Cb + mp * (J.T @ Jdqd), Gb - mp * (J.T @ g)
+        if any(self.payload.inertia):  # the body's rotation with the tool link
+            R = Ht[:3, :3]
+            Rdot = ca.reshape(ca.jacobian(ca.vec(R), q) @ qd, 3, 3)
+            W = Rdot @ R.T  # skew(w), w the tool link's angular velocity (root frame)
+            w = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
+            Jw = ca.jacobian(w, qd)
+            Iw = R @ ca.DM(self.payload.inertia_matrix) @ R.T
+            Jwdqd = ca.jacobian(Jw @ qd, q) @ qd
+            D = D + mp * (Jw.T @ Iw @ Jw)
+            C = C + mp * (Jw.T @ (Iw @ Jwdqd + ca.cross(w, Iw @ w)))
+        return D, C, G, Ht
 
     # ------------------------------------------------------------------ public API
     # mass_matrix (incl. armature), coriolis, gravity_torque, tool_position ((3,) payload point in
@@ -205,10 +241,13 @@ def urdf_arm(
     armature: tuple[float, ...] = (),
     mass_factor: float = 1.0,
     backend: str = "rnea",
+    friction: JointFriction = JointFriction(),
+    payload: PayloadBody = PayloadBody(),
 ) -> UrdfArm:
-    """A (cached) :class:`UrdfArm` with its joint limits read from the URDF. Cached because the
-    pipeline rebuilds the model from the robot document for every verification run and the
-    symbolic build of a 6-DOF arm takes about a second."""
+    """A (cached) :class:`UrdfArm` with its joint limits read from the URDF, the joint
+    ``friction`` (none by default) and the ``payload`` body (per kg; default a point mass at the
+    tool point). Cached because the pipeline rebuilds the model from the robot
+    document for every verification run and the symbolic build of a 6-DOF arm takes about a second."""
     arm = UrdfArm(urdf, joints, tool, tuple(map(float, gravity)), tuple(map(float, payload_offset)), armature)
     return UrdfArm(
         urdf,
@@ -220,6 +259,8 @@ def urdf_arm(
         arm.urdf_limits(),
         float(mass_factor),
         backend,
+        friction,
+        payload,
     )
 
 
@@ -350,9 +391,12 @@ def rnea(
     qd: ca.SX,
     qdd: ca.SX,
     mp: ca.SX,
+    payload_inertia: np.ndarray | None = None,
 ) -> ca.SX:
     """Recursive Newton-Euler for revolute joints in body frames: tau for (q, qd, qdd) with the
-    point payload ``mp`` at ``payload_point`` (last body frame). Gravity as a base acceleration."""
+    payload body ``mp`` (kg): its centre of mass at ``payload_point`` (m, last body frame) and its
+    inertia about it ``mp payload_inertia`` (per kg, m^2, last body frame axes; ``None``: a
+    point mass). Gravity as a base acceleration."""
     n = len(bodies)
     w = ca.SX.zeros(3)
     dw = ca.SX.zeros(3)
@@ -385,6 +429,9 @@ def rnea(
             Fp = mp * (acc + ca.cross(dw, r) + ca.cross(w, ca.cross(w, r)))
             f = f + Fp
             nm = nm + ca.cross(r, Fp)
+            if payload_inertia is not None:
+                Ip = ca.DM(payload_inertia)
+                nm = nm + mp * (Ip @ dw + ca.cross(w, Ip @ w))
         if i < n - 1:
             R1, p1 = frames[i + 1][0], frames[i + 1][1]
             fc = R1 @ f_next

@@ -4,7 +4,8 @@ Nothing from the NLP is used here except the gain-table document: the controller
 with :meth:`GainTable.from_document`, its ``g(x)`` uses the robot and payload the table was
 designed for (what a controller on the arm would know), and the plant is an independent model
 (:mod:`plants`: closed form or pinocchio, no code shared with the NLP's model) with the payload,
-link masses, centres of mass and friction of the case being checked. By default the law runs as
+link masses, centres of mass and friction of the case being checked (the joints' nominal friction
+from the table's ``actuators``, plus a case's unmodelled ``viscous_friction`` on top). By default the law runs as
 the arm runs it (:mod:`sampled`): sampled at the table's rate, the torque computed once per tick
 and held (zero-order hold), with the table's computation delay; ``hold = "continuous"`` keeps
 the old continuous-time law (solve_ivp RK45, ``rtol <= 1e-8``) as a diagnostic.
@@ -122,7 +123,11 @@ def verify_table(
     delay = table.delay if delay is None else int(delay)
     rate = float(rate_hz or table.rate_hz)
     plant = independent_plant(
-        table.robot, link_mass_factor=mass_factor, com_shift=com_shift, viscous_friction=viscous_friction
+        table.robot,
+        actuators=table.actuators,
+        link_mass_factor=mass_factor,
+        com_shift=com_shift,
+        viscous_friction=viscous_friction,
     )
     actuators = actuators_from_spec(table.actuators)
     payload = table.payload_kg if plant_payload is None else plant_payload
