@@ -33,7 +33,7 @@ class Busy(ServiceError):
 class HeavyReads:
     """At most ``limit`` renders at once in this process; others wait up to ``wait_s`` s."""
 
-    def __init__(self, limit: int, wait_s: float = 10.0) -> None:
+    def __init__(self, limit: int, wait_s: float = 30.0) -> None:
         self.limit = limit
         self.wait_s = wait_s
         self._slots = threading.BoundedSemaphore(limit)

@@ -352,7 +352,6 @@ def get_overlay_plot(
 def get_plot(
     job_id: JobId,
     filename: Annotated[str, PathParam(pattern=r"^[a-z]+\.(png|svg)$")],
-    request: Request,
     store: StoreDep,
     settings: SettingsDep,
 ) -> FileResponse:
@@ -363,7 +362,7 @@ def get_plot(
     if not path.exists():
         result = _plot_data(store, job_id)
         try:
-            path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt, request.app.state.heavy_reads)
+            path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt)
         except plots.PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
     cache = "private, max-age=86400" if settings.protect_reads else "public, max-age=86400"

@@ -67,6 +67,9 @@ def slow_job(elements: int = 200, name: str = "slow") -> dict[str, Any]:
     return doc
 
 
+CHECK_TIMEOUT_S = 120.0  # DLCC_VALIDATION_TIMEOUT of the test services unless a test sets its own
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -87,6 +90,9 @@ class Service:
                 "DLCC_API_TOKEN": TOKEN,
                 "DLCC_ENV": "test",
                 "PYTHONUNBUFFERED": "1",
+                # the checks run niced: with the suite's two processes keeping both cores busy a
+                # check can take a while in wall time, which is not what these tests are about
+                "DLCC_VALIDATION_TIMEOUT": str(CHECK_TIMEOUT_S),
             }
         )
         for k, v in settings.items():

@@ -13,13 +13,19 @@ from fastapi.testclient import TestClient
 
 from app.api import create_app
 from app.settings import Settings
-from tests.api.harness import TOKEN
+from tests.api.harness import CHECK_TIMEOUT_S, TOKEN
 
 CSRF = re.compile(r'name="dlcc-csrf" content="([0-9a-f]+)"')
 
 
 def settings_for(data_dir: Path, **overrides: Any) -> Settings:
-    values: dict[str, Any] = {"env": "test", "api_token": TOKEN, "data_dir": data_dir, "max_elements": 500}
+    values: dict[str, Any] = {
+        "env": "test",
+        "api_token": TOKEN,
+        "data_dir": data_dir,
+        "max_elements": 500,
+        "validation_timeout": CHECK_TIMEOUT_S,
+    }
     values.update(overrides)
     return Settings(**values)
 
