@@ -81,7 +81,8 @@ def get_study(study_id: StudyId, store: StoreDep) -> StudyView:
         **responses(401, 404, 422),
         200: {
             "description": "The table: the study (JSON), or CSV with `?format=csv` (index, one column per axis, "
-            "job_id, status, dlcc_kg, open_loop_dlcc_kg, verified).",
+            "job_id, status, dlcc_kg, open_loop_dlcc_kg, verified, binding: what limits the payload, the one "
+            "active longest first, joined by '; ').",
             "content": {"application/json": {}, "text/csv": {"schema": {"type": "string"}}},
         },
     },

@@ -3,7 +3,9 @@
 A study and the jobs of all its points are inserted in one transaction (no half-written study:
 either every point has its queued job, or nothing was stored). Progress and the table are read
 in one query that joins the points with the jobs' summary columns (``status``, ``dlcc_kg``,
-``open_loop_dlcc_kg``, ``verified``), never the results themselves.
+``open_loop_dlcc_kg``, ``verified``) and two small parts of the result summary extracted by the
+database (``binding`` and ``infeasibility.binding``: what limits the payload), never the results
+themselves.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class PointRow:
     open_loop_dlcc_kg: float | None
     verified: bool | None
     error: str | None
+    binding: Any = None  # the result's binding list (constraints active at the bound), as stored
+    infeasible_binding: Any = None  # the result's infeasibility.binding, as stored
 
 
 class StudyStore:
@@ -88,6 +92,8 @@ class StudyStore:
                 Job.open_loop_dlcc_kg,
                 Job.verified,
                 Job.error,
+                Job.result_summary["binding"],
+                Job.result_summary[("infeasibility", "binding")],
             )
             .join(Job, Job.id == StudyPoint.job_id)
             .where(StudyPoint.study_id == study_id)

@@ -6,10 +6,15 @@ document (dots between keys, a number for a list element: ``trajectory.goal.0``,
 element: ``actuators.*.stall_torque``) and its values: a list, or ``start``/``stop``/``num``
 (``num`` evenly spaced values, both ends included). The study's points are every combination of
 the axes' values, the first axis varying slowest; each point is an ordinary job.
+
+A load diagram is a study over components of the payload's centre of mass (``payload.com.0``
+...; the base document carries a ``payload.com`` list); :func:`axis_label` names such an axis in
+words (``payload centre of mass along tool x (m)``).
 """
 
 from __future__ import annotations
 
+import re
 from datetime import datetime
 from enum import StrEnum
 from typing import Annotated
@@ -21,6 +26,8 @@ from app.schemas.result import JobStatus
 
 MAX_AXES = 2
 MAX_AXIS_VALUES = 1000
+COM_PATH = "payload.com"  # the payload's centre of mass (m, tool frame): the axes of a load diagram
+_COM_AXIS = re.compile(r"^payload\.com\.([0-2])$")
 
 AxisValue = StrictBool | int | float | str | list[float]
 AxisPath = Annotated[
@@ -34,6 +41,25 @@ AxisPath = Annotated[
         examples=["trajectory.duration", "trajectory.goal.0", "actuators.*.stall_torque"],
     ),
 ]
+
+
+def com_axis(path: str) -> int | None:
+    """The tool-frame component (0 x, 1 y, 2 z) a ``payload.com.N`` path sweeps, else None."""
+    match = _COM_AXIS.match(path)
+    return int(match.group(1)) if match else None
+
+
+def is_load_diagram(paths: list[str] | tuple[str, ...]) -> bool:
+    """Whether every axis sweeps a component of the payload's centre of mass."""
+    return bool(paths) and all(com_axis(p) is not None for p in paths)
+
+
+def axis_label(path: str) -> str:
+    """An axis path in words with its unit, for plots and tables: ``payload.com.0`` is ``payload
+    centre of mass along tool x (m)`` (offset from the tool point, tool frame); other paths as
+    given."""
+    k = com_axis(path)
+    return f"payload centre of mass along tool {'xyz'[k]} (m)" if k is not None else path
 
 
 class StudyAxis(BaseModel):
@@ -90,6 +116,13 @@ class StudyPointView(BaseModel):
     open_loop_dlcc_kg: float | None = Field(None, description="Open-loop bound of the point (kg).")
     verified: bool | None = None
     error: str | None = None
+    binding: list[str] = Field(
+        default_factory=list,
+        description="What limits the payload at this point, one entry per constraint and joint, e.g. "
+        "'torque upper limit joint 2', the one active longest first: the constraints active at the open-loop "
+        "capacity (the result's binding), or for an infeasible point where the needed torque leaves the envelope "
+        "(largest excess first); empty while pending.",
+    )
 
 
 class StudySummary(BaseModel):

@@ -1,11 +1,16 @@
 """Studies: expand a base job document over its axes into ordinary jobs, track them, cancel them,
-and read the table (one row per point: values, job, status, verified capacity, bound).
+and read the table (one row per point: values, job, status, verified capacity, bound, and what
+binds).
 
 Expansion (:func:`expand`) is shared by the API and ``dlcc study``: each axis path is resolved
 against the base document (``*`` becomes every list index), every combination of values is
 written into a copy of the base, and each copy is checked by :func:`app.services.validation.check`.
 Every problem names the axis (``axes.0.path``) or the point (``points.3.trajectory.duration``)
 and the reason; nothing is stored unless every point is valid.
+
+A load diagram (:func:`load_diagram`) is a study whose axes are components of the payload's
+centre of mass (``payload.com.0`` ...): capacity against the offset along the tool axis and
+across it.
 
 Points are queued on the same :class:`~worker.queue.JobQueue` as single jobs (after the commit),
 so any worker on any machine picks them up; a message lost between the commit and the queue is
@@ -26,7 +31,15 @@ import numpy as np
 
 from app.db.models import TERMINAL_STATUSES, JobStatus, Study
 from app.db.studies import PointRow, StudyStore
-from app.schemas.study import StudyAxis, StudyPointView, StudyRequest, StudyStatus, StudySummary, StudyView
+from app.schemas.study import (
+    COM_PATH,
+    StudyAxis,
+    StudyPointView,
+    StudyRequest,
+    StudyStatus,
+    StudySummary,
+    StudyView,
+)
 from app.services import validation
 from app.services.errors import DocumentRejected, NotFound, public_error
 from app.services.jobs import cancel as cancel_job
@@ -163,6 +176,66 @@ def _check_points(points: list[Point], settings: Settings) -> list[tuple[str, st
     return problems
 
 
+# ---------------------------------------------------------------------------- load diagrams
+PLANAR_ROBOT_TYPES = ("planar", "preset")
+
+
+def com_components(base: dict[str, Any]) -> tuple[int, int, int]:
+    """``(along, across, length)`` of ``payload.com`` for the base document's robot: planar arms
+    ``(0, 1, 2)`` (x along the last link, y normal to it in the plane); urdf and library arms
+    ``(2, 0, 3)`` (the tool link's z, the flange axis, and its x)."""
+    robot = base.get("robot") if isinstance(base, dict) else None
+    kind = robot.get("type", "planar") if isinstance(robot, dict) else "planar"
+    return (0, 1, 2) if kind in PLANAR_ROBOT_TYPES else (2, 0, 3)
+
+
+def load_diagram(
+    base: dict[str, Any], along: dict[str, Any] | None, across: dict[str, Any] | None, name: str = ""
+) -> StudyRequest:
+    """The study of a load diagram: ``base`` (a job document as JSON) with its payload's centre of
+    mass swept along the tool axis (``along``) and/or across it (``across``), each the values of a
+    :class:`StudyAxis` without its path (``{"values": [m, ...]}`` or ``{"start", "stop", "num"}``,
+    offsets in m from the tool point). The base's ``payload.com`` is kept for the components not
+    swept (zeros when it has none). Raises ``pydantic.ValidationError`` for a bad base or axis and
+    ``ValueError`` when neither axis is given."""
+    if along is None and across is None:
+        raise ValueError("give the offsets along the tool axis, across it, or both")
+    i_along, i_across, length = com_components(base)
+    doc = copy.deepcopy(base)
+    payload = doc.get("payload")
+    if not isinstance(payload, dict):
+        payload = doc["payload"] = {"mode": "maximize"}
+    com = payload.get("com")
+    if not (isinstance(com, list) and len(com) == length):
+        payload["com"] = [0.0] * length
+    axes = [{"path": f"{COM_PATH}.{i}", **spec} for i, spec in ((i_along, along), (i_across, across)) if spec]
+    title = name or str(base.get("name") or "")
+    return StudyRequest.model_validate({"name": f"load diagram: {title}"[:200] if title else "load diagram",
+                                        "base": doc, "axes": axes})  # fmt: skip
+
+
+def binding_names(binding: Any, infeasible: Any = None) -> list[str]:
+    """What limits the payload at a point, one name per constraint and joint (``torque upper
+    limit joint 2``), the one active longest first: the result's ``binding`` (constraints active
+    at the open-loop capacity, as time intervals; equal spans keep the result's order), or for an
+    infeasible point its ``infeasibility.binding`` (where the needed torque leaves the envelope,
+    largest excess first). Malformed entries are skipped."""
+    for rows, timed in ((binding, True), (infeasible, False)):
+        spans: dict[str, float] = {}
+        for row in rows if isinstance(rows, list) else []:
+            if not (isinstance(row, dict) and isinstance(row.get("constraint"), str)):
+                continue
+            joint = row.get("joint")
+            name = f"{row['constraint']} joint {joint}" if isinstance(joint, int) else row["constraint"]
+            start, stop = row.get("from"), row.get("to")
+            span = float(stop) - float(start) if timed and isinstance(start, int | float) and isinstance(
+                stop, int | float) else 0.0  # fmt: skip
+            spans[name] = spans.get(name, 0.0) + max(span, 0.0)
+        if spans:
+            return sorted(spans, key=lambda name: -spans[name])  # stable: ties in the result's order
+    return []
+
+
 def job_name(name: str, values: dict[str, Any]) -> str:
     words = ", ".join(f"{p}={v}" for p, v in values.items())
     return f"{name} [{words}]"[:200] if name else f"study [{words}]"[:200]
@@ -202,6 +275,7 @@ def point_view(row: PointRow) -> StudyPointView:
         open_loop_dlcc_kg=row.open_loop_dlcc_kg,
         verified=row.verified,
         error=public_error(row.error),
+        binding=binding_names(row.binding, row.infeasible_binding),
     )
 
 
@@ -255,11 +329,12 @@ def cancel(store: StudyStore, study_id: str) -> StudyView:
     return view(store, study_id)
 
 
-TABLE_FIGURES = ("job_id", "status", "dlcc_kg", "open_loop_dlcc_kg", "verified")
+TABLE_FIGURES = ("job_id", "status", "dlcc_kg", "open_loop_dlcc_kg", "verified", "binding")
 
 
 def table_csv(view: StudyView) -> str:
-    """The table as CSV: ``index``, one column per axis path, then :data:`TABLE_FIGURES` (kg)."""
+    """The table as CSV: ``index``, one column per axis path, then :data:`TABLE_FIGURES` (kg;
+    ``binding``: the point's :func:`binding_names` joined by ``; ``)."""
     return points_csv([a.path for a in view.axes], view.points)
 
 
@@ -270,7 +345,14 @@ def points_csv(paths: list[str], points: list[StudyPointView]) -> str:
     writer.writerow(["index", *paths, *TABLE_FIGURES])
     for p in points:
         cells = [_cell(p.values.get(path)) for path in paths]
-        figures = [p.job_id, p.status.value, _cell(p.dlcc_kg), _cell(p.open_loop_dlcc_kg), _cell(p.verified)]
+        figures = [
+            p.job_id,
+            p.status.value,
+            _cell(p.dlcc_kg),
+            _cell(p.open_loop_dlcc_kg),
+            _cell(p.verified),
+            "; ".join(p.binding),
+        ]
         writer.writerow([p.index, *cells, *figures])
     return out.getvalue()
 

@@ -2,8 +2,9 @@
 
 - ``GET /studies/{id}``: live progress (``static/study.js`` polls ``GET /api/v1/studies/{id}``
   and redraws the plot as points end), the plot (:mod:`app.web.study_plots`: capacity against
-  the parameter, or a map over the workspace for a goal grid) and the table, each point linking
-  to its job's page.
+  the parameter, a load diagram against the payload's centre-of-mass offset, or a map over the
+  workspace for a goal grid) and the table with what binds at each point, each point linking to
+  its job's page.
 - ``GET /api/v1/studies/{id}/plot.png``: that plot.
 """
 
@@ -19,6 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from app.api.deps import ReadAuth, StoreDep
 from app.api.views import API_PREFIX, page_responses, responses
 from app.db.studies import StudyStore
+from app.schemas.study import axis_label, is_load_diagram
 from app.services import studies
 from app.web import study_plots
 from app.web.routes import page
@@ -39,9 +41,12 @@ def study_page(request: Request, study_id: StudyId, store: StoreDep) -> HTMLResp
     study_store = StudyStore(store)
     view = studies.view(study_store, study_id)
     base = studies.get(study_store, study_id).spec.get("base", {})
+    paths = [a.path for a in view.axes]
     context = {
         "study": view,
-        "paths": [a.path for a in view.axes],
+        "paths": paths,
+        "labels": [axis_label(p) for p in paths],
+        "load_diagram": is_load_diagram(paths),
         "plot": study_plots.kind(view, base),
         "terminal": view.status in ("finished", "cancelled"),
     }

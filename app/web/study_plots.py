@@ -2,7 +2,10 @@
 
 - ``curve`` (one numeric axis): verified capacity and open-loop bound against the parameter;
   infeasible points (no payload at all) as red crosses on the axis, points whose controller did
-  not verify as hollow circles at their bound, pending points as grey ticks.
+  not verify as hollow circles at their bound, pending points as grey ticks; each ended point's
+  bound marked by its main binding limit (the first of its ``binding``, the one active longest;
+  one marker and legend entry per limit, e.g. ``torque upper limit joint 2``). A load diagram
+  (an axis ``payload.com.N``) is this curve against the centre-of-mass offset.
 - ``map`` (a goal grid: axes ``trajectory.goal.0`` and ``trajectory.goal.1`` of a planar
   point-to-point study): the verified capacity at each goal over the workspace, with the arm
   drawn at its start pose and the start point marked.
@@ -28,13 +31,15 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from app.schemas.study import StudyView
+from app.schemas.study import StudyView, axis_label, is_load_diagram
 
 GOAL_AXES = ("trajectory.goal.0", "trajectory.goal.1")
 PENDING = {"queued", "running"}
 _CACHE: OrderedDict[str, bytes] = OrderedDict()
 _LOCK = threading.Lock()
 CACHE_ENTRIES = 32
+BINDING_MARKERS = ("s", "^", "D", "v", "P", "X")  # one per distinct limit on the curve; more share "other"
+BINDING_COLORS = ("tab:purple", "tab:green", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")
 
 
 class NoPlot(Exception):
@@ -65,7 +70,7 @@ def render(view: StudyView, base: dict[str, Any]) -> bytes:
     which = kind(view, base)
     if which is None:
         raise NoPlot("this study's axes are not numeric: no plot")
-    state = json.dumps([view.id, [(p.status, p.dlcc_kg, p.open_loop_dlcc_kg) for p in view.points]])
+    state = json.dumps([view.id, [(p.status, p.dlcc_kg, p.open_loop_dlcc_kg, p.binding) for p in view.points]])
     with _LOCK:
         if state in _CACHE:
             _CACHE.move_to_end(state)
@@ -92,7 +97,29 @@ def _figures(view: StudyView, paths: tuple[str, ...]) -> dict[str, np.ndarray]:
     out["pending"] = np.isin(status, list(PENDING))
     out["infeasible"] = ~out["pending"] & ((status == "infeasible") | ~(out["bound"] > 0))
     out["unverified"] = ~out["pending"] & ~out["infeasible"] & np.isnan(out["cap"])
+    out["binding"] = np.array([p.binding[0] if p.binding else "" for p in pts], dtype=object)  # the main limit
     return out
+
+
+def _what(view: StudyView, paths: tuple[str, ...]) -> str:
+    """The title's words: ``load diagram, capacity`` for centre-of-mass axes (unless the study's
+    name says so already), else ``capacity``."""
+    named = "load diagram" in view.name.lower()
+    return "load diagram, capacity" if is_load_diagram(paths) and not named else "capacity"
+
+
+def _mark_binding(ax: Any, x: np.ndarray, f: dict[str, np.ndarray]) -> None:
+    """Each ended, feasible point's bound marked by its main binding limit, one marker and legend
+    entry per limit (beyond :data:`BINDING_MARKERS` limits, the rest share one ``other limits``)."""
+    feasible = ~f["pending"] & ~f["infeasible"] & np.isfinite(f["bound"]) & (f["binding"] != "")
+    labels = list(dict.fromkeys(f["binding"][feasible]))
+    keep = len(BINDING_MARKERS) - 1 if len(labels) > len(BINDING_MARKERS) else len(labels)
+    groups = [(label, {label}) for label in labels[:keep]]
+    if labels[keep:]:
+        groups.append(("other limits", set(labels[keep:])))
+    for (label, members), marker, color in zip(groups, BINDING_MARKERS, BINDING_COLORS, strict=False):
+        at = feasible & np.array([b in members for b in f["binding"]], dtype=bool)
+        ax.plot(x[at], f["bound"][at], marker, mfc="none", color=color, ms=9, mew=1.5, label=f"binds: {label}")
 
 
 def _curve(fig: Figure, view: StudyView, _base: dict[str, Any]) -> None:
@@ -113,9 +140,11 @@ def _curve(fig: Figure, view: StudyView, _base: dict[str, Any]) -> None:
                 mew=2, label="infeasible")  # fmt: skip
     if f["pending"].any():
         ax.plot(x[f["pending"]], np.zeros(int(f["pending"].sum())), "|", color="0.6", ms=10, label="pending")
-    ax.set_xlabel(path)
+    _mark_binding(ax, x, f)
+    label = axis_label(path)
+    ax.set_xlabel(label)
     ax.set_ylabel("payload (kg)")
-    ax.set_title(_title(view, f"capacity vs {path}"))
+    ax.set_title(_title(view, f"{_what(view, (path,))} vs {label.removesuffix(' (m)')}"))
     ax.set_ylim(bottom=-0.05 * max(1.0, float(np.nanmax(np.append(f["bound"], 0.0)))))
     ax.legend(loc="best")
 
@@ -175,6 +204,6 @@ def _grid(fig: Figure, view: StudyView, _base: dict[str, Any]) -> None:
     if f["infeasible"].any():
         ax.scatter(f["x0"][f["infeasible"]], f["x1"][f["infeasible"]], marker="x", color="tab:red", label="infeasible")
         ax.legend(loc="best")
-    ax.set_xlabel(paths[0])
-    ax.set_ylabel(paths[1])
-    ax.set_title(_title(view, f"capacity over {paths[0]} x {paths[1]}"))
+    ax.set_xlabel(axis_label(paths[0]))
+    ax.set_ylabel(axis_label(paths[1]))
+    ax.set_title(_title(view, f"{_what(view, paths)} over {paths[0]} x {paths[1]}"))

@@ -21,11 +21,19 @@ def test_the_study_tables_hold_a_study_its_jobs_and_points(each_store: JobStore)
     study = studies.create("s", {"axes": []}, [({"tolerance": 0.1 * (i + 1)}, d, f"p{i}") for i, d in enumerate(docs)])
     ids = studies.job_ids(study.id)
     claim = store.claim(ids[1], "w")
-    store.finish(claim, "succeeded", {"status": "succeeded", "dlcc_kg": 2.5, "bounds": {"open_loop_dlcc_kg": 3.0}})
+    binds = [{"constraint": "torque upper limit", "joint": 2, "from": 0.0, "to": 1.0}]
+    store.finish(claim, "succeeded", {"status": "succeeded", "dlcc_kg": 2.5, "bounds": {"open_loop_dlcc_kg": 3.0},
+                                      "binding": binds, "infeasibility": None})  # fmt: skip
+    claim = store.claim(ids[2], "w")
+    diagnosis = {"reason": "r", "binding": [{"constraint": "c", "joint": 1}]}
+    store.finish(claim, "infeasible", {"status": "infeasible", "binding": [], "infeasibility": diagnosis})
     rows = studies.points(study.id)
     assert [r.index for r in rows] == [0, 1, 2] and [r.job_id for r in rows] == ids
-    assert [r.status for r in rows] == ["queued", "succeeded", "queued"]
+    assert [r.status for r in rows] == ["queued", "succeeded", "infeasible"]
     assert (rows[1].dlcc_kg, rows[1].open_loop_dlcc_kg, rows[1].values) == (2.5, 3.0, {"tolerance": 0.2})
+    # what binds, extracted from the result summary by the database (no result document read)
+    assert (rows[0].binding, rows[1].binding, rows[1].infeasible_binding) == (None, binds, None)
+    assert (rows[2].binding, rows[2].infeasible_binding) == ([], diagnosis["binding"])
     assert store.get(ids[2]).name == "p2" and studies.get(study.id).total == 3
 
 

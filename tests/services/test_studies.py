@@ -97,7 +97,9 @@ def test_a_study_stores_queued_jobs_reads_progress_and_cancels(
     assert store.documents(ids)[ids[2]]["trajectory"]["duration"] == 1.5
 
     claim = store.claim(ids[0], "w")
-    result = {"status": "succeeded", "dlcc_kg": 1.5, "bounds": {"open_loop_dlcc_kg": 1.75}}
+    binds = [{"constraint": "torque upper limit", "joint": 2, "from": 0.0, "to": 0.25},
+             {"constraint": "torque lower limit", "joint": 1, "from": 0.5, "to": 1.0}]  # fmt: skip
+    result = {"status": "succeeded", "dlcc_kg": 1.5, "bounds": {"open_loop_dlcc_kg": 1.75}, "binding": binds}
     assert store.finish(claim, "succeeded", result)
     store.claim(ids[1], "w")  # running
     view = studies.view(study_store, study.id)
@@ -106,7 +108,10 @@ def test_a_study_stores_queued_jobs_reads_progress_and_cancels(
 
     rows = list(csv.DictReader(io.StringIO(studies.table_csv(view))))
     assert rows[0] == {"index": "0", "trajectory.duration": "0.5", "job_id": ids[0], "status": "succeeded",
-                       "dlcc_kg": "1.5", "open_loop_dlcc_kg": "1.75", "verified": ""}  # fmt: skip
+                       "dlcc_kg": "1.5", "open_loop_dlcc_kg": "1.75", "verified": "",
+                       "binding": "torque lower limit joint 1; torque upper limit joint 2"}  # fmt: skip
+    assert view.points[0].binding == ["torque lower limit joint 1", "torque upper limit joint 2"]  # longest first
+    assert view.points[1].binding == []
 
     view = studies.cancel(study_store, study.id)
     assert view.status == "cancelled"

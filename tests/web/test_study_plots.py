@@ -7,21 +7,22 @@ from datetime import UTC, datetime
 
 import pytest
 
-from app.schemas.study import StudyAxis, StudyPointView, StudyView
+from app.schemas.study import StudyAxis, StudyPointView, StudyView, axis_label, is_load_diagram
 from app.web import study_plots
 from tests.studies.cases import goal_grid_study
 
 STATUSES = ["succeeded", "infeasible", "running", "succeeded", "queued", "succeeded"]
 
 
-def _view(paths: list[str], values: list[list], name: str = "s") -> StudyView:
+def _view(paths: list[str], values: list[list], name: str = "s", binding: list[list[str]] | None = None) -> StudyView:
     points = []
     for i, combo in enumerate(values):
         status = STATUSES[i % len(STATUSES)]
         cap = 1.0 + 0.1 * i if status == "succeeded" and i % 4 else None
         bound = 1.2 + 0.1 * i if status == "succeeded" else (0.0 if status == "infeasible" else None)
+        binds = binding[i] if binding else []
         points.append(StudyPointView(index=i, values=dict(zip(paths, combo, strict=True)), job_id=f"j{i}",
-                                     status=status, dlcc_kg=cap, open_loop_dlcc_kg=bound))  # fmt: skip
+                                     status=status, dlcc_kg=cap, open_loop_dlcc_kg=bound, binding=binds))  # fmt: skip
     now = datetime.now(UTC)
     return StudyView(id=name, name=name, status="running", done=0, total=len(points), counts={},
                      axes=[StudyAxis(path=p, values=[0]) for p in paths], created_at=now, updated_at=now,
@@ -44,3 +45,29 @@ def test_a_study_over_text_values_has_no_plot() -> None:
     assert study_plots.kind(view, {}) is None
     with pytest.raises(study_plots.NoPlot):
         study_plots.render(view, {})
+
+
+def test_a_load_diagram_names_its_offset_axis_and_marks_what_binds() -> None:
+    """Issue 26, item 2: an axis over the payload's centre of mass is labelled in words with its
+    unit, and each point's bound is marked by the main limit that binds there (one legend entry
+    per limit)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    assert axis_label("payload.com.0") == "payload centre of mass along tool x (m)"
+    assert axis_label("payload.com.2") == "payload centre of mass along tool z (m)"
+    assert axis_label("trajectory.duration") == "trajectory.duration"
+    assert is_load_diagram(["payload.com.0", "payload.com.1"]) and not is_load_diagram(["payload.com.0", "tolerance"])
+    binds = [["torque upper limit joint 1"]] * 3 + [["torque upper limit joint 2", "tracking tolerance joint 1"]] * 3
+    view = _view(["payload.com.0"], [[0.1 * i] for i in range(6)], name="ld", binding=binds)
+    assert study_plots.kind(view, {}) == "curve" and study_plots.render(view, {}).startswith(b"\x89PNG")
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    study_plots._curve(fig, view, {})
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "payload centre of mass along tool x (m)"
+    assert "load diagram, capacity vs" in ax.get_title()
+    labels = ax.get_legend_handles_labels()[1]
+    # points 0, 3 and 5 succeeded and are marked; the others are infeasible or pending
+    assert "binds: torque upper limit joint 1" in labels and "binds: torque upper limit joint 2" in labels
+    assert not any("tracking" in t for t in labels)  # only each point's main limit

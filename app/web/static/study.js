@@ -25,6 +25,8 @@
       tr.querySelector(".st").textContent = p.status;
       tr.querySelector(".cap").textContent = kg(p.dlcc_kg);
       tr.querySelector(".bound").textContent = kg(p.open_loop_dlcc_kg);
+      var binds = tr.querySelector(".binding");
+      if (binds) binds.textContent = p.binding && p.binding.length ? p.binding.join("; ") : "–";
     });
     var img = $("study-plot");
     if (img && s.done !== done) {
