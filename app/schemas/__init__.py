@@ -1,6 +1,8 @@
 """Pydantic models of the public documents.
 
-* :mod:`app.schemas.job`: the job document (input of ``POST /api/v1/jobs`` and ``dlcc solve``);
+* :mod:`app.schemas.job`: the job document (input of ``POST /api/v1/jobs`` and ``dlcc solve``),
+  with the payload body in :mod:`app.schemas.payload` and the shared field types in
+  :mod:`app.schemas.fields`;
 * :mod:`app.schemas.result`: the result document (``GET /api/v1/jobs/{id}/result``);
 * :mod:`app.schemas.gateway`: requests and responses of the arm-gateway endpoints.
 
@@ -22,9 +24,7 @@ from app.schemas.gateway import (
 )
 from app.schemas.job import (
     ActuatorSpec,
-    BoxShape,
     ControllerSpec,
-    CylinderShape,
     DiscretizationSpec,
     ExpressionTrajectory,
     FeedbackWeights,
@@ -41,7 +41,6 @@ from app.schemas.job import (
     MaximizePayload,
     NonNegative,
     OpenLoopController,
-    PayloadBodySpec,
     PayloadSpec,
     PlanarRobotSpec,
     PointToPointTrajectory,
@@ -49,7 +48,6 @@ from app.schemas.job import (
     Positive,
     PresetRobotSpec,
     RobotSpec,
-    SphereShape,
     StrictInt,
     TrajectorySpec,
     UncertaintySpec,
@@ -59,6 +57,12 @@ from app.schemas.job import (
     WaypointsTrajectory,
     WeightsSpec,
     format_validation_errors,
+)
+from app.schemas.payload import (
+    BoxShape,
+    CylinderShape,
+    PayloadBodySpec,
+    SphereShape,
 )
 from app.schemas.result import (
     Attempt,

@@ -1,0 +1,19 @@
+"""Field types and the strict base model shared by the job document's schemas."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+# strict: JSON numbers only (no booleans, no numeric strings); ints are accepted as floats.
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)]
+StrictInt = Annotated[int, Field(strict=True)]
+
+
+class Strict(BaseModel):
+    """Unknown keys are refused (a misspelt field is an error, never silently ignored)."""
+
+    model_config = ConfigDict(extra="forbid")
