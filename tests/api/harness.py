@@ -93,6 +93,7 @@ class Service:
                 # the checks run niced: with the suite's two processes keeping both cores busy a
                 # check can take a while in wall time, which is not what these tests are about
                 "DLCC_VALIDATION_TIMEOUT": str(CHECK_TIMEOUT_S),
+                "DLCC_VALIDATION_WORKERS": "1",  # one checker process per test service (each imports the solver)
             }
         )
         for k, v in settings.items():

@@ -25,6 +25,7 @@ def settings_for(data_dir: Path, **overrides: Any) -> Settings:
         "data_dir": data_dir,
         "max_elements": 500,
         "validation_timeout": CHECK_TIMEOUT_S,
+        "validation_workers": 1,
     }
     values.update(overrides)
     return Settings(**values)
