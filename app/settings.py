@@ -224,9 +224,18 @@ def token_strength_problem(token: str) -> str:
     """Why ``token`` is weaker than 32 random bytes, or "" if it is not.
 
     The estimate is length x bits per character of the smallest alphabet holding it (hex: 4,
-    base64/url-safe: 6, other printable: 6.5), and at least 10 distinct characters."""
+    base64/url-safe: 6, other printable: 6.5), and at least 10 distinct characters. A token that
+    repeats a shorter pattern (``abcdefghijabcdefghij...``) or is mostly a run of consecutive
+    characters (``abcdef...``, ``9876...``) is refused whatever its length: its few real bits are
+    in the pattern."""
     if len(set(token)) < 10:
         return f"{len(set(token))} distinct characters; use {HOW_TO_MAKE_A_TOKEN}"
+    period = repeat_period(token)
+    if period:
+        return f"a pattern of {period} characters repeated; use {HOW_TO_MAKE_A_TOKEN}"
+    steps = sum(abs(ord(b) - ord(a)) == 1 for a, b in zip(token, token[1:], strict=False))
+    if steps > (len(token) - 1) // 2:
+        return f"{steps} of its {len(token) - 1} steps go to the next or previous character; use {HOW_TO_MAKE_A_TOKEN}"
     hexdigits = set("0123456789abcdefABCDEF")
     b64 = hexdigits | set("ghijklmnopqrstuvwxyzGHIJKLMNOPQRSTUVWXYZ-_+/=")
     per_char = 4.0 if set(token) <= hexdigits else 6.0 if set(token) <= b64 else math.log2(94)
@@ -234,6 +243,14 @@ def token_strength_problem(token: str) -> str:
     if bits < MIN_TOKEN_BITS:
         return f"about {bits:.0f} bits; at least {MIN_TOKEN_BITS} (32 random bytes) are required, {HOW_TO_MAKE_A_TOKEN}"
     return ""
+
+
+def repeat_period(text: str) -> int:
+    """The shortest ``p`` (at most half the length) with ``text[i] == text[i + p]`` throughout, or 0."""
+    for p in range(1, len(text) // 2 + 1):
+        if text[p:] == text[:-p]:
+            return p
+    return 0
 
 
 def read_or_create_token(path: Path) -> str:

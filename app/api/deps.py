@@ -13,6 +13,7 @@ is read, by :class:`app.api.write_gate.WriteGate`); reads are open unless
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Awaitable, Callable
 from typing import Annotated
 from urllib.parse import urlsplit
 
@@ -85,6 +86,12 @@ async def refuse_if_throttled(request: Request) -> None:
         )
 
 
+async def refuse_if_throttled_unless(request: Request, passes: Callable[[], Awaitable[bool]]) -> None:
+    """:func:`refuse_if_throttled`, except for a request that ``passes()`` (carries the right token)."""
+    if _failures(request).retry_after(client_address(request)) and not await passes():
+        await refuse_if_throttled(request)
+
+
 def unauthorized(request: Request, detail: str, headers: dict[str, str] | None = None) -> HTTPException:
     """Count a 401 against the client address and build it."""
     _failures(request).record(client_address(request))
@@ -92,10 +99,12 @@ def unauthorized(request: Request, detail: str, headers: dict[str, str] | None =
 
 
 async def _check(request: Request, creds: HTTPAuthorizationCredentials | None) -> None:
+    """The right token always passes; a wrong one is 429 from a throttled address, else a 401."""
     settings: Settings = request.app.state.settings
+    if token_matches(settings, None if creds is None else creds.credentials):
+        return
     await refuse_if_throttled(request)
-    if not token_matches(settings, None if creds is None else creds.credentials):
-        raise unauthorized(request, refusal_detail(settings), {"WWW-Authenticate": "Bearer"})
+    raise unauthorized(request, refusal_detail(settings), {"WWW-Authenticate": "Bearer"})
 
 
 async def require_token(
@@ -135,22 +144,28 @@ class PageAuth:
         if (self.script and request.headers.get("x-dlcc-page") != "1") or not same_origin(request):
             words = "cross-site request refused" if self.script else "cross-site form submission refused"
             raise HTTPException(status_code=status.HTTP_403_FORBIDDEN, detail=words)
-        await refuse_if_throttled(request)
         if self.script:
             if not settings.development and not token_matches(settings, request.headers.get("x-dlcc-token")):
+                await refuse_if_throttled(request)
                 raise unauthorized(request, TOKEN_REFUSED)
             self._require_csrf(request, request.headers.get(CSRF_HEADER))
             return True
+        if not settings.development:  # a throttled address may still send the right token, in the form
+            await refuse_if_throttled_unless(request, lambda: self._form_token_ok(request))
         form = await request.form()
         presented = form.get(CSRF_FIELD)
         self._require_csrf(request, presented if isinstance(presented, str) else None)
         if settings.development:
             return True
-        token = form.get("token")
-        ok = isinstance(token, str) and token_matches(settings, token)
+        ok = await self._form_token_ok(request)
         if not ok:
             _failures(request).record(client_address(request))
         return ok
+
+    @staticmethod
+    async def _form_token_ok(request: Request) -> bool:
+        token = (await request.form()).get("token")
+        return isinstance(token, str) and token_matches(request.app.state.settings, token)
 
     @staticmethod
     def _require_csrf(request: Request, presented: str | None) -> None:

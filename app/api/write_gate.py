@@ -4,10 +4,12 @@ FastAPI reads and decodes a route's JSON body before it resolves the route's dep
 token check written as a dependency (:data:`app.api.deps.WriteAuth`) runs only after the whole
 body was received and parsed on the event loop: tokenless clients posting large bodies could
 stall every other request. :class:`WriteGate` is an ASGI middleware in front of the routes: a
-``POST``/``PUT``/``PATCH``/``DELETE`` under ``/api/v1/`` is answered 429 (a client address past
-its budget of 401s) or 401 (missing or wrong bearer token) from its headers alone; its body is
-never read. The route's own ``WriteAuth`` dependency stays (it documents the security scheme in
-the OpenAPI and guards a route mounted elsewhere).
+``POST``/``PUT``/``PATCH``/``DELETE`` under ``/api/v1/`` without the server's bearer token is
+answered 429 (a client address past its budget of 401s) or 401 from its headers alone; its body
+is never read. The right token always passes, whatever the address's count of wrong ones (a
+client behind the same address as a guesser is not locked out). The route's own ``WriteAuth``
+dependency stays (it documents the security scheme in the OpenAPI and guards a route mounted
+elsewhere).
 
 The pages' writes (``/submit``, ``/jobs/{id}/deploy``) are outside ``/api/v1/``: they carry a
 CSRF token in the form or a header and are checked by :class:`app.api.deps.PageAuth`.
@@ -59,6 +61,11 @@ class WriteGate:
         ):
             await self.app(scope, receive, send)
             return
+        headers = dict(scope.get("headers") or [])
+        presented = bearer_token(headers.get(b"authorization", b"").decode("latin-1"))
+        if token_matches(self.settings, presented):  # the right token is never throttled
+            await self.app(scope, receive, send)
+            return
         client = scope.get("client")
         address = client[0] if client else "unknown"
         wait = self.failures.retry_after(address)
@@ -68,10 +75,5 @@ class WriteGate:
                 send, 429, f"too many requests with a wrong token; retry in {wait} s", [(b"retry-after", str(wait))]
             )
             return
-        headers = dict(scope.get("headers") or [])
-        presented = bearer_token(headers.get(b"authorization", b"").decode("latin-1"))
-        if not token_matches(self.settings, presented):
-            self.failures.record(address)
-            await send_json(send, 401, refusal_detail(self.settings), [(b"www-authenticate", "Bearer")])
-            return
-        await self.app(scope, receive, send)
+        self.failures.record(address)
+        await send_json(send, 401, refusal_detail(self.settings), [(b"www-authenticate", "Bearer")])

@@ -342,7 +342,7 @@ def points_csv(paths: list[str], points: list[StudyPointView]) -> str:
     """:func:`table_csv` of any list of points (``dlcc study --out``)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(["index", *paths, *TABLE_FIGURES])
+    writer.writerow(["index", *(inert_text(path) for path in paths), *TABLE_FIGURES])
     for p in points:
         cells = [_cell(p.values.get(path)) for path in paths]
         figures = [
@@ -357,13 +357,24 @@ def points_csv(paths: list[str], points: list[StudyPointView]) -> str:
     return out.getvalue()
 
 
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def inert_text(text: str) -> str:
+    """``text`` as a spreadsheet shows it and never runs it: a cell starting with ``= + - @``, a
+    tab or a carriage return is read as a formula by Excel and LibreOffice (``=HYPERLINK(...)``),
+    so it gets a leading ``'`` (OWASP, "CSV Injection"). Numbers are written by :func:`_cell`
+    and never pass through here, so a negative value stays a number."""
+    return "'" + text if text.startswith(FORMULA_STARTS) else text
+
+
 def _cell(v: Any) -> str:
     if v is None:
         return ""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, list):
-        return " ".join(repr(float(x)) for x in v)
-    if isinstance(v, float):
+        return " ".join(repr(float(x)) if isinstance(x, int | float) else inert_text(str(x)) for x in v)
+    if isinstance(v, int | float):
         return repr(v)
-    return str(v)
+    return inert_text(str(v))

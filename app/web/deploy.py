@@ -56,6 +56,8 @@ async def _body(request: Request, model: type[Body]) -> Body | JSONResponse:
         raw = json.loads(await request.body() or b"{}")
     except (ValueError, UnicodeDecodeError):
         return JSONResponse({"detail": "the body is not JSON"}, status_code=400)
+    except RecursionError:  # the decoder's own depth limit: an answer, not a 500
+        return JSONResponse({"detail": "the body is nested too deeply to be a request"}, status_code=400)
     if not isinstance(raw, dict):
         return JSONResponse({"detail": "the body must be a JSON object"}, status_code=400)
     raw = {k: v for k, v in raw.items() if k in model.model_fields}

@@ -130,6 +130,20 @@ def test_weak_tokens_stop_start_up(tmp_path: Path) -> None:
     create_app(settings_for(tmp_path, env="production", api_token=secrets.token_urlsafe(32)))
 
 
+def test_patterned_tokens_of_full_length_stop_start_up(tmp_path: Path) -> None:
+    """Issue 28, item 16: 43 characters of a repeated pattern, or of an alphabet run, carry the
+    bits of the pattern only; refused by name. Tokens made as the README says always pass."""
+    repeated = ("abcdefghij" * 5)[:43]
+    run = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQ"
+    assert "repeated" in token_strength_problem(repeated)
+    assert "next or previous character" in token_strength_problem(run)
+    for weak in (repeated, run, "Zq3-" * 11):
+        with pytest.raises(RuntimeError, match="too weak"):
+            create_app(settings_for(tmp_path, env="production", api_token=weak))
+    assert all(token_strength_problem(secrets.token_urlsafe(32)) == "" for _ in range(2000))
+    assert all(token_strength_problem(secrets.token_hex(32)) == "" for _ in range(2000))
+
+
 def test_repeated_wrong_tokens_are_answered_429(tmp_path: Path) -> None:
     with app_client(tmp_path, auth_failures_per_minute=5) as c:
         codes = [
@@ -137,8 +151,12 @@ def test_repeated_wrong_tokens_are_answered_429(tmp_path: Path) -> None:
             for i in range(8)
         ]
         assert codes == [401] * 5 + [429] * 3
-        r = c.post("/api/v1/jobs", json=quick_job(), headers=AUTH)
-        assert r.status_code == 429 and 1 <= int(r.headers["retry-after"]) <= 61  # even the right one waits
+        r = c.post("/api/v1/jobs", json={"bad": 1}, headers={"Authorization": "Bearer guess9"})
+        assert r.status_code == 429 and 1 <= int(r.headers["retry-after"]) <= 61
+        # issue 28, item 9: the right token from the same address is never locked out
+        right = [c.post("/api/v1/jobs", json=quick_job(f"right {i}"), headers=AUTH).status_code for i in range(5)]
+        assert right == [202] * 5, right
+        assert c.post("/api/v1/jobs", json=quick_job(), headers={"Authorization": "Bearer guess10"}).status_code == 429
 
 
 # ---------------------------------------------------------------------------- item 17
