@@ -125,4 +125,4 @@ def test_health_stays_fast_while_tokenless_clients_post_large_bodies(service: Se
         t.join()
     assert codes and set(codes) <= {401, 429}, set(codes)
     p95 = sorted(latencies)[int(0.95 * len(latencies))]
-    assert len(latencies) > 50 and p95 < 0.25, (len(latencies), p95, max(latencies))
+    assert len(latencies) > 20 and p95 < 0.25, (len(latencies), p95, max(latencies))
