@@ -16,7 +16,7 @@ Real processes on loopback (an API and one worker on a temporary SQLite director
 loops (``--seconds``). The normal job is submitted as the attack starts (so it is not queued
 behind the attack's 12-joint solves); the attack's jobs are cancelled at the end.
 
-    python bench/service_attack.py [--seconds 30] [--waypoints N]
+    python bench/service_attack.py [--seconds 30] [--waypoints N] [--only all|checks|bodies|downloads]
 """
 
 from __future__ import annotations
@@ -138,6 +138,12 @@ def main() -> None:
         default=20,
         help="DLCC_AUTH_FAILURES_PER_MINUTE (the service default; 1000000 = no 401 budget)",
     )
+    ap.add_argument(
+        "--only",
+        choices=("all", "checks", "bodies", "downloads"),
+        default="all",
+        help="one kind of attack: the slow documents (checks), the big tokenless bodies, the big downloads",
+    )
     args = ap.parse_args()
     waypoints = args.waypoints or slowest_passing()
     doc = slow_document(waypoints=waypoints, name="attack")
@@ -158,16 +164,21 @@ def main() -> None:
             end = time.monotonic() + args.seconds
             normal = svc.submit(api, quick_job("normal job under attack"))
             t_normal = time.perf_counter()
-            threads = [
-                threading.Thread(target=form_attacker, args=(svc.base, json.dumps(doc), end, codes)) for _ in range(4)
-            ]
-            threads += [
-                threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
-                for _ in range(4)
-            ]
+            threads: list[threading.Thread] = []
+            if args.only in ("all", "checks"):
+                threads += [
+                    threading.Thread(target=form_attacker, args=(svc.base, json.dumps(doc), end, codes))
+                    for _ in range(4)
+                ]
+                threads += [
+                    threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
+                    for _ in range(4)
+                ]
             for _ in range(8):
-                threads.append(threading.Thread(target=body_attacker, args=(svc.base, big_body, end, codes)))
-                threads.append(threading.Thread(target=download_attacker, args=(svc.base, big_job, end, codes)))
+                if args.only in ("all", "bodies"):
+                    threads.append(threading.Thread(target=body_attacker, args=(svc.base, big_body, end, codes)))
+                if args.only in ("all", "downloads"):
+                    threads.append(threading.Thread(target=download_attacker, args=(svc.base, big_job, end, codes)))
             results: multiprocessing.Queue = multiprocessing.Queue()
             probe = multiprocessing.get_context("fork").Process(target=prober, args=(svc.base, end, results))
             probe.start()
@@ -188,7 +199,8 @@ def main() -> None:
             f"/health: {len(latencies)} probes, median {fmt_ms(median(latencies))}, "
             f"p99 {fmt_ms(percentile(latencies, 99))}, max {fmt_ms(max(latencies))}, non-200: {dict(failures)}"
         )
-        print(f"accepted attack documents: {len(took)}, each answered in median {median(took):.1f} s (full check)")
+        if took:
+            print(f"accepted attack documents: {len(took)}, each answered in median {median(took):.1f} s (full check)")
         print(f"normal job: {done['status']} in {normal_s:.1f} s, solved while the attack ran")
         ok = percentile(latencies, 99) < 0.050 and done["status"] == "succeeded" and not failures
         print("PASS" if ok else "FAIL", "(target: /health p99 < 50 ms, the normal job succeeds)")
