@@ -125,7 +125,7 @@ class JobStore:
         """
         digest = body_hash(document)
         if idempotency_key is not None:
-            existing = self._by_key(idempotency_key)
+            existing = self.by_idempotency_key(idempotency_key)
             if existing is not None:
                 return self._replay(existing, digest), False
         job = new_job(document, name, idempotency_key, digest)
@@ -135,13 +135,14 @@ class JobStore:
         except IntegrityError:
             if idempotency_key is None:
                 raise
-            existing = self._by_key(idempotency_key)
+            existing = self.by_idempotency_key(idempotency_key)
             if existing is None:
                 raise
             return self._replay(existing, digest), False
         return job, True
 
-    def _by_key(self, key: str) -> Job | None:
+    def by_idempotency_key(self, key: str) -> Job | None:
+        """The job submitted with ``Idempotency-Key: key``, or None."""
         with self.session() as s:
             return s.scalars(select(Job).where(Job.idempotency_key == key)).first()
 

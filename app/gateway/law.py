@@ -1,4 +1,4 @@
-"""The firmware's control law, computed from a decoded slot's own float32 rows (DESIGN section 4)::
+"""The firmware's control law, computed from a decoded slot's own float32 rows (README, "The gain table")::
 
     u = u_ff(t) + s * 1/2 * R^-1 * D(q)^-1 * [sum_j c_j(t) dphi_j/dz]_velocity-block
 

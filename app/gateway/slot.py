@@ -293,7 +293,7 @@ def _actuator_rows(actuators: list[dict[str, Any]], n: int) -> np.ndarray:
 
 
 def encode_slot(doc: dict[str, Any]) -> bytes:
-    """Serialise a gain-table document (``GainTable.to_document()``, DESIGN section 4) into slot
+    """Serialise a gain-table document (``GainTable.to_document()``, README "The gain table") into slot
     bytes. Raises :class:`SlotFormatError` for documents the device format cannot carry."""
     t = _read_document(doc)
     period = _check_table(t)

@@ -1,4 +1,4 @@
-"""Pydantic models of the job document (DESIGN section 4): the same JSON is accepted by
+"""Pydantic models of the job document (README, "The job document"): the same JSON is accepted by
 ``POST /api/v1/jobs`` and by ``dlcc solve FILE``.
 
 Field names are the public contract. Validation here only checks shape, types and ranges;

@@ -82,7 +82,7 @@ def replay(store: JobStore, job: JobDocument, idempotency_key: str | None) -> Su
     None when the key is new (or absent). Raises :class:`Conflict` for a different body."""
     if idempotency_key is None:
         return None
-    existing = store._by_key(idempotency_key)  # the repository has no public key lookup yet
+    existing = store.by_idempotency_key(idempotency_key)
     if existing is None:
         return None
     if existing.body_hash != body_hash(stored_form(job)):

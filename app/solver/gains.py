@@ -1,4 +1,4 @@
-"""The gain table: the exported controller, complete on its own (DESIGN section 4).
+"""The gain table: the exported controller, complete on its own (README, "The gain table").
 
 Control law (joint torques, N m)::
 

@@ -7,7 +7,7 @@ The controller is verified on a plant built independently of the equations the N
   the end of the previous link along its x axis, gravity along -y);
 * URDF arms: pinocchio from the URDF text (``pin.buildModelFromXML``).
 
-Conventions (the same physical model as the job document, DESIGN section 4):
+Conventions (the same physical model as the job document, README "The job document"):
 
 * ``q`` (rad), ``qdot`` (rad/s), ``tau`` (N m) at the joints, base to tool;
   ``D(q) qddot + h(q, qdot) + b qdot + fc tanh(qdot / w) = tau`` with ``h`` the Coriolis,

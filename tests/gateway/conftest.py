@@ -43,7 +43,7 @@ def make_gain_table(
     tolerance: float | None = None,
     actuators: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """A tracking controller in error coordinates for the seed 2R arm (DESIGN section 4 format).
+    """A tracking controller in error coordinates for the seed 2R arm (the gain-table format, README "The gain table").
 
     Reference: q_ref(t) = (0.3 sin(2 t), 1 - 0.4 (1 - cos(2 t))) rad; u_ff from inverse dynamics
     at ``design_payload_kg``; the table's payload rating (and so the simulated plant) is
