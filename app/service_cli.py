@@ -64,6 +64,16 @@ def _worker_preexec(parent: int) -> None:
         os._exit(1)
 
 
+
+def api_command(host: str, port: int, access_log: bool = True, max_connections: int | None = None) -> list[str]:
+    """The API process as ``dlcc serve`` runs it: uvicorn with the guarded h11 protocol
+    (:mod:`app.api.connection_guard`: request deadlines, connections per address) and the
+    connection cap ``DLCC_MAX_CONNECTIONS`` (``--limit-concurrency``: 503 beyond it)."""
+    cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.api:create_app", "--host", host, "--port", str(port)]
+    cmd += ["--http", "app.api.connection_guard:GuardedH11Protocol", "--timeout-graceful-shutdown", "10"]
+    cmd += ["--limit-concurrency", str(max_connections or _settings().max_connections)]
+    return cmd + ([] if access_log else ["--no-access-log"])
+
 class Supervisor:
     """Runs the API and ``workers`` worker processes; restarts the ones that die."""
 
@@ -80,9 +90,7 @@ class Supervisor:
 
     def _cmd(self, name: str) -> list[str]:
         if name == "api":
-            cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.api:create_app"]
-            cmd += ["--host", self.host, "--port", str(self.port), "--timeout-graceful-shutdown", "10"]
-            return cmd + ([] if self.access_log else ["--no-access-log"])
+            return api_command(self.host, self.port, self.access_log)
         return [sys.executable, "-m", "worker", "--concurrency", "1"]
 
     def _start(self, name: str) -> None:

@@ -127,6 +127,15 @@ class Settings(BaseSettings):
     max_heavy_reads: int = Field(
         2, ge=1, le=64, description="Large renders (gain-table downloads, overlay plots) one API process runs at once."
     )
+    # slow and crowding clients (app.api.connection_guard; dlcc serve passes max_connections to uvicorn)
+    header_timeout: float = Field(10.0, gt=0, description="Longest a client may take to send a request head (s).")
+    body_timeout: float = Field(60.0, gt=0, description="Longest a client may take to send a request body (s).")
+    max_connections_per_client: int = Field(
+        64, ge=1, description="Open connections one client address may hold; more are closed at once."
+    )
+    max_connections: int = Field(
+        512, ge=1, description="Open connections and requests in flight per API process (503 beyond)."
+    )
 
     @field_validator("serial_allowlist", "allowed_hosts", mode="before")
     @classmethod

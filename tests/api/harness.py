@@ -18,6 +18,8 @@ from typing import Any
 
 import httpx
 
+from app.service_cli import api_command
+
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "test-token-Kq3vZ8pW1xYb7N2mR5tL0cJ9hF4dG6sA"  # >= 32 random bytes' worth (item 16)
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -121,17 +123,9 @@ class Service:
         )
 
     def start_api(self, timeout: float = 30.0) -> subprocess.Popen[bytes]:
-        args = [
-            "-m",
-            "uvicorn",
-            "--factory",
-            "app.api:create_app",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(self.port),
-        ]
-        self.api = self._spawn([*args, "--no-access-log"], "api.log")
+        limit = int(self.env.get("DLCC_MAX_CONNECTIONS", "512"))
+        cmd = api_command("127.0.0.1", self.port, access_log=False, max_connections=limit)  # as `dlcc serve` runs it
+        self.api = self._spawn(cmd[1:], "api.log")
         self.wait_http(timeout)
         return self.api
 
