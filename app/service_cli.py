@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 from functools import partial
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Annotated
 
@@ -256,10 +257,31 @@ def db_upgrade(revision: Annotated[str, typer.Argument(help="Target revision.")]
     typer.echo(f"database at {revision}: {settings.resolved_database_url.split('@')[-1]}")
 
 
+COMPOSE_SECRETS = ("POSTGRES_PASSWORD", "REDIS_PASSWORD")
+
+
+def compose_env(
+    path: Annotated[Path, typer.Argument(help="The env file docker compose reads.")] = Path("docker/.env"),
+) -> None:
+    """Write the docker compose env file with fresh PostgreSQL and Redis passwords (32 random
+    bytes each, URL-safe), readable by its owner only; an existing file is never overwritten."""
+    import secrets
+
+    if path.exists():
+        typer.echo(f"error: {path} exists; remove it first to make new passwords", err=True)
+        raise typer.Exit(2)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.writelines(f"{name}={secrets.token_urlsafe(32)}\n" for name in COMPOSE_SECRETS)
+    typer.echo(f"wrote {path} ({', '.join(COMPOSE_SECRETS)})")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``serve``, ``worker`` and ``db upgrade`` to the ``dlcc`` command."""
+    """Add ``serve``, ``worker``, ``compose-env`` and ``db upgrade`` to the ``dlcc`` command."""
     app.command("serve")(serve)
     app.command("worker", short_help="Consume the job queue (N slots).")(worker)
+    app.command("compose-env", short_help="Write docker/.env with fresh database and queue passwords.")(compose_env)
     db = typer.Typer(help="Database maintenance.", no_args_is_help=True)
     db.command("upgrade")(db_upgrade)
     app.add_typer(db, name="db")

@@ -4,6 +4,8 @@
 # With DLCC_API_TOKEN unset (here, or in docker/.env) the API generates one (32 random bytes) on
 # first start into /data/api-token (DLCC_API_TOKEN_FILE, in the data volume). A weak token
 # (under 32 random bytes' worth) stops start-up. Other host names: DLCC_ALLOWED_HOSTS.
+# The PostgreSQL and Redis passwords have no default: `dlcc compose-env` writes docker/.env with
+# fresh random ones (32 bytes each; it never overwrites an existing file).
 # (No top-level `name:`: the project is named after this folder, which also keeps the file
 # valid for the older `docker-compose` 1.29, used here to validate it.)
 
@@ -12,8 +14,8 @@ x-dlcc-env: &dlcc-env
   DLCC_API_TOKEN: ${DLCC_API_TOKEN:-}
   DLCC_API_TOKEN_FILE: /data/api-token
   DLCC_ALLOWED_HOSTS: ${DLCC_ALLOWED_HOSTS:-localhost,127.0.0.1,::1,[::1]}
-  DLCC_DATABASE_URL: postgresql+psycopg://dlcc:${POSTGRES_PASSWORD:-dlcc}@postgres:5432/dlcc
-  DLCC_QUEUE_URL: redis://:${REDIS_PASSWORD:-dlcc}@redis:6379/0
+  DLCC_DATABASE_URL: postgresql+psycopg://dlcc:${POSTGRES_PASSWORD:?run dlcc compose-env first}@postgres:5432/dlcc
+  DLCC_QUEUE_URL: redis://:${REDIS_PASSWORD:?run dlcc compose-env first}@redis:6379/0
   DLCC_QUEUE_NAME: dlcc
   DLCC_HEARTBEAT_TIMEOUT: "20"
   DLCC_JOB_TIME_LIMIT: "3600"
@@ -23,6 +25,8 @@ x-worker: &worker
   image: dlcc:latest
   command: ["dlcc", "worker", "--concurrency", "1"]
   environment: *dlcc-env
+  volumes:
+    - dlcc-data:/data  # the metrics directory /data/metrics (summed by the API's /metrics) and downloads
   depends_on:
     api:
       condition: service_healthy
@@ -62,7 +66,7 @@ services:
     # requirepass: only the dlcc services (which know REDIS_PASSWORD) may read or write the queue
     command: ["sh", "-c", "exec redis-server --appendonly yes --requirepass \"$$REDIS_PASSWORD\""]
     environment:
-      REDIS_PASSWORD: ${REDIS_PASSWORD:-dlcc}
+      REDIS_PASSWORD: ${REDIS_PASSWORD:?run dlcc compose-env first}
     volumes:
       - redis-data:/data
     healthcheck:
@@ -76,7 +80,7 @@ services:
     image: postgres:16-alpine
     environment:
       POSTGRES_USER: dlcc
-      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-dlcc}
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?run dlcc compose-env first}
       POSTGRES_DB: dlcc
     volumes:
       - postgres-data:/var/lib/postgresql/data

@@ -3,11 +3,15 @@ its counters to files in one directory (``DLCC_METRICS_DIR``, default ``<DATA_DI
 the API's ``/metrics`` sums them in the same scrape as its own numbers.
 
 ``configure`` must run before the first metric is created (prometheus_client picks the
-multiprocess value class from ``PROMETHEUS_MULTIPROC_DIR`` when its values are first made)."""
+multiprocess value class from ``PROMETHEUS_MULTIPROC_DIR`` when its values are first made).
+Each process's files are named after :func:`process_identifier` (host name and pid), not the pid
+alone: workers in separate containers share the directory (docker/compose.yaml) and their pids
+repeat from container to container."""
 
 from __future__ import annotations
 
 import os
+import socket
 from functools import lru_cache
 from typing import Any
 
@@ -21,6 +25,14 @@ def configure(settings: Settings) -> None:
     path = settings.resolved_metrics_dir
     path.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("PROMETHEUS_MULTIPROC_DIR", str(path))
+    from prometheus_client import values
+
+    values.ValueClass = values.MultiProcessValue(process_identifier=process_identifier)
+
+
+def process_identifier() -> str:
+    """This process's name in the shared metrics directory: ``<host name>-<pid>``."""
+    return f"{socket.gethostname()}-{os.getpid()}"
 
 
 @lru_cache(maxsize=1)
@@ -53,4 +65,4 @@ def process_exited() -> None:
     if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
         from prometheus_client import multiprocess
 
-        multiprocess.mark_process_dead(os.getpid())
+        multiprocess.mark_process_dead(process_identifier())
