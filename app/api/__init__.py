@@ -109,8 +109,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     # Imported here: the routers import app.api.deps, which imports this package first.
     from app.api import gateway, jobs, robots, studies, system
+    from app.web import job_actions, study_pages
     from app.web import routes as web
-    from app.web import study_pages
 
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(studies.router, prefix=API_PREFIX)
@@ -119,6 +119,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(gateway.router, prefix=API_PREFIX)
     app.include_router(robots.router, prefix=API_PREFIX)
     app.include_router(web.router)
+    app.include_router(job_actions.router)
     app.include_router(web.plots_router)
     app.include_router(study_pages.router)
     app.include_router(study_pages.plot_router)

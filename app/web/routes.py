@@ -42,6 +42,7 @@ from app.services import deploy as deploy_service
 from app.services import jobs
 from app.services.errors import Conflict, NotFound
 from app.services.file_cache import cached_file
+from app.settings import Settings
 from app.web import as_deployed, deploy, explain, forms, plot_overlay, plots
 
 log = logging.getLogger("dlcc.web")
@@ -228,6 +229,13 @@ async def submit(
 )
 def job_page(request: Request, job_id: JobId, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
     """One job: live progress, then summary, plots, animation, downloads, deploy to arm."""
+    return render_job_page(request, job_id, store, settings)
+
+
+def render_job_page(
+    request: Request, job_id: str, store: JobStore, settings: Settings, status_code: int = 200, notice: str = ""
+) -> HTMLResponse:
+    """The job page; ``notice``: why an action from it (cancel) was refused, shown at the top."""
     job = _summary(store, job_id)
     ctx = _job_context(job)
     result = jobs.result_document(job)
@@ -241,7 +249,8 @@ def job_page(request: Request, job_id: JobId, store: StoreDep, settings: Setting
         "allowlist": list(settings.serial_allowlist),
         "history": deploy_service.recent(store, job.id) if ctx["terminal"] else [],
     }
-    return page(request, "job.html", ctx)
+    ctx["notice"] = notice
+    return page(request, "job.html", ctx, status_code=status_code)
 
 
 @router.get("/compare", response_class=HTMLResponse, dependencies=[ReadAuth], responses=page_responses(401, 404, 429))
