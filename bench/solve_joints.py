@@ -11,9 +11,10 @@ at 1 kHz on the independent plant), robustness (report-only perturbed plants) of
 
 Columns: open-loop bound (kg), verified capacity as deployed (kg), their ratio, ``solve_seconds``
 (the pipeline's, verification excluded), ``verify_seconds`` (verification of the shipped table),
-and each solve divided by the ``solve_seconds`` of ``examples/seed-harmonic.json`` solved in the
-same process first (robustness off as well). Targets (issue 12): ratio >= 0.95 for 6 and 7 DOF,
->= 0.90 for the 3-joint arm; solve / seed <= 15 (6 DOF), <= 25 (7 DOF); verify <= solve.
+and each solve divided by the median ``solve_seconds`` of three warm solves of
+``examples/seed-harmonic.json`` in the same process (robustness off as well; the process's first,
+cold, solve pays imports and first builds and is printed but not used). Targets (issue 12):
+ratio >= 0.95 for 6 and 7 DOF, >= 0.90 for the 3-joint arm; solve / seed <= 15 (6 DOF), <= 25 (7 DOF); verify <= solve.
 
 The compiled-function cache (:mod:`app.solver.compiled`, as the workers use it) is on, under
 ``data/functions`` unless ``DLCC_FUNCTION_CACHE`` names another directory; each job's functions
@@ -29,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -119,9 +121,14 @@ def main() -> None:
     os.environ.setdefault(CACHE_ENV, str(ROOT / "data" / "functions"))
     os.environ[WAIT_ENV] = "1"
     names = args or list(JOBS)
-    seed, _, seed_cpu, _ = run(_example("seed-harmonic.json"))
-    seed_s = seed["solve_seconds"]
-    print(f"seed harmonic solve_seconds {seed_s:.2f} s, cpu {seed_cpu:.2f} s (verified {seed['dlcc_kg']} kg)")
+    cold, _, _, _ = run(_example("seed-harmonic.json"))  # imports, first builds: not the divisor
+    warm = [run(_example("seed-harmonic.json")) for _ in range(3)]
+    seed_s = statistics.median(r["solve_seconds"] for r, *_ in warm)
+    seed_cpu = statistics.median(cpu for _, _, cpu, _ in warm)
+    print(
+        f"seed harmonic solve_seconds {seed_s:.2f} s (median of 3 warm solves; the process's first: "
+        f"{cold['solve_seconds']:.2f} s), cpu {seed_cpu:.2f} s (verified {cold['dlcc_kg']} kg)"
+    )
     print(
         "| arm | DOF | bound (kg) | verified (kg) | ratio | solve (s) | verify (s) | solve / seed | wall (s) |"
         " cpu (s) | compile (s) | targets |"

@@ -3,10 +3,11 @@
 Prints, with medians over ``--repeat`` interleaved runs in this one process:
 
 1. the default pipeline's ``solve_seconds`` divided by a plain open-loop direct-collocation DLCC
-   solve of the same case (CasADi Opti, the textbook formulation: explicit ODE ``xdot = f(x, u)``
-   at the Radau points, torque and payload as decision variables, envelope and tolerance at the
-   collocation points, ``expand=True``, default IPOPT options), build and solve timed together as
-   in ``solve_seconds`` (target <= 1.5, goal <= 1.0);
+   solve of the same case written as a competent CasADi user would (:func:`plain_open_loop_dlcc`:
+   Opti with matrix variables, implicit inverse dynamics mapped over the elements, envelope and
+   band at the collocation points, ``expand=True``), build and solve timed together as in
+   ``solve_seconds``; the pipeline does more (closed-loop design, verification as deployed), so
+   the quotient is the price of that, not a like-for-like race (issue 27's target <= 3);
 2. ``solve_seconds`` for N = 20, 40, 80, 160 elements and the ratio N=160 / N=40 (target <= 5);
 3. the peak resident memory of a whole ``dlcc solve examples/seed-harmonic.json`` process
    (target < 400 MB).
@@ -40,51 +41,57 @@ SEED = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
 
 
 def plain_open_loop_dlcc(elements: int = 40, degree: int = 3) -> tuple[float, float]:
-    """The baseline: (payload kg, seconds for build + solve)."""
+    """The baseline, as a competent CasADi user writes it: (payload kg, seconds for build + solve).
+
+    Opti with matrix decision variables (states at the element starts and at the Radau points,
+    torques at the Radau points, the payload), the dynamics in implicit form
+    ``ID(q, qdot, qddot, m) = u`` through the arm's own inverse-dynamics function mapped over the
+    elements (no mass-matrix inverse), one vector constraint per collocation point index, the
+    envelope and the band at the collocation points, ``expand=True``, IPOPT's defaults."""
     t0 = time.perf_counter()
     arm = arm_from_spec(PRESETS["seed-2r"]["robot"])
     acts = actuators_from_spec(PRESETS["seed-2r"]["actuators"])
     ts = np.array([a.joint_stall_torque for a in acts])
     k = np.array([a.slope for a in acts])
     w, eps, T = 1.0, SEED["tolerance"], SEED["trajectory"]["duration"]
-    tau = np.append(0, ca.collocation_points(degree, "radau"))
-    C = np.zeros((degree + 1, degree + 1))
-    D = np.zeros(degree + 1)
-    for j in range(degree + 1):
+    N, K = elements, degree
+    tau = np.append(0, ca.collocation_points(K, "radau"))
+    C = np.zeros((K + 1, K + 1))  # C[r, j]: derivative of Lagrange polynomial r at tau_j
+    D = np.zeros(K + 1)  # D[r]: its value at the element end
+    for j in range(K + 1):
         p = np.poly1d([1])
-        for r in range(degree + 1):
+        for r in range(K + 1):
             if r != j:
                 p *= np.poly1d([1, -tau[r]]) / (tau[j] - tau[r])
         D[j] = p(1.0)
         dp = np.polyder(p)
-        for r in range(degree + 1):
+        for r in range(K + 1):
             C[j, r] = dp(tau[r])
-    h = T / elements
+    h = T / N
     opti = ca.Opti()
     m = opti.variable()
+    X0 = opti.variable(4, N + 1)  # (q, qdot) at the element starts and at t_f
+    Xc = opti.variable(4, N * K)  # at the Radau points, element-major
+    U = opti.variable(2, N * K)  # joint torques at the Radau points
+    ID = arm.inverse_dynamics.map(N)
+    opti.subject_to(X0[:, 0] == np.array([0.0, 1.0, w, 0.0]))
+    x_end = D[0] * X0[:, :N]
+    for j in range(1, K + 1):
+        dx = C[0, j] * X0[:, :N]  # h x time derivative at point j of every element
+        for r in range(K):
+            dx = dx + C[r + 1, j] * Xc[:, r::K]
+        x = Xc[:, j - 1 :: K]
+        opti.subject_to(dx[:2, :] == h * x[2:, :])
+        opti.subject_to(ID(x[:2, :], x[2:, :], dx[2:, :] / h, m) == U[:, j - 1 :: K])
+        x_end = x_end + D[j] * x
+    opti.subject_to(X0[:, 1:] == x_end)
+    times = ((np.arange(N)[:, None] + tau[None, 1:]) * h).ravel()
+    stall = np.repeat(ts[:, None], N * K, axis=1)
+    opti.subject_to(opti.bounded(-stall, U + np.repeat(k[:, None], N * K, axis=1) * Xc[2:, :], stall))
+    q_d = np.vstack([np.sin(w * times), np.cos(w * times)])
+    opti.subject_to(opti.bounded(q_d - eps, Xc[:2, :], q_d + eps))
     opti.subject_to(opti.bounded(0, m, 1000))
-    x0 = np.array([0.0, 1.0, w, 0.0])
-    xk = opti.variable(4)
-    opti.subject_to(xk == x0)
-    for i in range(elements):
-        xc = [opti.variable(4) for _ in range(degree)]
-        uc = [opti.variable(2) for _ in range(degree)]
-        xend = D[0] * xk
-        for j in range(1, degree + 1):
-            t = (i + tau[j]) * h
-            xp = C[0, j] * xk
-            for r in range(degree):
-                xp = xp + C[r + 1, j] * xc[r]
-            x, u = xc[j - 1], uc[j - 1]
-            f = ca.vertcat(x[2:], arm.forward_dynamics(x[:2], x[2:], u, m))
-            opti.subject_to(h * f == xp)
-            opti.subject_to(opti.bounded(-ts, u + k * x[2:], ts))
-            qd = np.array([np.sin(w * t), np.cos(w * t)])
-            opti.subject_to(opti.bounded(qd - eps, x[:2], qd + eps))
-            opti.set_initial(x, np.array([qd[0], qd[1], w * np.cos(w * t), -w * np.sin(w * t)]))
-            xend = xend + D[j] * x
-        xk = opti.variable(4)
-        opti.subject_to(xk == xend)
+    opti.set_initial(Xc, np.vstack([q_d, w * np.cos(w * times), -w * np.sin(w * times)]))
     opti.minimize(-m)
     opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes"})
     sol = opti.solve()
@@ -142,7 +149,7 @@ def main() -> None:
     print(f"plain open-loop direct-collocation DLCC solve median {mb:.3f} s (runs {runs_b})")
     d, open_loop, plain = payloads[-1]
     print(f"  verified DLCC {d:.4f} kg, pipeline open-loop bound {open_loop:.4f} kg, plain solve {plain:.4f} kg")
-    print(f"RATIO pipeline / plain = {mp / mb:.3f}  (target <= 1.5, goal <= 1.0)")
+    print(f"RATIO pipeline / plain = {mp / mb:.3f}  (target <= 3)")
     scaling = {}
     for n in (20, 40, 80, 160):
         runs = [pipeline(n)["solve_seconds"] for _ in range(args.repeat)]
