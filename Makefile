@@ -31,10 +31,13 @@ test-all: $(STAMP)
 	$(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS)
 
 # Solve the seed example once (prints the verified summary), then serve the API, the pages and
-# two workers on 127.0.0.1:8000 (migrations are applied by `dlcc serve`).
+# two workers on 127.0.0.1:$(PORT) (`make run PORT=8001`, or DLCC_PORT; migrations are applied by
+# `dlcc serve`).
+PORT ?= $(or $(DLCC_PORT),8000)
+
 run: $(STAMP)
 	$(BIN)/dlcc solve examples/seed-harmonic.json
-	$(BIN)/dlcc serve --host 127.0.0.1 --port 8000 --workers 2
+	$(BIN)/dlcc serve --host 127.0.0.1 --port $(PORT) --workers 2
 
 demo: $(STAMP)
 	$(BIN)/dlcc solve examples/seed-harmonic.json

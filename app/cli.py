@@ -1,4 +1,4 @@
-"""The ``dlcc`` command: ``solve``, ``study``, the service commands (``serve``, ``worker``, ``db``) and
+"""The ``dlcc`` command: ``solve``, ``robots``, ``study``, the service commands (``serve``, ``worker``, ``db``) and
 the gateway simulator (``gateway-sim``), each registered by its own module; ``dlcc --version``.
 
 Help is plain text (``rich_markup_mode=None``): typer's rich panels print a ``<bool>`` type on
@@ -12,6 +12,7 @@ from importlib.metadata import version as package_version
 import typer
 
 from app.gateway.cli import register as register_gateway
+from app.robots_cli import register as register_robots
 from app.service_cli import register as register_service
 from app.solve_cli import register as register_solve
 from app.study_cli import register as register_study
@@ -48,6 +49,7 @@ def _root(
 
 
 register_solve(app)
+register_robots(app)
 register_study(app)
 register_service(app)
 register_gateway(app)

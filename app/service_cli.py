@@ -212,7 +212,7 @@ def running_jobs(db_url: str) -> list[str] | None:
 
 def serve(
     host: Annotated[str, typer.Option(help="Bind address.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    port: Annotated[int, typer.Option(help="TCP port.", envvar="DLCC_PORT")] = 8000,
     workers: Annotated[int, typer.Option(min=0, help="Embedded worker processes (0 = API only).")] = 2,
     access_log: Annotated[bool, typer.Option(help="uvicorn access log.")] = True,
 ) -> None:
@@ -279,11 +279,17 @@ def compose_env(
 
 def register(app: typer.Typer) -> None:
     """Add ``serve``, ``worker``, ``compose-env`` and ``db upgrade`` to the ``dlcc`` command."""
-    app.command("serve")(serve)
-    app.command("worker", short_help="Consume the job queue (N slots).")(worker)
-    app.command("compose-env", short_help="Write docker/.env with fresh database and queue passwords.")(compose_env)
+    app.command("serve", epilog="Example: dlcc serve --host 127.0.0.1 --port 8000 --workers 2")(serve)
+    app.command(
+        "worker", short_help="Consume the job queue (N slots).", epilog="Example: dlcc worker --concurrency 2"
+    )(worker)
+    app.command(
+        "compose-env",
+        short_help="Write docker/.env with fresh database and queue passwords.",
+        epilog="Example: dlcc compose-env, then docker compose -f docker/compose.yaml up --build",
+    )(compose_env)
     db = typer.Typer(help="Database maintenance.", no_args_is_help=True)
-    db.command("upgrade")(db_upgrade)
+    db.command("upgrade", epilog="Example: DLCC_DATABASE_URL=postgresql+psycopg://u@h/db dlcc db upgrade")(db_upgrade)
     app.add_typer(db, name="db")
 
 

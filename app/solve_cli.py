@@ -142,17 +142,52 @@ def write_outputs(result: dict[str, Any], out: Path) -> list[Path]:
     return files
 
 
+def apply_overrides(doc: Any, assignments: list[str]) -> Any:
+    """``doc`` with each ``PATH=VALUE`` of ``--set`` applied in order (the study axis path syntax;
+    VALUE read as JSON when it parses, else as a string). Raises :class:`_InputError`."""
+    from app.services.studies import override
+
+    for item in assignments:
+        path, sep, text = item.partition("=")
+        if not sep or not path.strip():
+            raise _InputError(f"--set {item}: expected PATH=VALUE, e.g. --set trajectory.duration=1.2")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        if not isinstance(doc, dict):
+            raise _InputError("--set: the job document must be a JSON object")
+        try:
+            doc = override(doc, path.strip(), value)
+        except ValueError as exc:
+            raise _InputError(f"--set {path.strip()}: {exc}") from None
+    return doc
+
+
+SOLVE_EPILOG = (
+    "Example: dlcc solve examples/seed-harmonic.json --set trajectory.duration=1.2 --set tolerance=0.05 --out out/"
+)
+
+
 def register(app: typer.Typer) -> None:
-    @app.command(short_help="Compute, design and verify the DLCC of a job.")
+    @app.command(short_help="Compute, design and verify the DLCC of a job.", epilog=SOLVE_EPILOG)
     def solve(
-        file: Path = typer.Argument(..., help="Job document (JSON)."),
+        file: Path = typer.Argument(..., help="Job document (JSON), e.g. examples/seed-harmonic.json."),
         json_out: bool = typer.Option(False, "--json", help="Print only the result document on stdout."),
-        out: Path | None = typer.Option(None, "--out", help="Write result.json, gains.json, gains.csv here."),
+        out: Path | None = typer.Option(
+            None, "--out", help="Write result.json, gains.json, gains.csv here, e.g. --out out/."
+        ),
+        assignments: list[str] = typer.Option(
+            [],
+            "--set",
+            metavar="PATH=VALUE",
+            help="Override a field before solving (repeatable; VALUE as JSON), e.g. --set trajectory.duration=1.2.",
+        ),
     ) -> None:
         """Compute the DLCC of a job document, design and verify its controller."""
         err = Console(stderr=True)
         try:
-            doc = _load(file)
+            doc = apply_overrides(_load(file), assignments)
         except _InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise typer.Exit(2) from None

@@ -189,7 +189,7 @@ def _run(request: StudyRequest, workers: int, out: Path | None, json_out: bool) 
 
 
 def register(app: typer.Typer) -> None:
-    @app.command()
+    @app.command(epilog="Example: dlcc study examples/studies/seed-harmonic-duration.json --workers 2 --out table.csv")
     def study(
         file: Path = typer.Argument(..., help="Study (JSON): {name, base, axes}, as for POST /api/v1/studies."),
         workers: int = typer.Option(2, "--workers", min=1, max=64, help="Solver processes."),
@@ -199,7 +199,10 @@ def register(app: typer.Typer) -> None:
         """Run a study (a base job document over one or two axes) locally with a process pool."""
         _run(_request(file), workers, out, json_out)
 
-    @app.command("load-diagram")
+    @app.command(
+        "load-diagram",
+        epilog="Example: dlcc load-diagram examples/seed-harmonic.json --along 0:0.3:4 --across=-0.1,0,0.1",
+    )
     def load_diagram(
         file: Path = typer.Argument(..., help="Job document (JSON), the base of every point."),
         along: str | None = typer.Option(

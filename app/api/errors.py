@@ -76,6 +76,13 @@ def _is_job_submission(request: Request) -> bool:
     return request.method == "POST" and request.url.path.rstrip("/") == JOB_SUBMISSION_PATH
 
 
+def _body_model(request: Request) -> type[BaseModel] | None:
+    """The pydantic model of the matched route's body (for "did you mean" answers), if any."""
+    field = getattr(request.scope.get("route"), "body_field", None)
+    tp = getattr(field, "type_", None) or getattr(getattr(field, "field_info", None), "annotation", None)
+    return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
+
+
 async def _on_request_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = list(exc.errors())
     body_errors = [e for e in errors if tuple(e.get("loc", ()))[:1] == ("body",)]
@@ -86,7 +93,7 @@ async def _on_request_validation(request: Request, exc: RequestValidationError) 
             pairs.append(await _invalid_json(request, e))
             continue
         e = {**e, "loc": tuple(e.get("loc", ()))[1:]}
-        pairs.extend(format_validation_errors([e]))
+        pairs.extend(format_validation_errors([e], _body_model(request)))
     if _is_job_submission(request) and has_local_checks(exc.body) and not other:
         # a job document the schema refused, with fields the single-field checks read (formulas):
         # the checker (in its processes, not on the event loop) names those in the same answer

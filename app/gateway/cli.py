@@ -12,7 +12,7 @@ import typer
 def register(app: typer.Typer) -> None:
     """Add the ``gateway-sim`` command to the ``dlcc`` Typer app."""
 
-    @app.command("gateway-sim")
+    @app.command("gateway-sim", epilog="Example: dlcc gateway-sim --id 1 --dof 2 (prints the /dev/pts/N to deploy to)")
     def gateway_sim(
         device_id: int = typer.Option(1, "--id", help="Bus id of the virtual gateway (0..252)."),
         realtime: bool = typer.Option(False, "--realtime", help="Pace runs to wall-clock time."),

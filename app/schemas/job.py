@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from app.schemas.fields import Finite, NonNegative, Positive, StrictInt
 from app.schemas.fields import Strict as _Strict
 from app.schemas.payload import PayloadBodyFields as _PayloadBodyFields
 from app.schemas.payload import PayloadBodySpec
+from app.schemas.suggest import suggestion
 
 __all__ = ["Finite", "NonNegative", "Positive", "StrictInt"]
 
@@ -457,15 +458,23 @@ class JobDocument(_Strict):
         return self
 
 
-def format_validation_errors(errors: list[dict[str, Any]]) -> list[tuple[str, str]]:
-    """pydantic ``errors()`` -> ``[(dotted field path, reason)]`` with union tags removed."""
+def format_validation_errors(
+    errors: list[dict[str, Any]], model: type[BaseModel] | None = None
+) -> list[tuple[str, str]]:
+    """pydantic ``errors()`` -> ``[(dotted field path, reason)]`` with union tags removed. With the
+    ``model`` the errors are of, an unknown field is answered with the closest known one at its
+    place (:mod:`app.schemas.suggest`)."""
     out = []
     for e in errors:
-        loc = [str(p) for p in e.get("loc", ()) if not _is_union_tag(p)]
+        raw = tuple(e.get("loc", ()))
+        loc = [str(p) for p in raw if not _is_union_tag(p)]
         msg = str(e.get("msg", "invalid"))
         for prefix in ("Value error, ", "Assertion failed, "):
             if msg.startswith(prefix):
                 msg = msg[len(prefix) :]
+        if e.get("type") == "extra_forbidden":
+            meant = suggestion(model, raw) if model is not None else None
+            msg = f"unknown field; did you mean `{meant}`?" if meant else "unknown field"
         out.append((".".join(loc) or "(document)", msg))
     return out
 

@@ -28,9 +28,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from app.db.models import TERMINAL_STATUSES, JobStatus, Study
 from app.db.studies import PointRow, StudyStore
+from app.schemas.job import JobDocument
 from app.schemas.study import (
     COM_PATH,
     StudyAxis,
@@ -40,6 +42,7 @@ from app.schemas.study import (
     StudySummary,
     StudyView,
 )
+from app.schemas.suggest import closest
 from app.services import validation
 from app.services.errors import DocumentRejected, NotFound, public_error
 from app.services.jobs import cancel as cancel_job
@@ -88,7 +91,8 @@ def resolve(path: str, full: Any) -> list[list[Segment]]:
             node = _walk(full, t)
             if isinstance(node, dict):
                 if seg not in node:
-                    raise ValueError(f"no field '{here}'")
+                    meant = closest(seg, node)
+                    raise ValueError(f"no field '{here}'" + (f"; did you mean `{meant}`?" if meant else ""))
                 if node[seg] is None and len(done) + 1 < len(path.split(".")):
                     raise ValueError(f"'{here}' is not set in the base document")
                 nxt.append([*t, seg])
@@ -125,6 +129,21 @@ def _assign(sparse: dict[str, Any], full: dict[str, Any], segs: list[Segment], v
             node[s] = copy.deepcopy(full_node)
         node = node[s]
     node[segs[-1]] = copy.deepcopy(value)
+
+
+def override(document: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    """A copy of ``document`` with ``value`` at ``path`` (the axis path syntax: dotted fields, list
+    indices, ``*`` for every element), as ``dlcc solve --set`` applies it. Paths are resolved
+    against the document with its defaults filled in when it is valid, else as written. Raises
+    ``ValueError`` naming the path and the reason."""
+    out = copy.deepcopy(document)
+    try:
+        full = JobDocument.model_validate(document).model_dump(mode="json")
+    except ValidationError:
+        full = document
+    for segs in resolve(path, full):
+        _assign(out, full, segs, value)
+    return out
 
 
 def expand(request: StudyRequest, settings: Settings) -> list[Point]:

@@ -68,7 +68,7 @@ def check(document: Any, settings: Settings | None) -> CheckedDocument:
         try:
             job = JobDocument.model_validate(document)
         except ValidationError as exc:
-            return CheckedDocument(None, merge(format_validation_errors(exc.errors()), local))
+            return CheckedDocument(None, merge(format_validation_errors(exc.errors(), JobDocument), local))
     # The limits first: they are cheap, and they bound the work the model checks may do.
     problems = merge(check_limits(job, settings) if settings is not None else [], local)
     if problems:

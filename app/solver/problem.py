@@ -174,12 +174,12 @@ def validate_job(document: dict[str, Any] | JobDocument) -> JobDocument:
 
 def job_errors(document: Any) -> list[tuple[str, str]]:
     """All errors of a document as (field, reason) pairs; empty if it is valid."""
-    from app.schemas import format_validation_errors
+    from app.schemas import JobDocument, format_validation_errors
 
     try:
         validate_job(document)
     except ValidationError as exc:
-        return format_validation_errors(exc.errors())
+        return format_validation_errors(exc.errors(), JobDocument)
     except SpecError as exc:
         return [(exc.field, exc.reason)]
     return []
