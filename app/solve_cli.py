@@ -142,6 +142,35 @@ def write_outputs(result: dict[str, Any], out: Path) -> list[Path]:
     return files
 
 
+MAX_URDF_CHARS = 1_000_000  # as robot.urdf accepts
+
+
+def read_urdf_file(doc: Any, folder: Path, urdf: Path | None = None) -> Any:
+    """``doc`` with a urdf robot's ``urdf_file`` (relative to ``folder``, the job document's) or the
+    ``--urdf`` file read into ``robot.urdf`` (``--urdf`` wins). Raises :class:`_InputError`."""
+    robot = doc.get("robot") if isinstance(doc, dict) else None
+    if not isinstance(robot, dict) or (urdf is None and "urdf_file" not in robot):
+        return doc
+    if robot.get("type") != "urdf":
+        raise _InputError("--urdf / robot.urdf_file: only a robot of type urdf reads a URDF file")
+    field = "--urdf" if urdf is not None else "robot.urdf_file"
+    value = robot.get("urdf_file")
+    if urdf is None and not isinstance(value, str):
+        raise _InputError("robot.urdf_file: expected a file path (a string)")
+    path = urdf if urdf is not None else folder / str(value)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise _InputError(f"{field}: cannot read {path} ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise _InputError(f"{field}: {path} is not UTF-8 text (a URDF is XML)") from None
+    if len(text) > MAX_URDF_CHARS:
+        raise _InputError(f"{field}: {path} has {len(text)} characters; at most {MAX_URDF_CHARS} are accepted")
+    robot = {k: v for k, v in robot.items() if k != "urdf_file"}
+    robot["urdf"] = text
+    return {**doc, "robot": robot}
+
+
 def apply_overrides(doc: Any, assignments: list[str]) -> Any:
     """``doc`` with each ``PATH=VALUE`` of ``--set`` applied in order (the study axis path syntax;
     VALUE read as JSON when it parses, else as a string). Raises :class:`_InputError`."""
@@ -183,11 +212,14 @@ def register(app: typer.Typer) -> None:
             metavar="PATH=VALUE",
             help="Override a field before solving (repeatable; VALUE as JSON), e.g. --set trajectory.duration=1.2.",
         ),
+        urdf: Path | None = typer.Option(
+            None, "--urdf", help="Read robot.urdf from this file (a urdf robot), e.g. --urdf arm.urdf."
+        ),
     ) -> None:
         """Compute the DLCC of a job document, design and verify its controller."""
         err = Console(stderr=True)
         try:
-            doc = apply_overrides(_load(file), assignments)
+            doc = apply_overrides(read_urdf_file(_load(file), file.parent, urdf), assignments)
         except _InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise typer.Exit(2) from None

@@ -112,11 +112,18 @@ def diagram_lines(paths: list[str], points: list[StudyPointView]) -> list[str]:
     return out
 
 
-def _read(file: Path) -> Any:
-    from app.solve_cli import _InputError, _load
+def _read(file: Path, base: bool = False) -> Any:
+    """The JSON of ``file``; its job document's ``robot.urdf_file`` read in (the document itself, or
+    a study's ``base``), relative to ``file``."""
+    from app.solve_cli import _InputError, _load, read_urdf_file
 
     try:
-        return _load(file)
+        doc = _load(file)
+        if not base:
+            return read_urdf_file(doc, file.parent)
+        if isinstance(doc, dict) and isinstance(doc.get("base"), dict):
+            doc = {**doc, "base": read_urdf_file(doc["base"], file.parent)}
+        return doc
     except _InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise typer.Exit(2) from None
@@ -129,7 +136,7 @@ def _invalid(exc: ValidationError) -> typer.Exit:
 
 
 def _request(file: Path) -> StudyRequest:
-    body = _read(file)
+    body = _read(file, base=True)
     try:
         return StudyRequest.model_validate(body)
     except ValidationError as exc:

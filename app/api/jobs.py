@@ -14,6 +14,7 @@ from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import FileResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
+from app.api import urdf_upload
 from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.examples import JOB_EXAMPLES
 from app.api.offloop_body import OffLoopBodyRoute
@@ -38,7 +39,10 @@ JobId = Annotated[str, Path(description="Job id (UUID).", pattern=r"^[0-9A-Za-z-
     description="Validates the job document, stores it, queues it and answers 202 with the job's URL in "
     "`Location`. With an `Idempotency-Key`, the same key and body return the same job (looked up before "
     "any check); the same key with a different body is a 409. The check runs off the event loop with a "
-    "time cap (`DLCC_VALIDATION_TIMEOUT`); a saturated checker answers 503 with `Retry-After`.",
+    "time cap (`DLCC_VALIDATION_TIMEOUT`); a saturated checker answers 503 with `Retry-After`. Instead of "
+    "JSON, a `multipart/form-data` form: `document` (the job as JSON text) and `urdf` (the URDF file, "
+    "read into robot.urdf).",
+    openapi_extra=urdf_upload.OPENAPI,
 )
 async def submit_job(
     document: Annotated[JobDocument, Body(openapi_examples=JOB_EXAMPLES)],

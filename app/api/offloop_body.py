@@ -7,7 +7,8 @@ other request is served. Routers built with ``route_class=OffLoopBodyRoute`` han
 it against the route's body model; FastAPI then receives the validated model instance, whose
 re-validation is a type check. A body the model refuses is answered with the same
 ``RequestValidationError`` (``loc`` starting with ``"body"``) that FastAPI raises itself, so the
-422 reads as before. Smaller bodies take FastAPI's own path.
+422 reads as before. Smaller bodies take FastAPI's own path. A job document may also come as a
+form with its URDF file (:mod:`app.api.urdf_upload`), turned into the JSON request first.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ from fastapi.routing import APIRoute
 from pydantic import BaseModel, ValidationError
 from starlette.requests import Request
 from starlette.responses import Response
+
+from app.api import urdf_upload
+from app.schemas import JobDocument
 
 OFF_LOOP_BYTES = 32 * 1024
 
@@ -55,7 +59,11 @@ class OffLoopBodyRoute(APIRoute):
         if model is None:
             return handler
 
+        uploads = model is JobDocument  # POST /api/v1/jobs also takes a form with the URDF file
+
         async def off_loop_handler(request: Request) -> Response:
+            if uploads and request.headers.get("content-type", "").startswith("multipart/form-data"):
+                request = await urdf_upload.json_request(request)
             body = await request.body()  # cached on the request: FastAPI and the error handlers read it again
             if len(body) >= OFF_LOOP_BYTES and request.headers.get("content-type", "").startswith("application/json"):
                 try:

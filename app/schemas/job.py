@@ -89,6 +89,12 @@ Vec3 = tuple[Finite, Finite, Finite]
 class UrdfRobotSpec(_Strict):
     type: Literal["urdf"]
     urdf: str = Field(min_length=1, max_length=1_000_000, description="URDF XML text (not a path or URL).")
+    urdf_file: str | None = Field(
+        None,
+        description="dlcc solve / dlcc study only: the URDF file, relative to the job document, read into robot.urdf "
+        "before the document is checked. The service never reads a path: upload the file instead (multipart part "
+        "`urdf` of POST /api/v1/jobs, or the submit form's URDF file).",
+    )
     joints: list[Annotated[str, Field(min_length=1, max_length=200)]] = Field(
         min_length=1, max_length=12, description="Movable joints of the serial chain, base to tool."
     )
@@ -115,6 +121,16 @@ class UrdfRobotSpec(_Strict):
         description="rnea: our recursive Newton-Euler from the parsed URDF (about 3x fewer operations); "
         "adam: adam-robotics' CasADi backend. Both agree with pinocchio to 1e-12.",
     )
+
+    @field_validator("urdf_file")
+    @classmethod
+    def _no_server_paths(cls, v: str | None) -> str | None:
+        if v is not None:
+            raise ValueError(
+                "a file path is never read here: put the URDF text in robot.urdf, or upload the file (multipart "
+                "part `urdf` of POST /api/v1/jobs, or the submit form's URDF file); dlcc solve reads urdf_file itself"
+            )
+        return v
 
     @model_validator(mode="after")
     def _armature_count(self) -> UrdfRobotSpec:
@@ -467,7 +483,7 @@ def format_validation_errors(
     out = []
     for e in errors:
         raw = tuple(e.get("loc", ()))
-        loc = [str(p) for p in raw if not _is_union_tag(p)]
+        loc = _field_path(raw)
         msg = str(e.get("msg", "invalid"))
         for prefix in ("Value error, ", "Assertion failed, "):
             if msg.startswith(prefix):
@@ -499,6 +515,23 @@ _UNION_TAGS = {
     "sphere",
     "function-after",
 }
+
+
+def _field_path(raw: tuple[Any, ...]) -> list[str]:
+    """The field names of a pydantic location: union tags dropped, but a field spelt like a tag
+    right after one kept (``robot.urdf`` of a urdf robot: location ``robot, urdf, urdf``), and so is
+    a first part (a tag follows the field of its union)."""
+    out: list[str] = []
+    after_tag = True
+    for p in raw:
+        if isinstance(p, str) and p.startswith("function-"):
+            continue
+        if _is_union_tag(p) and not after_tag:
+            after_tag = True
+            continue
+        out.append(str(p))
+        after_tag = False
+    return out
 
 
 def _is_union_tag(p: Any) -> bool:

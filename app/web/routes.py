@@ -32,7 +32,9 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Redirect
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
 
+from app.api import urdf_upload
 from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.api.security import page_csrf, set_session_cookie
 from app.api.views import API_PREFIX, form_body, job_view, page_responses, responses
@@ -207,6 +209,14 @@ async def submit(
     )
     errors = dict(read.errors)
     document = read.document
+    upload = raw_form.get("urdf")
+    if document is not None and isinstance(upload, UploadFile) and upload.filename:
+        try:
+            document = urdf_upload.with_urdf(document, (await upload.read()).decode("utf-8"))
+        except UnicodeDecodeError:
+            errors.setdefault("urdf", []).append("not UTF-8 text (a URDF is XML)")
+        except urdf_upload.UploadRefused as exc:
+            errors.setdefault("urdf", []).append(exc.reason if exc.field == "urdf" else f"{exc.field}: {exc.reason}")
     checked = None
     if document is not None:
         checked = await request.app.state.checker.check(document)
