@@ -71,3 +71,15 @@ def test_a_load_diagram_names_its_offset_axis_and_marks_what_binds() -> None:
     # points 0, 3 and 5 succeeded and are marked; the others are infeasible or pending
     assert "binds: torque upper limit joint 1" in labels and "binds: torque upper limit joint 2" in labels
     assert not any("tracking" in t for t in labels)  # only each point's main limit
+
+
+def test_an_unchanged_study_is_drawn_once() -> None:
+    """Issue 28, item 12: polling clients get the drawing of the same table state back (the same
+    bytes object, no new render); a point that ends makes a new drawing."""
+    view = _view(["trajectory.duration"], [[0.4 + 0.2 * i] for i in range(6)], name="cached")
+    first = study_plots.render(view, {})
+    assert study_plots.render(view, {}) is first
+    ended = view.model_copy(deep=True)
+    ended.points[2].status, ended.points[2].dlcc_kg, ended.points[2].open_loop_dlcc_kg = "succeeded", 1.5, 1.6
+    again = study_plots.render(ended, {})
+    assert again is not first and again != first
