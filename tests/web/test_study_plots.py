@@ -79,7 +79,10 @@ def test_an_unchanged_study_is_drawn_once() -> None:
     view = _view(["trajectory.duration"], [[0.4 + 0.2 * i] for i in range(6)], name="cached")
     first = study_plots.render(view, {})
     assert study_plots.render(view, {}) is first
-    ended = view.model_copy(deep=True)
-    ended.points[2].status, ended.points[2].dlcc_kg, ended.points[2].open_loop_dlcc_kg = "succeeded", 1.5, 1.6
+    points = list(view.points)
+    points[2] = StudyPointView.model_validate(
+        {**points[2].model_dump(), "status": "succeeded", "dlcc_kg": 1.5, "open_loop_dlcc_kg": 1.6}
+    )
+    ended = view.model_copy(update={"points": points})
     again = study_plots.render(ended, {})
     assert again is not first and again != first
