@@ -88,6 +88,12 @@ class Settings(BaseSettings):
     max_study_points: int = Field(
         400, ge=1, description="Most points (jobs) one study may expand into (product of its axes' lengths)."
     )
+    max_job_work: float = Field(
+        8 * 3600.0, gt=0, description="Most estimated solver time of one job (CPU s, app.services.work)."
+    )
+    max_study_work: float = Field(
+        48 * 3600.0, gt=0, description="Most estimated solver time of one study, all its points (CPU s)."
+    )
     max_parameters: int = Field(64, ge=0, description="Most named trajectory parameters.")
     job_memory_limit: int = Field(
         2 * 2**30, ge=0, description="Address-space limit of each solver child (bytes); 0 = none."

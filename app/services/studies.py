@@ -46,6 +46,7 @@ from app.schemas.suggest import closest
 from app.services import validation
 from app.services.errors import DocumentRejected, NotFound, public_error
 from app.services.jobs import cancel as cancel_job
+from app.services.work import hours
 from app.settings import Settings
 from worker.queue import JobQueue
 
@@ -173,10 +174,25 @@ def expand(request: StudyRequest, settings: Settings) -> list[Point]:
             for segs in concrete:
                 _assign(doc, full, segs, value)
         points.append(Point(dict(zip(paths, combo, strict=True)), doc))
-    problems = _check_points(points, settings)
+    problems = _check_points(points, settings) or _work_problems(points, settings)
     if problems:
         raise DocumentRejected(problems)
     return points
+
+
+def _work_problems(points: list[Point], settings: Settings) -> list[tuple[str, str]]:
+    """The study's estimated solver time, the sum over its (valid) points, against
+    ``DLCC_MAX_STUDY_WORK`` (:mod:`app.services.work`)."""
+    total = sum(validation.estimated_work(JobDocument.model_validate(p.document)).seconds for p in points)
+    if total <= settings.max_study_work:
+        return []
+    return [
+        (
+            "axes",
+            f"{len(points)} points would take about {hours(total)} of solver time in all; this service accepts at "
+            f"most {hours(settings.max_study_work)} per study (fewer points, or a lighter base document)",
+        )
+    ]
 
 
 def _check_points(points: list[Point], settings: Settings) -> list[tuple[str, str]]:

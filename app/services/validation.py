@@ -10,7 +10,6 @@ Every problem comes back as ``(dotted field path, reason)``; nothing here raises
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +17,6 @@ from pydantic import ValidationError
 
 from app.schemas import (
     JobDocument,
-    MaximizePayload,
     PlanarRobotSpec,
     PointToPointTrajectory,
     PresetRobotSpec,
@@ -27,6 +25,7 @@ from app.schemas import (
     format_validation_errors,
 )
 from app.services.local_checks import local_problems, merge
+from app.services.work import Work, hours, job_work, planned_solves
 from app.settings import Settings
 from app.solver.errors import SpecError
 
@@ -98,7 +97,27 @@ def check_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
     result size, IK work, solve plan. Each refusal names the field to change."""
     problems = _robot_limits(job, settings) + _mesh_limits(job, settings) + _table_limits(job, settings)
     problems += _plan_limits(job, settings)
-    return problems
+    return problems or _work_limits(job, settings)
+
+
+def _work_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
+    """The estimated solver time (:mod:`app.services.work`) against ``DLCC_MAX_JOB_WORK``."""
+    work = estimated_work(job)
+    if work.seconds <= settings.max_job_work:
+        return []
+    return [
+        (
+            work.biggest_field,
+            f"this job would take about {hours(work.seconds)} of solver time ({work.solves} solves, "
+            f"{hours(work.solve_seconds)}; {work.runs} verification runs, {hours(work.verify_seconds)}); "
+            f"this service accepts at most {hours(settings.max_job_work)} per job",
+        )
+    ]
+
+
+def estimated_work(job: JobDocument) -> Work:
+    """The job's estimated solver time (:func:`app.services.work.job_work`)."""
+    return job_work(job, _joint_count(job), table_rows(float(job.trajectory.duration), float(job.controller.rate_hz)))
 
 
 def _over(field_name: str, what: str, most: object) -> tuple[str, str]:
@@ -221,20 +240,6 @@ def _table_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]
             )
         )
     return problems
-
-
-def planned_solves(job: JobDocument) -> int:
-    """NLP solves a job may run at most: the open-loop bound, then two stages (margin, design)
-    per design attempt; bisection multiplies each by its bracketing and halving steps."""
-    attempts = getattr(job.controller, "max_attempts", 1)
-    stages = 1 + 2 * attempts
-    payload = job.payload
-    if isinstance(payload, MaximizePayload) and payload.method == "bisection":
-        from app.solver.pipeline import BISECTION_RTOL
-
-        steps = 1 + math.ceil(math.log2(max(payload.max_mass, 1.0))) + 1 + math.ceil(-math.log2(BISECTION_RTOL))
-        return stages * steps
-    return stages
 
 
 def _ik_work(job: JobDocument) -> int:
