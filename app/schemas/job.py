@@ -17,6 +17,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from app.schemas.fields import Finite, NonNegative, Positive, StrictInt
 from app.schemas.fields import Strict as _Strict
+from app.schemas.load_limits import DutyCycle, RatedTorque, ToolLimitsSpec
 from app.schemas.payload import PayloadBodyFields as _PayloadBodyFields
 from app.schemas.payload import PayloadBodySpec
 
@@ -175,6 +176,16 @@ class ActuatorSpec(_Strict):
         "76% of fc at |qdot| = w and above 99.5% from 3 w; below w it acts like a viscous friction of slope "
         f"fc / w. Default {DEFAULT_COULOMB_WIDTH} rad/s.",
     )
+    rated_torque: RatedTorque
+
+    @model_validator(mode="after")
+    def _rated_within_stall(self) -> ActuatorSpec:
+        if self.rated_torque is not None and self.rated_torque > self.stall_torque:
+            raise ValueError(
+                f"rated_torque {self.rated_torque:g} N m exceeds stall_torque {self.stall_torque:g} N m "
+                "(both at the motor): a continuous rating is at most the stall torque"
+            )
+        return self
 
 
 # ----------------------------------------------------------------------------- trajectory
@@ -447,6 +458,10 @@ class JobDocument(_Strict):
     uncertainty: UncertaintySpec | None = Field(
         None, description="Model error; when given, robust_dlcc_kg and robust_bound_kg are computed."
     )
+    tool_limits: ToolLimitsSpec | None = Field(
+        None, description="Flange rating: largest force (N) and moment (N m) at the tool point (planar arms)."
+    )
+    duty_cycle: DutyCycle
 
     @model_validator(mode="after")
     def _finite_everywhere(self) -> JobDocument:

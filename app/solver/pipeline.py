@@ -33,7 +33,7 @@ from app.schemas import (
     OpenLoopController,
 )
 from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus, RobustnessCase
-from app.solver import cache, report
+from app.solver import cache, load_limits, report
 from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
 from app.solver.errors import Cancelled
@@ -111,7 +111,7 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
-    out.binding = report.binding_intervals(problem, bound)
+    out.binding = (load_limits.binding_intervals(open_loop, bound) + report.binding_intervals(problem, bound))[:20]
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop
     return out

@@ -15,6 +15,7 @@ from app.schemas import JobDocument, PayloadBodySpec, PlanarRobotSpec, UrdfRobot
 from app.solver.actuators import Actuator, envelope
 from app.solver.collocation import Collocation, Grid
 from app.solver.errors import SpecError
+from app.solver.load_limits import check_limits
 from app.solver.models import actuators_from_spec, arm_from_spec, payload_body, resolve_robot
 from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
@@ -115,6 +116,7 @@ def build_problem(spec: JobDocument) -> Problem:
         spec = spec.model_copy(update={"actuators": act_specs})
     problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid)
     _check_limits(problem)
+    check_limits(problem)
     if isinstance(planar, UrdfRobotSpec):
         _check_dynamics(arm, np.asarray(reference.x0[:n], dtype=float), "at the start of the trajectory")
     return problem

@@ -19,6 +19,7 @@ import numpy as np
 from app.schemas import JobDocument
 from app.schemas.result import Stage
 from app.solver.gains import GainTable
+from app.solver.load_limits import load_limits_of
 from app.solver.nlp import NlpResult, StageSettings
 from app.solver.problem import Problem
 from app.solver.progress import Progress, ProgressCallback
@@ -112,6 +113,7 @@ class Run:
             rtol=v.rtol,
             torque_tolerance=v.torque_tolerance,
             sample_rate=max(1000.0, table.rate_hz),
+            load_limits=load_limits_of(problem),
         )
         self.verify_seconds += time.perf_counter() - t
         self.last_simulation = sim

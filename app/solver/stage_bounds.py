@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.solver.load_limits import limit_bounds
 from app.solver.nlp import StageSettings
 
 if TYPE_CHECKING:
@@ -77,5 +78,6 @@ def stage_bounds(
         blocks = (sl.stop - sl.start) // (n * len(t))  # output blocks of n per point (point-major)
         ubg[sl] = np.repeat(lim, blocks, axis=0).ravel()
         lbg[sl] = -ubg[sl]
+    limit_bounds(tr, settings, lbg, ubg)
     return lbw, ubw, lbg, ubg
 

@@ -82,7 +82,28 @@ class AffineGroup:
         return ca.mtimes(_dm(self.G), w) + ca.DM(self.c)
 
 
-Group = PointGroup | AffineGroup
+@dataclass
+class SummedGroup:
+    """``sum_k weights[k] F(z_k, c_k)``: one row per output of ``points.F`` (an integral over the
+    motion, e.g. a mean square), with the exact Jacobian and Hessian of its point group."""
+
+    name: str
+    points: PointGroup
+    weights: np.ndarray  # (count,)
+
+    @property
+    def size(self) -> int:
+        return self.points.F.size1_out(0)
+
+    def summation(self) -> sps.csr_matrix:
+        """The constant (size, count * size) map from the stacked point outputs to the sums."""
+        return sps.csr_matrix(sps.kron(np.asarray(self.weights, dtype=float)[None, :], sps.eye(self.size)))
+
+    def value(self, w: ca.MX) -> ca.MX:
+        return ca.mtimes(_dm(self.summation()), self.points.value(w))
+
+
+Group = PointGroup | AffineGroup | SummedGroup
 
 
 def select_columns(columns: np.ndarray, ncol: int) -> sps.csr_matrix:
@@ -178,23 +199,10 @@ class StructuredNlp:
         for gr in self.groups:
             if isinstance(gr, AffineGroup):
                 blocks.append(_dm(gr.G))
-                continue
-            z = ca.SX.sym("z", gr.nz)
-            c = ca.SX.sym("c", gr.F.size1_in(1))
-            J = ca.jacobian(gr.F(z, c), z)
-            rr, cc = J.sparsity().get_triplet()
-            Jnz = compiled(
-                ca.Function(f"jnz_{gr.name}", [z, c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1)])
-            )
-            vals = ca.vec(Jnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c)))
-            ng_k = gr.F.size1_out(0)
-            k = np.repeat(np.arange(gr.count), len(rr))
-            e = np.tile(np.arange(len(rr)), gr.count)
-            out_row = k * ng_k + np.tile(np.asarray(rr), gr.count)
-            a_row = k * gr.nz + np.tile(np.asarray(cc), gr.count)
-            src = k * len(rr) + e
-            r, c, coef, s = _jacobian_entries(out_row, a_row, src, gr.A)
-            blocks.append(_assemble(r, c, coef, s, (gr.size, self.nw), vals))
+            elif isinstance(gr, SummedGroup):
+                blocks.append(ca.mtimes(_dm(gr.summation()), _point_jacobian(gr.points, w, self.nw)))
+            else:
+                blocks.append(_point_jacobian(gr, w, self.nw))
         J = ca.vertcat(*blocks)
         return ca.Function("nlp_jac_g", [w, p], [self.g, J], ["x", "p"], ["g", "jac_g_x"])
 
@@ -210,6 +218,8 @@ class StructuredNlp:
             if isinstance(gr, PointGroup):
                 lam = ca.reshape(lam_g[start : start + gr.size], gr.F.size1_out(0), gr.count)
                 items.append((gr, lam))
+            elif isinstance(gr, SummedGroup):  # point k's multipliers: weights[k] x the sums'
+                items.append((gr.points, ca.mtimes(lam_g[start : start + gr.size], ca.DM(gr.weights).T)))
             start += gr.size
         if self.objective is not None:
             items.append((self.objective, lam_f * self.weights(p)))
@@ -230,6 +240,24 @@ class StructuredNlp:
 
     def nlp(self) -> dict[str, ca.MX]:
         return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
+
+
+def _point_jacobian(gr: PointGroup, w: ca.MX, nw: int) -> ca.MX:
+    """``blockdiag(dF/dz (z_k)) A`` of one point group, as a sparse MX."""
+    z = ca.SX.sym("z", gr.nz)
+    c = ca.SX.sym("c", gr.F.size1_in(1))
+    J = ca.jacobian(gr.F(z, c), z)
+    rr, cc = J.sparsity().get_triplet()
+    Jnz = compiled(ca.Function(f"jnz_{gr.name}", [z, c], [ca.vertcat(*J.nonzeros()) if J.nnz() else ca.SX(0, 1)]))
+    vals = ca.vec(Jnz.map(gr.count)(gr.inputs(w), ca.DM(gr.c)))
+    ng_k = gr.F.size1_out(0)
+    k = np.repeat(np.arange(gr.count), len(rr))
+    e = np.tile(np.arange(len(rr)), gr.count)
+    out_row = k * ng_k + np.tile(np.asarray(rr), gr.count)
+    a_row = k * gr.nz + np.tile(np.asarray(cc), gr.count)
+    src = k * len(rr) + e
+    r, col, coef, s = _jacobian_entries(out_row, a_row, src, gr.A)
+    return _assemble(r, col, coef, s, (gr.size, nw), vals)
 
 
 def _point_hessian(gr: PointGroup, lam: ca.MX, w: ca.MX, nw: int) -> ca.MX | None:

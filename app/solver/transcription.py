@@ -43,6 +43,7 @@ import scipy.sparse as sps
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
+from app.solver.load_limits import limit_groups
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -98,7 +99,8 @@ class Transcription:
     Built once per family and reused by every stage (the stage settings only change bounds and
     the two objective weights). The construction runs the steps below in order; each adds its
     constraint groups in the order of ``g``: kinematics and dynamics at the roots, continuity,
-    the envelope at the nodes and between them, the tolerance band between nodes.
+    the envelope at the nodes and between them, the tolerance band between nodes, and the job's
+    flange and RMS limits when it sets them (:mod:`load_limits`).
     """
 
     def __init__(
@@ -134,6 +136,7 @@ class Transcription:
             *self._envelope_groups(sym, between),
             *held_envelope_groups(self, sym, self.corners),
             *self._tolerance_groups(),
+            *limit_groups(self, sym),
         ]
         run, wq, H0 = self._objective(sym)
         self._assemble(groups, run, wq, H0, sym)

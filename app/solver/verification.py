@@ -34,6 +34,7 @@ import numpy as np
 
 from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
+from app.solver.load_limits import LoadLimits, apply_row_limits, utilisation_rows
 from app.solver.models import actuators_from_spec
 from app.solver.parallel import forked_map
 from app.solver.plants import independent_plant
@@ -111,13 +112,16 @@ def verify_table(
     delay: int | None = None,
     rate_hz: float | None = None,
     spectral_radius: bool = True,
+    load_limits: LoadLimits | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
     ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
     ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
     continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
-    skips the sampled-loop spectral radius (reported as None, not part of ``passed``)."""
+    skips the sampled-loop spectral radius (reported as None, not part of ``passed``).
+    ``load_limits``: the job's flange and RMS limits, measured into ``utilisation``
+    (:func:`load_limits.utilisation_rows`) and part of ``passed``."""
     table = GainTable.from_document(gains_doc)
     hold = hold or table.hold
     delay = table.delay if delay is None else int(delay)
@@ -158,6 +162,9 @@ def verify_table(
         else f"continuous-time law (diagnostic), scipy solve_ivp RK45 rtol {rtol:g} on the independent plant"
     )
     fig["passed"] = bool(fig["passed"] and (radius is None or radius < 1.0))
+    gear = np.array([a.gear_ratio for a in actuators])
+    fig.setdefault("utilisation", []).extend(utilisation_rows(sim, table.robot, plant, payload, load_limits, gear))
+    apply_row_limits(fig)
     return fig, sim
 
 
