@@ -45,7 +45,8 @@ def binding_words(rows: list[dict[str, Any]]) -> list[str]:
     """One sentence per binding constraint (infeasibility diagnosis or active at capacity)."""
     out = []
     for b in rows:
-        joint = f"joint {b.get('joint')}"
+        # a flange limit belongs to the tool link, not to a joint
+        joint = "tool" if str(b.get("constraint", "")).startswith("flange") else f"joint {b.get('joint')}"
         if "needed_torque" in b:
             out.append(
                 f"{joint}, {b['constraint']}: needs {b['needed_torque']:.4g} N m at t = {b['time']:.3f} s, "
