@@ -459,7 +459,7 @@ class JobDocument(_Strict):
         None, description="Model error; when given, robust_dlcc_kg and robust_bound_kg are computed."
     )
     tool_limits: ToolLimitsSpec | None = Field(
-        None, description="Flange rating: largest force (N) and moment (N m) at the tool point (planar arms)."
+        None, description="Flange rating: largest force (N) and moment (N m) at the tool point."
     )
     duty_cycle: DutyCycle
 

@@ -3,10 +3,11 @@
 * ``tool_limits``: the flange (or wrist) rating, ``{"force": N, "moment": N m}``, either optional:
   the largest magnitude of the wrench the payload body loads the tool link with, along the motion.
   The force is ``m_p (a_c - g)`` (``a_c`` the body's centre-of-mass acceleration, ``g`` gravity,
-  base frame); the moment is about the **tool point** (planar arms: the far end of the last link;
-  the moment normal to the plane), ``I_c alpha + omega x (I_c omega) + r_c x m_p (a_c - g)``.
-  That is the wrench the flange applies to the payload; the payload loads the flange with its
-  negative, so the magnitudes are the same. Planar arms only (their in-plane force and normal moment).
+  base frame); the moment is about the **tool point** (planar arms: the far end of the last link,
+  the moment normal to the plane; urdf and library arms: the tool link's origin plus
+  ``payload_offset`` / ``tool_offset``, the 3-vector), ``I_c alpha + omega x (I_c omega) + r_c x
+  m_p (a_c - g)``. That is the wrench the flange applies to the payload; the payload loads the
+  flange with its negative, so the magnitudes are the same.
 * ``actuators[i].rated_torque`` (:data:`RatedTorque`, on :class:`~app.schemas.job.ActuatorSpec`):
   the motor's continuous rating (N m at the motor, like ``stall_torque``, at most it); the RMS of
   the joint torque over a duty cycle must stay at or below ``gear_ratio x rated_torque``.

@@ -5,12 +5,13 @@ In the NLP (rows only when a limit is set; :func:`limit_groups` from ``Transcrip
 :func:`limit_bounds` from ``stage_bounds``):
 
 * ``flange``: at every element's nodes and between them (the points of the envelope checks),
-  ``|F|^2 / F_max^2`` and ``|M|^2 / M_max^2`` of the payload body on a planar arm, ``F = m_p (a_c -
-  g)`` (N, base frame: what the flange applies to the payload; the payload loads the flange with
-  its negative) and the moment about the tool point normal to the plane ``M = m_p izz alpha + r_c x
-  F`` (N m, counter-clockwise positive). ``a_c`` is the body's centre-of-mass acceleration, built
-  from the arm's own tool-point function (its Jacobian and ``jtimes`` for ``J qdd + Jdot qdot``);
-  ``alpha`` and ``omega`` are the last link's absolute rates (the sums of the joint rates);
+  ``|F|^2 / F_max^2`` and ``|M|^2 / M_max^2`` of the payload body, ``F = m_p (a_c - g)`` (N, base
+  frame: what the flange applies to the payload; the payload loads the flange with its negative)
+  and the moment about the tool point. Planar arms (:func:`planar_wrench`): the in-plane force and
+  the moment normal to the plane ``M = m_p izz alpha + r_c x F`` (N m, counter-clockwise positive),
+  ``a_c`` from the arm's own tool-point function (its Jacobian and ``jtimes`` for ``J qdd + Jdot
+  qdot``), ``alpha`` and ``omega`` the last link's absolute rates (the sums of the joint rates).
+  urdf and library arms (:func:`spatial_wrench`): 3-D, from the tool link's pose function;
 * ``rms``: one summed row per joint with a ``rated_torque``, ``(d mean_t tau^2 + (1 - d)
   G(q(t_f))^2) / rated^2`` with the collocation quadrature for the mean (the running cost's) and
   the static torque of the final column for the hold; ``tau`` is the commanded joint torque and
@@ -19,21 +20,22 @@ In the NLP (rows only when a limit is set; :func:`limit_groups` from ``Transcrip
 Both are bounded by ``(1 - margin)^2`` with the stage's torque margin (fraction; per joint for
 ``rms``, the largest for ``flange``), the pipeline's margin logic: the design stages keep the
 deployed run inside the limit. On the as-deployed run, :func:`utilisation_rows` measures the same
-quantities with code that shares nothing with these expressions (numpy closed form of the planar
-kinematics, the independent plant's accelerations).
+quantities with code that shares nothing with these expressions (a numpy closed form of the planar
+chain, pinocchio's kinematics for urdf arms; the independent plant's accelerations).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
-from app.schemas import PlanarRobotSpec
 from app.solver.errors import SpecError
 from app.solver.held_envelope import element_point_maps
+from app.solver.robots import PayloadBody
 from app.solver.structured import SummedGroup, ones_column, select_columns
 
 if TYPE_CHECKING:
@@ -83,15 +85,12 @@ def load_limits_of(problem: Problem) -> LoadLimits:
 
 
 def check_limits(problem: Problem) -> None:
-    """Refuse limits that cannot be met or measured (raises :class:`SpecError` naming the field):
-    flange limits on a non-planar arm; a rating the payload-free arm already exceeds along the
-    reference motion by more than :data:`REFERENCE_RMS_SLACK` (the band lets the motion move a
-    little, so a closer call is left to the NLP, which then reports the job infeasible)."""
+    """Refuse a rating the payload-free arm already exceeds along the reference motion by more than
+    :data:`REFERENCE_RMS_SLACK` (raises :class:`SpecError` naming ``actuators.<i>.rated_torque``;
+    the band lets the motion move a little, so a closer call is left to the NLP, which then reports
+    the job infeasible). Flange limits need no check: the wrench is proportional to the payload, so
+    a zero payload always meets them."""
     lim = load_limits_of(problem)
-    tool = problem.spec.tool_limits
-    if tool is not None and (tool.force is not None or tool.moment is not None):
-        if not isinstance(problem.robot_spec, PlanarRobotSpec):
-            raise SpecError("tool_limits", "flange force and moment limits are available for planar arms only")
     joints = lim.rated_joints
     if not len(joints):
         return
@@ -136,6 +135,34 @@ def planar_wrench(arm: Any, q: ca.SX, qd: ca.SX, qdd: ca.SX, m: ca.SX) -> tuple[
     return F, M
 
 
+def spatial_wrench(arm: Any, q: ca.SX, qd: ca.SX, qdd: ca.SX, m: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """(F (3,), M (3,)) of the payload body on a urdf or library arm, root-frame axes, symbolic:
+    the tool link's pose ``H(q)`` gives the body's centre of mass ``p_c = p_tool + R com`` and the
+    link's rates, ``skew(omega) = Rdot R'``, ``alpha = d omega / dt``; ``F = m (a_c - g)`` and the
+    moment about the tool point ``M = I_w alpha + omega x I_w omega + (R com) x F``, ``I_w = m R I R'``."""
+    H = arm.tool_pose(q)
+    R = H[:3, :3]
+    p_tool = H[:3, 3] + R @ ca.DM(arm.payload_offset)
+    body = arm.payload
+    r = R @ ca.DM(body.com)
+    p_c = p_tool + r
+    J = ca.jacobian(p_c, q)
+    a_c = J @ qdd + ca.jtimes(J @ qd, q, qd)
+    Rdot = ca.reshape(ca.jtimes(ca.vec(R), q, qd), 3, 3)
+    W = Rdot @ R.T
+    omega = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
+    alpha = ca.jtimes(omega, q, qd) + ca.jtimes(omega, qd, qdd)
+    I_w = m * (R @ ca.DM(body.inertia_matrix) @ R.T)
+    F = m * (a_c - ca.DM(arm.gravity))
+    M = I_w @ alpha + ca.cross(omega, I_w @ omega) + ca.cross(r, F)
+    return F, M
+
+
+def tool_wrench(arm: Any, q: ca.SX, qd: ca.SX, qdd: ca.SX, m: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """The flange wrench of any arm: :func:`planar_wrench` or :func:`spatial_wrench`."""
+    return spatial_wrench(arm, q, qd, qdd, m) if hasattr(arm, "tool_pose") else planar_wrench(arm, q, qd, qdd, m)
+
+
 def limit_groups(tr: Transcription, sym: Any) -> list:
     """The ``flange`` point group and the ``rms`` summed group of the job's limits (none without)."""
     lim = load_limits_of(tr.p)
@@ -148,12 +175,12 @@ def limit_groups(tr: Transcription, sym: Any) -> list:
         taus = np.unique(np.concatenate([col.tau, col.between_nodes(1), [1.0]]))
         W, dW, count = element_point_maps(tr, taus)
         tr.flange_times = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()
-        F, M = planar_wrench(tr.p.arm, sym.q, sym.qd, sym.qdd, sym.m)
+        F, M = tool_wrench(tr.p.arm, sym.q, sym.qd, sym.qdd, sym.m)
         out = []
         if lim.force is not None:
             out.append(ca.sumsqr(F) / lim.force**2)
         if lim.moment is not None:
-            out.append(M**2 / lim.moment**2)
+            out.append(ca.sumsqr(M) / lim.moment**2)
         z = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
         Ff = ca.Function("flange", [z, sym.none], [ca.vertcat(*out)])
         groups.append(tr._group("flange", Ff, [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)], count))
@@ -248,6 +275,50 @@ def planar_wrench_numeric(robot: dict[str, Any], q: np.ndarray, qd: np.ndarray, 
     return F, M
 
 
+@lru_cache(maxsize=8)
+def _pinocchio_tool(urdf: str, joints: tuple[str, ...], tool: str) -> tuple[Any, list[Any], int, Any]:
+    """The URDF's pinocchio model, its listed joints, the tool link's parent joint and placement."""
+    import pinocchio as pin
+
+    model = pin.buildModelFromXML(urdf)
+    frame = model.frames[model.getFrameId(tool)]
+    return model, [model.joints[model.getJointId(j)] for j in joints], frame.parentJoint, frame.placement
+
+
+def spatial_wrench_numeric(robot: dict[str, Any], q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                           m: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(F (T, 3) N, M (T, 3) N m) of the payload body of a urdf robot document at rows of q, qd, qdd:
+    pinocchio's forward kinematics of the tool link's joint (spatial velocity and acceleration),
+    the body's Newton-Euler wrench ``Y (a - g) + v x* Y v`` there, moved to the tool point. Axes:
+    the joint's frame (the magnitudes are what the limits bound)."""
+    import pinocchio as pin
+
+    model, joints, jid, placement = _pinocchio_tool(robot["urdf"], tuple(robot["joints"]), robot["tool"])
+    data = model.createData()
+    body = PayloadBody.from_document(robot.get("payload_body"), planar=False)
+    offset = np.asarray(robot.get("payload_offset") or (0.0, 0.0, 0.0), dtype=float)
+    p_tool = placement.act(offset)
+    Rp = placement.rotation
+    Y = pin.Inertia(float(m), placement.act(offset + np.asarray(body.com)), float(m) * Rp @ body.inertia_matrix @ Rp.T)
+    g = np.asarray(robot.get("gravity", (0.0, 0.0, -9.81)), dtype=float)
+    F, M = np.zeros((len(q), 3)), np.zeros((len(q), 3))
+    for k in range(len(q)):
+        cfg, vel, acc = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
+        for i, jm in enumerate(joints):
+            if jm.nq == 2:
+                cfg[jm.idx_q], cfg[jm.idx_q + 1] = np.cos(q[k, i]), np.sin(q[k, i])
+            else:
+                cfg[jm.idx_q] = q[k, i]
+            vel[jm.idx_v], acc[jm.idx_v] = qd[k, i], qdd[k, i]
+        pin.forwardKinematics(model, data, cfg, vel, acc)
+        v, a = data.v[jid], data.a[jid]
+        g_local = data.oMi[jid].rotation.T @ g
+        f = Y * pin.Motion(a.linear - g_local, a.angular) + v.cross(Y * v)
+        F[k] = f.linear
+        M[k] = f.angular - np.cross(p_tool, f.linear)
+    return F, M
+
+
 def _row(quantity: str, joint: int | None, worst: float, limit: float | None, unit: str) -> dict[str, Any]:
     ratio = None if limit is None or limit <= 0 else float(worst / limit)
     return {"quantity": quantity, "joint": joint, "worst": float(worst), "limit": limit, "ratio": ratio, "unit": unit}
@@ -288,11 +359,12 @@ def utilisation_rows(
             rows.append(_row("RMS torque", int(j) + 1, rms[j], float(limits.rated[j]), "N m"))
     if limits.force is not None or limits.moment is not None:
         worst_f, worst_m = 0.0, 0.0
+        wrench = planar_wrench_numeric if robot.get("type") == "planar" else spatial_wrench_numeric
         for u in (sim.u, np.vstack([sim.u[1:], sim.u[-1:]])):  # the torque held before / after each point
             qdd = forward_dynamics_many(plant, q, qd, u, payload)
-            F, M = planar_wrench_numeric(robot, q, qd, qdd, payload)
+            F, M = wrench(robot, q, qd, qdd, payload)
             worst_f = max(worst_f, float(np.max(np.linalg.norm(F, axis=1))))
-            worst_m = max(worst_m, float(np.max(np.abs(M))))
+            worst_m = max(worst_m, float(np.max(np.linalg.norm(np.reshape(M, (len(q), -1)), axis=1))))
         if limits.force is not None:
             rows.append(_row("flange force", None, worst_f, limits.force, "N"))
         if limits.moment is not None:

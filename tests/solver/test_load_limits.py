@@ -150,12 +150,24 @@ def _body_job() -> dict:
     return doc
 
 
-@pytest.mark.parametrize("family", ["open-loop", "hjb-galerkin"])
-def test_limit_rows_have_exact_derivatives(family: str) -> None:
-    doc = _body_job()
-    doc["tool_limits"] = {"force": 80.0, "moment": 3.0}
-    doc = _limited(doc, rated=[45.0, 30.0], duty=0.6)
-    doc["discretization"] = {"elements": 4}
+def _ur5_job() -> dict:
+    doc = json.loads((REPO / "examples" / "ur5.json").read_text())
+    doc["payload"] = {"mode": "maximize", "com": BODY_3D["com"], "inertia": BODY_3D["inertia"]}
+    doc["discretization"] = {"elements": 3}
+    # the actuators the URDF's limits give (effort, 2 x velocity), written out to carry ratings
+    doc["actuators"] = [{"stall_torque": e, "no_load_speed": 6.3} for e in (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)]
+    return doc
+
+
+@pytest.mark.parametrize(("arm", "family"), [("planar", "open-loop"), ("planar", "hjb-galerkin"), ("ur5", "open-loop")])
+def test_limit_rows_have_exact_derivatives(arm: str, family: str) -> None:
+    if arm == "planar":
+        doc = _limited(_body_job(), rated=[45.0, 30.0], duty=0.6)
+        doc["discretization"] = {"elements": 4}
+        doc["tool_limits"] = {"force": 80.0, "moment": 3.0}
+    else:  # ratings the bare UR5 meets on its path
+        doc = _limited(_ur5_job(), rated=[None, 140.0, 140.0, None, 25.0, None], duty=0.7)
+        doc["tool_limits"] = {"force": 300.0, "moment": 20.0}
     tr = Transcription(build_problem(validate_job(doc)), family)
     assert {"flange", "rms"} <= set(tr.slices)
     w, p, f, g = (tr.nlp[k] for k in ("x", "p", "f", "g"))
@@ -281,12 +293,6 @@ def test_bad_limits_are_refused_naming_the_field(change: dict, field: str, words
     assert any(f == field and words in reason for f, reason in errors), errors
 
 
-def test_flange_limits_on_a_urdf_arm_are_refused() -> None:
-    doc = json.loads((REPO / "examples" / "ur5.json").read_text())
-    doc["tool_limits"] = {"force": 100.0}
-    assert job_errors(doc) == [("tool_limits", "flange force and moment limits are available for planar arms only")]
-
-
 def test_bad_limits_get_422_and_exit_2(tmp_path: Path) -> None:
     doc = _bad({"rated": [None, 1.0]})
     with app_client(tmp_path) as c:
@@ -298,3 +304,45 @@ def test_bad_limits_get_422_and_exit_2(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-m", "app.cli", "solve", str(path)], cwd=REPO, env=env,
                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert out.returncode == 2 and "duty_cycle" in out.stderr and "Traceback" not in out.stderr
+
+
+# ---------------------------------------------------------------------------- urdf arms (3-D)
+BODY_3D = {"com": [0.03, -0.02, 0.08], "inertia": [0.004, 0.006, 0.003, 0.0005, -0.0003, 0.0002]}
+
+
+def test_spatial_flange_wrench_equals_pinocchio() -> None:
+    """UR5 with a payload body: the NLP's wrench (root axes) and the verification's (pinocchio
+    kinematics, magnitudes) against the extra-joint oracle (the body on a joint at the tool point)."""
+    from app.solver.load_limits import spatial_wrench, spatial_wrench_numeric
+
+    robot = json.loads((REPO / "examples" / "ur5.json").read_text())["robot"]
+    robot = {**robot, "payload_offset": [0.0, 0.0, 0.05], "payload_body": BODY_3D}
+    arm = arm_from_spec(robot)
+    n = arm.dof
+    q, qd, qdd, m = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n), ca.SX.sym("m")
+    ours = ca.Function("w", [q, qd, qdd, m], list(spatial_wrench(arm, q, qd, qdd, m)))
+
+    model = pin.buildModelFromXML(robot["urdf"])
+    frame = model.frames[model.getFrameId(robot["tool"])]
+    at_tool = frame.placement * pin.SE3(np.eye(3), np.array(robot["payload_offset"]))
+    flange = model.addJoint(frame.parentJoint, pin.JointModelRZ(), at_tool, "flange")
+    c = np.array(BODY_3D["com"])
+    ixx, iyy, izz, ixy, ixz, iyz = BODY_3D["inertia"]
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    model.appendBodyToJoint(flange, pin.Inertia(MP, c, MP * inertia), pin.SE3.Identity())
+    model.gravity.linear = np.array(robot.get("gravity", [0.0, 0.0, -9.81]))
+    data = model.createData()
+    assert model.nq == n + 1  # revolute joints: one coordinate each
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        qv, qdv, qddv = (rng.uniform(-2.0, 2.0, n) for _ in range(3))
+        pin.rnea(model, data, np.append(qv, 0.0), np.append(qdv, 0.0), np.append(qddv, 0.0))
+        pin.forwardKinematics(model, data, np.append(qv, 0.0))  # rnea leaves data.oMi as it was
+        R = data.oMi[flange].rotation
+        F_pin, M_pin = R @ data.f[flange].linear, R @ data.f[flange].angular
+        F_nlp, M_nlp = (np.asarray(v, dtype=float).ravel() for v in ours(qv, qdv, qddv, MP))
+        F_ver, M_ver = spatial_wrench_numeric(robot, qv[None, :], qdv[None, :], qddv[None, :], MP)
+        scale = max(np.abs(F_pin).max(), np.abs(M_pin).max(), 1.0)
+        assert np.abs(F_nlp - F_pin).max() <= 1e-9 * scale and np.abs(M_nlp - M_pin).max() <= 1e-9 * scale
+        assert abs(np.linalg.norm(F_ver[0]) - np.linalg.norm(F_pin)) <= 1e-9 * scale
+        assert abs(np.linalg.norm(M_ver[0]) - np.linalg.norm(M_pin)) <= 1e-9 * scale
