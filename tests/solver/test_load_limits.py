@@ -346,3 +346,27 @@ def test_spatial_flange_wrench_equals_pinocchio() -> None:
         assert np.abs(F_nlp - F_pin).max() <= 1e-9 * scale and np.abs(M_nlp - M_pin).max() <= 1e-9 * scale
         assert abs(np.linalg.norm(F_ver[0]) - np.linalg.norm(F_pin)) <= 1e-9 * scale
         assert abs(np.linalg.norm(M_ver[0]) - np.linalg.norm(M_pin)) <= 1e-9 * scale
+
+
+@pytest.mark.full
+def test_the_ur5_with_a_body_verifies_as_deployed_within_a_flange_moment_limit() -> None:
+    """The UR5 example with its payload's centre of mass 8 cm along the flange axis and a 6 N m
+    flange moment rating: the as-deployed run (1 kHz ZOH, pinocchio with the body) stays within it,
+    the limit binds at the open-loop capacity and costs payload (several minutes: full suite)."""
+    base = json.loads((REPO / "examples" / "ur5.json").read_text())
+    base["payload"] = {**base["payload"], "com": [0.0, 0.0, 0.08]}
+    base["verification"] = {"robustness": False}
+    limited = {**copy.deepcopy(base), "tool_limits": {"moment": 6.0}}
+    cache.clear()
+    free = solve_job(base)
+    cache.clear()
+    r = solve_job(limited)
+    ver = r["verification"]
+    print("UR5 dlcc free / limited:", free["dlcc_kg"], r["dlcc_kg"], "bounds", free["bounds"], r["bounds"])
+    assert free["status"] == r["status"] == "succeeded" and ver["passed"] is True
+    assert ver["hold"] == "zoh" and ver["rate_hz"] == 1000.0
+    (row,) = [u for u in ver["utilisation"] if u["quantity"] == "flange moment"]
+    assert row["limit"] == 6.0 and row["worst"] <= 6.0
+    assert any(b["constraint"] == "flange moment limit" for b in r["binding"])
+    assert r["bounds"]["open_loop_dlcc_kg"] < free["bounds"]["open_loop_dlcc_kg"] * (1 - 1e-3)
+    assert r["dlcc_kg"] < free["dlcc_kg"]
