@@ -17,6 +17,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from app.schemas.fields import Finite, NonNegative, Positive, StrictInt
 from app.schemas.fields import Strict as _Strict
+from app.schemas.limits import MotionLimitsSpec
 from app.schemas.payload import PayloadBodyFields as _PayloadBodyFields
 from app.schemas.payload import PayloadBodySpec
 
@@ -446,6 +447,9 @@ class JobDocument(_Strict):
     time_limit: Positive = Field(600.0, le=86400, description="IPOPT wall-time limit per solve (s).")
     uncertainty: UncertaintySpec | None = Field(
         None, description="Model error; when given, robust_dlcc_kg and robust_bound_kg are computed."
+    )
+    motion_limits: MotionLimitsSpec | None = Field(
+        None, description="Joint acceleration, jerk and torque-rate limits (docs/limits.md); absent: none."
     )
 
     @model_validator(mode="after")

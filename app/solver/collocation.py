@@ -74,6 +74,11 @@ class Collocation:
         tau = np.asarray(tau, dtype=float)
         return np.stack([np.polyder(p)(tau) for p in self._polys], axis=-1)
 
+    def basis_second_derivative_at(self, tau: np.ndarray) -> np.ndarray:
+        """d^2 ell_r / d tau^2 at ``tau``, shape (len(tau), K + 1)."""
+        tau = np.asarray(tau, dtype=float)
+        return np.stack([np.polyder(p, 2)(tau) for p in self._polys], axis=-1)
+
     def between_nodes(self, per_interval: int) -> np.ndarray:
         """``per_interval`` evenly spaced points strictly inside each gap between consecutive
         nodes (1: the midpoints), shape (K * per_interval,)."""

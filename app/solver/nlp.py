@@ -119,6 +119,9 @@ class StageSettings:
     # parameter): for a stage that only tightens a few bounds of the stage ``warm`` solved
     ipopt_warm: bool = False
     tol: float | None = None  # IPOPT's convergence tolerance of this stage (None: TOL)
+    # fraction of each motion limit kept free (a number, or by quantity: "acceleration", "jerk",
+    # "torque_rate"); 0 at the bound, the design loop's for its stages (motion_limits.motion_bounds)
+    motion_margin: float | dict[str, float] = 0.0
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

@@ -38,6 +38,7 @@ from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
 from app.solver.errors import Cancelled
 from app.solver.gains import GainTable
+from app.solver.motion_limits import binding_rows
 from app.solver.nlp import NlpResult, StageSettings
 from app.solver.problem import Problem, build_problem, job_errors, validate_job
 from app.solver.progress import ProgressCallback
@@ -111,7 +112,7 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
-    out.binding = report.binding_intervals(problem, bound)
+    out.binding = report.binding_intervals(problem, bound) + binding_rows(open_loop, bound)
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop
     return out

@@ -16,6 +16,7 @@ from app.solver.actuators import Actuator, envelope
 from app.solver.collocation import Collocation, Grid
 from app.solver.errors import SpecError
 from app.solver.models import actuators_from_spec, arm_from_spec, payload_body, resolve_robot
+from app.solver.motion_limits import MotionLimits, check_start, motion_limits_of
 from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
 
@@ -37,6 +38,7 @@ class Problem:
     Q: np.ndarray  # (2n,) diagonal of the state weight
     R: np.ndarray  # (n,) diagonal of the torque weight
     grid: Grid
+    motion_limits: MotionLimits = MotionLimits()  # acceleration, jerk, torque rate
 
     @property
     def dof(self) -> int:
@@ -113,8 +115,10 @@ def build_problem(spec: JobDocument) -> Problem:
     grid = Grid(d.elements, reference.duration, Collocation(d.degree, d.scheme))
     if spec.actuators is None:  # derived from the model: shown in the result's spec
         spec = spec.model_copy(update={"actuators": act_specs})
-    problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid)
+    motion = motion_limits_of(spec.motion_limits, n)
+    problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid, motion)
     _check_limits(problem)
+    check_start(motion, reference, spec.tolerance)
     if isinstance(planar, UrdfRobotSpec):
         _check_dynamics(arm, np.asarray(reference.x0[:n], dtype=float), "at the start of the trajectory")
     return problem

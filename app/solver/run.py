@@ -112,6 +112,7 @@ class Run:
             rtol=v.rtol,
             torque_tolerance=v.torque_tolerance,
             sample_rate=max(1000.0, table.rate_hz),
+            motion_limits=problem.motion_limits.document(),
         )
         self.verify_seconds += time.perf_counter() - t
         self.last_simulation = sim

@@ -3,7 +3,8 @@
 Everything a stage changes is a bound: joint limits (Omega), the tolerance band
 ``|q - q_d| <= eps (1 - margin_j)`` at the nodes and between them (paths), ``x(0) = x_0``, the final
 state, the payload interval, and the scaled torque envelope ``|(u + k qdot) / tau_s| <= 1 - margin_j``
-at the nodes, between them and, with ``hold_drift``, for the torque held over one controller tick.
+at the nodes, between them and, with ``hold_drift``, for the torque held over one controller tick;
+the job's motion limits (:func:`motion_limits.motion_bounds`) with ``motion_margin``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.solver.motion_limits import motion_bounds
 from app.solver.nlp import StageSettings
 
 if TYPE_CHECKING:
@@ -77,5 +79,6 @@ def stage_bounds(
         blocks = (sl.stop - sl.start) // (n * len(t))  # output blocks of n per point (point-major)
         ubg[sl] = np.repeat(lim, blocks, axis=0).ravel()
         lbg[sl] = -ubg[sl]
+    motion_bounds(tr, settings, lbg, ubg)
     return lbw, ubw, lbg, ubg
 

@@ -32,6 +32,8 @@ import numpy as np
 from app.schemas import HjbTrackingController
 from app.solver.controllers import tracking_table
 from app.solver.gains import GainTable
+from app.solver.motion_figures import LIMIT_RTOL
+from app.solver.motion_limits import QUANTITIES
 from app.solver.nlp import NlpResult, StageSettings
 from app.solver.problem import Problem
 from app.solver.run import Run
@@ -48,6 +50,10 @@ WARM_DESIGN_MOVE = 1e-3  # relative margin-payload change below which a design r
 # 0.12 of the back-off (polynomial, N = 20)
 MARGIN_TOL = 1e-6
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
+# fraction of each motion limit (acceleration, jerk, torque rate) the designs keep free for the
+# feedback and the held torque; grown by what a verification measured over a limit
+DESIGN_MOTION_MARGIN = 0.05
+MAX_MOTION_MARGIN = 0.5
 TRACKING_PROGRESS_START, TRACKING_PROGRESS_SHARE = 0.35, 0.45  # of the pipeline's progress, all attempts
 
 
@@ -75,6 +81,17 @@ def _overshoots(problem: Problem, checks: dict[str, Any] | None) -> tuple[np.nda
     violation = np.asarray(checks["torque_violation_per_joint"], dtype=float)
     tracking = np.asarray(checks["tracking_error_per_joint"], dtype=float)
     return violation, np.maximum(0.0, tracking - problem.tolerance)
+
+
+def motion_overshoots(checks: dict[str, Any] | None) -> dict[str, float]:
+    """The worst ratio (worst / limit) above 1 of each motion-limit quantity in a verification's
+    utilisation rows, by ``motion_limits`` key (``torque_rate``); empty when none is over."""
+    out: dict[str, float] = {}
+    for row in (checks or {}).get("utilisation") or []:
+        key = str(row["quantity"]).replace(" ", "_")
+        if key in QUANTITIES and row["ratio"] is not None and row["ratio"] > 1.0 + LIMIT_RTOL:
+            out[key] = max(out.get(key, 0.0), float(row["ratio"]))
+    return out
 
 
 def next_margins(
@@ -158,6 +175,7 @@ class TrackingDesign:
         self.torque_margins = np.full(n, self.controller.torque_margin)
         self.tolerance_margins = np.full(n, self.controller.tolerance_margin)
         self.payload_backoff = self.controller.payload_backoff
+        self.motion_margins = dict.fromkeys(QUANTITIES, DESIGN_MOTION_MARGIN)
         self.warm = bound
         self.solvable: tuple[np.ndarray, np.ndarray] | None = None  # margins of the last solvable margin stage
         self.margin_payload = 0.0  # kg, the payload of the last solvable margin stage
@@ -190,15 +208,35 @@ class TrackingDesign:
 
     def grow_margins(self, checks: dict[str, Any] | None) -> None:
         """Margins of the next attempt (:func:`next_margins`)."""
+        if self._grow_motion_margins(checks):
+            return
         self.torque_margins, self.tolerance_margins, self.payload_backoff = next_margins(
             self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, checks
         )
 
     def double_margins(self, checks: dict[str, Any] | None) -> None:
         """Margins of an intermediate attempt (:func:`doubled_margins`)."""
+        if self._grow_motion_margins(checks):
+            return
         self.torque_margins, self.tolerance_margins, self.payload_backoff = doubled_margins(
             self.problem, self.torque_margins, self.tolerance_margins, self.payload_backoff, checks
         )
+
+    def _grow_motion_margins(self, checks: dict[str, Any] | None) -> bool:
+        """When the last run failed only by a motion limit (inside the band and the envelope,
+        spectral radius < 1), grow the margin of each limit it exceeded: ``m + 1.5 (ratio - 1)``,
+        at least doubled, capped at :data:`MAX_MOTION_MARGIN`. True if that is all that grows."""
+        over = motion_overshoots(checks)
+        if not over or _overshoots(self.problem, checks) is None:
+            return False
+        violation, outside = _overshoots(self.problem, checks)
+        radius = checks.get("max_spectral_radius")
+        if np.any(violation > 0) or np.any(outside > 0) or (radius is not None and radius >= 1.0):
+            return False
+        for quantity, ratio in over.items():
+            m = self.motion_margins[quantity]
+            self.motion_margins[quantity] = min(MAX_MOTION_MARGIN, max(2 * m, m + GROWTH_SAFETY * (ratio - 1.0)))
+        return True
 
     def _progress(self, k: int) -> tuple[float, float]:
         """Start and share of attempt k (0-based) on the pipeline's progress."""
@@ -340,7 +378,9 @@ class TrackingDesign:
 
     def staged(self, settings: StageSettings) -> StageSettings:
         """Design stages of a zero-order-hold controller also keep the held torque inside the
-        envelope over one tick (the speed moves while the torque is held)."""
+        envelope over one tick (the speed moves while the torque is held); every design stage
+        keeps ``motion_margins`` of the motion limits free."""
+        settings.motion_margin = dict(self.motion_margins)
         return settings.holding() if self.controller.hold == "zoh" else settings
 
     def _margins(self) -> dict[str, Any]:

@@ -43,6 +43,7 @@ import scipy.sparse as sps
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
+from app.solver.motion_limits import motion_limit_groups
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -134,6 +135,7 @@ class Transcription:
             *self._envelope_groups(sym, between),
             *held_envelope_groups(self, sym, self.corners),
             *self._tolerance_groups(),
+            *motion_limit_groups(self, sym, CHECKS_PER_INTERVAL),
         ]
         run, wq, H0 = self._objective(sym)
         self._assemble(groups, run, wq, H0, sym)

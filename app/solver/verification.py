@@ -23,7 +23,10 @@ Figures (rad, N m):
   (default :data:`ENVELOPE_ALLOWANCE`) and spectral radius < 1;
 * ``tracking_error_per_joint``, ``torque_violation_per_joint``: the same maxima joint by joint
   (the pipeline grows each joint's design margins by its own overshoot);
-* ``hold``, ``rate_hz``, ``delay``: how the table was run.
+* ``hold``, ``rate_hz``, ``delay``: how the table was run;
+* ``utilisation``: rows ``{quantity, joint, worst, limit, ratio, unit}`` of the run's worst
+  acceleration, jerk and torque rate (:mod:`motion_figures`) against the job's motion limits;
+  ``passed`` is also False when a row is over its limit.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
 from app.solver.models import actuators_from_spec
+from app.solver.motion_figures import describe, motion_rows, over_limit
 from app.solver.parallel import forked_map
 from app.solver.plants import independent_plant
 from app.solver.sampled import SUBSTEPS, Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
@@ -111,13 +115,16 @@ def verify_table(
     delay: int | None = None,
     rate_hz: float | None = None,
     spectral_radius: bool = True,
+    motion_limits: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
     ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
     ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
     continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
-    skips the sampled-loop spectral radius (reported as None, not part of ``passed``)."""
+    skips the sampled-loop spectral radius (reported as None, not part of ``passed``).
+    ``motion_limits`` (per quantity, one value per joint or None; ``MotionLimits.document()``):
+    the limits the run's acceleration, jerk and torque rate are checked against."""
     table = GainTable.from_document(gains_doc)
     hold = hold or table.hold
     delay = table.delay if delay is None else int(delay)
@@ -158,7 +165,18 @@ def verify_table(
         else f"continuous-time law (diagnostic), scipy solve_ivp RK45 rtol {rtol:g} on the independent plant"
     )
     fig["passed"] = bool(fig["passed"] and (radius is None or radius < 1.0))
+    step = SUBSTEPS if hold == "zoh" else 1
+    fig["utilisation"] = [*fig.get("utilisation", []), *motion_rows(sim, plant, payload, motion_limits, step)]
+    _check_utilisation(fig)
     return fig, sim
+
+
+def _check_utilisation(fig: dict[str, Any]) -> None:
+    """``passed`` is False when a utilisation row is over its limit; ``message`` says which."""
+    over = over_limit(fig["utilisation"])
+    if over:
+        fig["passed"] = False
+        fig["message"] = "; ".join(m for m in (fig.get("message"), describe(over)) if m)
 
 
 def _ticks_of(sim: Simulation, table: GainTable) -> np.ndarray:

@@ -1,0 +1,179 @@
+"""Motion limits (acceleration, jerk, torque rate): the NLP's rows, the as-deployed measurement,
+the seed case with limits verified as deployed, and bad input."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.solver.actuators import Actuator
+from app.solver.motion_figures import measured, motion_rows
+from app.solver.motion_limits import binding_rows
+from app.solver.nlp import StageSettings
+from app.solver.pipeline import solve_job
+from app.solver.plants import independent_plant
+from app.solver.problem import build_problem, job_errors, validate_job
+from app.solver.sampled import simulate_zoh
+from app.solver.transcription import Transcription
+from tests.solver.test_sampled import H, J, one_link, table_1r
+
+REPO = Path(__file__).resolve().parents[2]
+SEED = json.loads((REPO / "examples" / "seed-harmonic.json").read_text())
+
+
+def seed(limits: dict | None = None, elements: int | None = None) -> dict:
+    doc = copy.deepcopy(SEED)
+    if limits is not None:
+        doc["motion_limits"] = limits
+    if elements:
+        doc["discretization"]["elements"] = elements
+    return doc
+
+
+def transcription(doc: dict) -> Transcription:
+    return Transcription(build_problem(validate_job(doc)), "open-loop")
+
+
+def bound(tr: Transcription):
+    return tr.solve(StageSettings.maximize(1e5, initial={"w": tr.initial_guess(0.0)}), "bound")
+
+
+def test_rows_are_the_derivatives_of_a_known_motion() -> None:
+    """qdot(t) = a + b t + c t^2 (exact in the degree-3 collocation): acc = b + 2 c t, jerk = 2 c,
+    no jump at the boundaries; the torque rate is d ID/dt along q(t), here by central differences
+    of the inverse dynamics along the analytic motion."""
+    tr = transcription(seed({"acceleration": 1.0, "jerk": 1.0, "torque_rate": 1.0}, elements=8))
+    n = tr.n
+    a, b, c, q0 = np.array([0.3, -0.2]), np.array([1.1, 0.4]), np.array([-0.7, 0.9]), np.array([0.2, 0.5])
+
+    def q_of(t):
+        t = np.asarray(t)[:, None]
+        return q0 + a * t + b * t**2 / 2 + c * t**3 / 3
+
+    def qd_of(t):
+        t = np.asarray(t)[:, None]
+        return a + b * t + c * t**2
+
+    w = np.zeros(tr.nw)
+    w[tr.ix[:, :n]] = q_of(tr.times)
+    w[tr.ix[:, n:]] = qd_of(tr.times)
+    w[tr.imp] = 0.8
+    g = tr.motion_groups
+    t = tr.motion_times["acc"]
+    np.testing.assert_allclose((g["acc"].G @ w).reshape(-1, n), b + 2 * c * t[:, None], atol=1e-9)
+    np.testing.assert_allclose((g["jerk"].G @ w).reshape(-1, n), np.tile(2 * c, (len(t), 1)), atol=1e-7)
+    np.testing.assert_allclose(g["jerk_jump"].G @ w, 0.0, atol=1e-7)
+    from app.solver.motion_limits import _values
+
+    rate = _values(g["torque_rate"], w).reshape(-1, n) * tr.stall
+    ID = tr.p.arm.inverse_dynamics
+    dt = 1e-5
+
+    def id_at(s):
+        qq, vv = q_of(s), qd_of(s)
+        aa = b + 2 * c * np.asarray(s)[:, None]
+        return np.array([np.asarray(ID(x, y, z, 0.8)).ravel() for x, y, z in zip(qq, vv, aa, strict=True)])
+
+    expect = (id_at(t + dt) - id_at(t - dt)) / (2 * dt)
+    np.testing.assert_allclose(rate, expect, rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(_values(g["torque_rate_jump"], w), 0.0, atol=1e-8)
+
+
+def test_measured_figures_match_the_closed_form_of_a_held_torque_run() -> None:
+    """One link, no gravity: qddot = u / J exactly while u is held, so the run's acceleration is
+    checked against the slope of the simulated speed over the first step after each tick."""
+    time = np.linspace(0.0, 0.2, 201)
+    u = 0.3 * np.sin(17.0 * time) + 0.1
+    table = table_1r(time, u, kp=20.0, kv=3.0)
+    plant = independent_plant(one_link())
+    sim = simulate_zoh(table, plant, 0.0, [Actuator(1e4, 1e4)], np.array([0.01, 0.0]), 0.2)
+    s = measured(sim, plant, 0.0, 4)
+    ticks = np.arange(0, len(sim.t) - 1, 4)
+    slope = (sim.x[ticks + 1, 1] - sim.x[ticks, 1]) / (sim.t[ticks + 1] - sim.t[ticks])
+    np.testing.assert_allclose(s["acceleration"][:, 0], slope, rtol=1e-9, atol=1e-9)
+    held = sim.u[ticks + 1, 0]  # the torque over the first step after each tick
+    np.testing.assert_allclose(s["acceleration"][:, 0], held / J, rtol=1e-12)
+    np.testing.assert_allclose(s["torque_rate"][:, 0], np.diff(held) / H, rtol=1e-9)
+    np.testing.assert_allclose(s["jerk"][:, 0], np.diff(slope) / H, rtol=1e-6, atol=1e-6)
+    rows = motion_rows(sim, plant, 0.0, {"acceleration": [1.0], "jerk": None, "torque_rate": None}, 4)
+    acc = next(r for r in rows if r["quantity"] == "acceleration")
+    assert acc["worst"] == pytest.approx(np.max(np.abs(held)) / J, rel=1e-12)
+    assert acc["ratio"] == pytest.approx(acc["worst"] / 1.0)
+    assert next(r for r in rows if r["quantity"] == "jerk")["limit"] is None
+
+
+def test_no_limits_build_the_same_nlp_and_solution() -> None:
+    """Defaults add nothing: an empty block and no block give the same rows and the same bound."""
+    plain, empty = transcription(seed()), transcription(seed({"acceleration": None}))
+    assert plain.ng == empty.ng and plain.slices == empty.slices and not empty.motion_times
+    a, b = bound(plain), bound(empty)
+    assert a.success and b.success
+    np.testing.assert_array_equal(a.w, b.w)
+
+
+def test_acceleration_limit_bounds_the_nlp_and_binds() -> None:
+    limited = transcription(seed({"acceleration": 10.0}))
+    r = bound(limited)
+    free = bound(transcription(seed()))
+    qdd = np.abs(limited.motion_groups["acc"].G @ r.w)
+    assert r.success and qdd.max() <= 10.0 * (1 + 1e-6)
+    assert np.abs(limited.motion_groups["acc"].G @ free.w).max() > 20.0  # the free bound accelerates harder
+    assert r.payload < free.payload * (1 - 1e-3)
+    assert any(b.constraint == "acceleration limit" for b in binding_rows(limited, r))
+
+
+def _rows(result: dict, quantity: str) -> list[dict]:
+    return [r for r in result["verification"]["utilisation"] if r["quantity"] == quantity]
+
+
+def test_seed_with_an_acceleration_limit_verifies_as_deployed_and_names_it() -> None:
+    free = solve_job(seed())
+    limited = solve_job(seed({"acceleration": 10.0}))
+    assert free["verification"]["passed"] and limited["verification"]["passed"]
+    assert limited["verification"]["hold"] == "zoh" and limited["verification"]["rate_hz"] == 1000.0
+    acc = _rows(limited, "acceleration")
+    assert len(acc) == 2 and all(r["limit"] == 10.0 and r["worst"] <= 10.0 for r in acc)
+    assert max(r["worst"] for r in _rows(free, "acceleration")) > 10.0  # the limit changed the motion
+    assert limited["dlcc_kg"] < free["dlcc_kg"] * (1 - 1e-3)
+    assert any(b["constraint"] == "acceleration limit" for b in limited["binding"])
+    assert not any(b["constraint"] == "acceleration limit" for b in free["binding"])
+
+
+@pytest.mark.full
+def test_seed_with_a_torque_rate_limit_verifies_as_deployed() -> None:
+    free = solve_job(seed())
+    limited = solve_job(seed({"torque_rate": 300.0}))
+    assert limited["verification"]["passed"]
+    rate = _rows(limited, "torque rate")
+    assert all(r["limit"] == 300.0 and r["worst"] <= 300.0 * (1 + 1e-6) for r in rate)
+    assert max(r["worst"] for r in _rows(free, "torque rate")) > 300.0
+    assert limited["dlcc_kg"] < free["dlcc_kg"] * (1 - 1e-3)
+    assert any(b["constraint"] == "torque rate limit" for b in limited["binding"])
+
+
+@pytest.mark.parametrize(
+    ("limits", "field", "reason"),
+    [
+        ({"acceleration": 0.0}, "motion_limits.acceleration", "greater than 0"),
+        ({"jerk": [10.0, -1.0]}, "motion_limits.jerk", "greater than 0"),
+        ({"torque_rate": [10.0, 20.0, 30.0]}, "motion_limits.torque_rate", "3 entries given; the robot has 2"),
+        ({"acceleration": 0.05}, "motion_limits.acceleration", "cannot stay inside the band"),
+    ],
+)
+def test_bad_limits_name_the_field(limits: dict, field: str, reason: str) -> None:
+    errors = job_errors(seed(limits))
+    assert any(f.startswith(field) and reason in r for f, r in errors), errors
+
+
+def test_point_to_point_needs_the_rest_to_rest_acceleration() -> None:
+    doc = json.loads((REPO / "examples" / "seed-point-to-point.json").read_text())
+    problem = build_problem(validate_job(doc))
+    ref = problem.reference
+    need = 4 * np.abs(ref.x_goal[:2] - ref.x0[:2]) / ref.duration**2  # bang-bang, rest to rest
+    assert job_errors({**doc, "motion_limits": {"acceleration": float(need.max()) * 1.01}}) == []
+    errors = job_errors({**doc, "motion_limits": {"acceleration": float(need.max()) * 0.99}})
+    assert errors and errors[0][0] == "motion_limits.acceleration" and "rest to rest" in errors[0][1]
