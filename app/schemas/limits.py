@@ -10,12 +10,14 @@ constant and gear ratio). Velocity and position limits stay where they were: ``r
 
 from __future__ import annotations
 
-from pydantic import Field
+import math
+from typing import Any
 
-from app.schemas.fields import Positive
+from pydantic import Field, field_validator
+
 from app.schemas.fields import Strict as _Strict
 
-PerJoint = Positive | list[Positive]
+PerJoint = float | list[float]
 
 
 class MotionLimitsSpec(_Strict):
@@ -28,6 +30,22 @@ class MotionLimitsSpec(_Strict):
     torque_rate: PerJoint | None = Field(
         None, description="Maximum |d tau / dt| of the commanded joint torque (N m/s): one number, or one per joint."
     )
+
+    @field_validator("acceleration", "jerk", "torque_rate", mode="before")
+    @classmethod
+    def _positive(cls, v: Any) -> Any:
+        """One reason in words (not pydantic's per-union-member messages)."""
+        if v is None:
+            return v
+        values = v if isinstance(v, list) else [v]
+        if not values:
+            raise ValueError("give one positive number, or one per joint")
+        for x in values:
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise ValueError(f"{x!r} is not a finite number")
+            if x <= 0:
+                raise ValueError(f"every limit must be > 0 (got {x:g}); omit the field for no limit")
+        return [float(x) for x in v] if isinstance(v, list) else float(v)
 
     def is_empty(self) -> bool:
         return self.acceleration is None and self.jerk is None and self.torque_rate is None

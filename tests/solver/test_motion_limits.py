@@ -158,15 +158,16 @@ def test_seed_with_a_torque_rate_limit_verifies_as_deployed() -> None:
 @pytest.mark.parametrize(
     ("limits", "field", "reason"),
     [
-        ({"acceleration": 0.0}, "motion_limits.acceleration", "greater than 0"),
-        ({"jerk": [10.0, -1.0]}, "motion_limits.jerk", "greater than 0"),
+        ({"acceleration": 0.0}, "motion_limits.acceleration", "must be > 0"),
+        ({"jerk": [10.0, -1.0]}, "motion_limits.jerk", "must be > 0"),
+        ({"jerk": "fast"}, "motion_limits.jerk", "not a finite number"),
         ({"torque_rate": [10.0, 20.0, 30.0]}, "motion_limits.torque_rate", "3 entries given; the robot has 2"),
         ({"acceleration": 0.05}, "motion_limits.acceleration", "cannot stay inside the band"),
     ],
 )
 def test_bad_limits_name_the_field(limits: dict, field: str, reason: str) -> None:
     errors = job_errors(seed(limits))
-    assert any(f.startswith(field) and reason in r for f, r in errors), errors
+    assert errors and all(f == field for f, _ in errors) and reason in errors[0][1], errors
 
 
 def test_point_to_point_needs_the_rest_to_rest_acceleration() -> None:
@@ -177,3 +178,14 @@ def test_point_to_point_needs_the_rest_to_rest_acceleration() -> None:
     assert job_errors({**doc, "motion_limits": {"acceleration": float(need.max()) * 1.01}}) == []
     errors = job_errors({**doc, "motion_limits": {"acceleration": float(need.max()) * 0.99}})
     assert errors and errors[0][0] == "motion_limits.acceleration" and "rest to rest" in errors[0][1]
+
+
+def test_cli_refuses_a_non_positive_limit_with_exit_2(tmp_path: Path) -> None:
+    from tests.test_cli import _dlcc
+
+    path = tmp_path / "job.json"
+    path.write_text(json.dumps(seed({"acceleration": -1.0})))
+    r = _dlcc("solve", str(path))
+    assert r.returncode == 2
+    reason = "every limit must be > 0 (got -1); omit the field for no limit"
+    assert r.stderr.strip() == f"error: motion_limits.acceleration: {reason}"
