@@ -10,19 +10,20 @@ its roots and, Legendre, its end: both sides of every element boundary) and at t
 between nodes where the envelope is checked (``CHECKS_PER_INTERVAL``):
 
 * ``acc``: ``|qddot| <= A (1 - margin)``;
-* ``jerk``: ``|d qddot/dt| <= J (1 - margin)``, and ``jerk_jump``: ``|qddot_{i+1}(t_b) -
-  qddot_i(t_b)| f <= J (1 - margin)`` at each inner element boundary ``t_b`` (f: the controller
-  rate). ``qdot`` is only C0 there, so the NLP's acceleration may jump; the tables' feedforward
-  is the inverse dynamics along the state polynomial, so the deployed torque, and with it the
-  plant's acceleration, takes that jump within one tick: the conservative reading is a jump
-  within ``J / f``, which keeps the controller-rate finite difference inside the limit;
+* ``jerk``: ``|d qddot/dt| <= J (1 - margin)``, and ``jerk_jump`` at each inner element
+  boundary ``t_b``. ``qdot`` is only C0 there, so the NLP's acceleration may jump; the tables'
+  feedforward is the inverse dynamics along the state polynomial, so the deployed torque, and with
+  it the plant's acceleration, takes that jump within one tick (rate f). The controller-rate
+  finite difference across it is then a convex combination of ``jump f + jerk`` of the two sides,
+  so the conservative treatment bounds both: ``|(qddot+ - qddot-) f + jerk(t_b-)| <= J (1 - m)``
+  and the same with ``jerk(t_b+)``;
 * ``torque_rate``: open-loop (the family every sampled design uses), the rate of that
   feedforward ``ID(q, qdot, qddot)``: ``d ID/dt`` along ``(qdot, qddot, jerk)`` inside the
-  elements (``ca.jtimes``, a point group) and ``torque_rate_jump``: ``|D(q) (qddot+ - qddot-)| f``
-  at the boundaries (the NLP's torque variable ``tau_s v`` is not what the tables apply between
-  roots, so bounding ``dv/dt`` would not bound the deployed rate); Galerkin, the law
-  ``tau(q, qdot, v, m_p)`` is what ships, and ``d tau/dt`` is its directional derivative along
-  ``(qdot, qddot, dv/dt)`` (``ca.jtimes``).
+  elements (``ca.jtimes``, a point group) and ``torque_rate_jump``: ``D(q) (qddot+ - qddot-) f +
+  d ID/dt`` of either side at the boundaries (the NLP's torque variable ``tau_s v`` is not what
+  the tables apply between roots, so bounding ``dv/dt`` would not bound the deployed rate);
+  Galerkin, the law ``tau(q, qdot, v, m_p)`` is what ships, and ``d tau/dt`` is its directional
+  derivative along ``(qdot, qddot, dv/dt)`` (``ca.jtimes``).
 
 Torque-rate rows are scaled by the stall torque (``d v/dt``, 1/s). The bounds come per stage from
 :func:`motion_bounds` with ``StageSettings.motion_margin`` (a fraction of each limit: 0 at the
@@ -179,20 +180,22 @@ def motion_limit_groups(tr: Transcription, sym: object, per_interval: int) -> li
     rate = float(getattr(tr.p.spec.controller, "rate_hz", 1000.0))
     last = len(taus) - 1
     inner = np.arange(N - 1)
-    # across boundary i + 1: the state (value) there, and the jump of qddot (right minus left)
-    at_boundary = W[inner * len(taus) + last]
-    jump = (dW[(inner + 1) * len(taus)] - dW[inner * len(taus) + last]).tocsr()
+    # across boundary i + 1 (time t_b): the rows of its left side (end of element i) and right side
+    # (start of element i + 1) in the maps, and the jump of qddot there (right minus left)
+    left, right = inner * len(taus) + last, (inner + 1) * len(taus)
+    jump = (dW[right] - dW[left]).tocsr()
     if limits.jerk is not None:
         groups.append(affine(tr._group("jerk", identity_function(n), [(ddW, iqd)], count)))
         tr.motion_times["jerk"] = times
         if N > 1:
-            groups.append(affine(tr._group("jerk_jump", identity_function(n), [(rate * jump, iqd)], N - 1)))
-            tr.motion_times["jerk_jump"] = (inner + 1) * h
+            tick_jerk = sps.vstack([rate * jump + ddW[left], rate * jump + ddW[right]]).tocsr()
+            groups.append(affine(tr._group("jerk_jump", identity_function(n), [(tick_jerk, iqd)], 2 * (N - 1))))
+            tr.motion_times["jerk_jump"] = np.tile((inner + 1) * h, 2)
     if limits.torque_rate is not None:
         if tr.family == "open-loop":
-            groups += _feedforward_torque_rate(tr, sym, W, dW, ddW, count, at_boundary, jump, rate)
+            groups += _feedforward_torque_rate(tr, sym, (W, dW, ddW), count, (left, right), rate)
             if N > 1:
-                tr.motion_times["torque_rate_jump"] = (inner + 1) * h
+                tr.motion_times["torque_rate_jump"] = np.repeat((inner + 1) * h, 2)  # both sides per point
         else:
             groups.append(_galerkin_torque_rate(tr, sym, W, dW, count))
         tr.motion_times["torque_rate"] = times
@@ -203,35 +206,39 @@ def motion_limit_groups(tr: Transcription, sym: object, per_interval: int) -> li
 def _feedforward_torque_rate(
     tr: Transcription,
     sym: object,
-    W: sps.csr_matrix,
-    dW: sps.csr_matrix,
-    ddW: sps.csr_matrix,
+    maps: tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix],
     count: int,
-    at_boundary: sps.csr_matrix,
-    jump: sps.csr_matrix,
+    sides: tuple[np.ndarray, np.ndarray],
     rate: float,
 ) -> list[PointGroup]:
     """Open-loop family: the tables ship the inverse dynamics along the state polynomial as the
     feedforward (:func:`controllers.feedforward`), so its rate is what the drive sees: inside the
     elements ``d ID/dt`` along ``(qdot, qddot, jerk)`` (``ca.jtimes``); at a boundary the
     acceleration jump makes the feedforward jump by ``D(q) (qddot+ - qddot-)``, which a held
-    torque takes in one tick, so that jump times the rate is bounded too. Both per stall torque."""
+    torque takes within one tick, so the tick across it changes the torque by a convex combination
+    of ``jump f + d ID/dt`` of either side: both are bounded. Per stall torque."""
     n = tr.n
+    W, dW, ddW = maps
     q, qd, qdd, m, none = sym.q, sym.qd, sym.qdd, sym.m, sym.none  # type: ignore[attr-defined]
     jerk = ca.SX.sym("jerk", n)
     arm, stall = tr.p.arm, ca.DM(tr.stall)
-    ID = arm.inverse_dynamics(q, qd, qdd, m)
-    rate_expr = ca.jtimes(ID, ca.vertcat(q, qd, qdd), ca.vertcat(qd, qdd, jerk)) / stall
-    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, jerk, m), none], [rate_expr])
+
+    def id_rate(a: ca.SX, j: ca.SX) -> ca.SX:
+        return ca.jtimes(arm.inverse_dynamics(q, qd, a, m), ca.vertcat(q, qd, a), ca.vertcat(qd, a, j))
+
+    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, jerk, m), none], [id_rate(qdd, jerk) / stall])
     iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (ddW, iqd), (ones_column(count), imp)]
     groups = [tr._group("torque_rate", F, parts, count)]
-    nb = at_boundary.shape[0]
+    left, right = sides
+    nb = len(left)
     if nb:
-        dq = ca.SX.sym("dqdd", n)
-        jump_expr = rate * (arm.mass_matrix(q, m) @ dq) / stall
-        F_jump = ca.Function("torque_rate_jump", [ca.vertcat(q, dq, m), none], [jump_expr])
-        jump_parts = [(at_boundary, iq), (jump, iqd), (ones_column(nb), imp)]
+        a_l, a_r, j_l, j_r = (ca.SX.sym(s, n) for s in ("qdd_l", "qdd_r", "jerk_l", "jerk_r"))
+        step = rate * (arm.mass_matrix(q, m) @ (a_r - a_l))
+        expr = ca.vertcat(step + id_rate(a_l, j_l), step + id_rate(a_r, j_r)) / ca.vertcat(stall, stall)
+        F_jump = ca.Function("torque_rate_jump", [ca.vertcat(q, qd, a_l, a_r, j_l, j_r, m), none], [expr])
+        jump_parts = [(W[left], iq), (W[left], iqd), (dW[left], iqd), (dW[right], iqd), (ddW[left], iqd),
+                      (ddW[right], iqd), (ones_column(nb), imp)]  # fmt: skip
         groups.append(tr._group("torque_rate_jump", F_jump, jump_parts, nb))
     return groups
 

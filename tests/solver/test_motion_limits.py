@@ -66,7 +66,8 @@ def test_rows_are_the_derivatives_of_a_known_motion() -> None:
     t = tr.motion_times["acc"]
     np.testing.assert_allclose((g["acc"].G @ w).reshape(-1, n), b + 2 * c * t[:, None], atol=1e-9)
     np.testing.assert_allclose((g["jerk"].G @ w).reshape(-1, n), np.tile(2 * c, (len(t), 1)), atol=1e-7)
-    np.testing.assert_allclose(g["jerk_jump"].G @ w, 0.0, atol=1e-7)
+    # no acceleration jump: the tick across a boundary sees the jerk of either side
+    np.testing.assert_allclose((g["jerk_jump"].G @ w).reshape(-1, n), np.tile(2 * c, (2 * 7, 1)), atol=1e-6)
     from app.solver.motion_limits import _values
 
     rate = _values(g["torque_rate"], w).reshape(-1, n) * tr.stall
@@ -80,7 +81,56 @@ def test_rows_are_the_derivatives_of_a_known_motion() -> None:
 
     expect = (id_at(t + dt) - id_at(t - dt)) / (2 * dt)
     np.testing.assert_allclose(rate, expect, rtol=1e-6, atol=1e-5)
-    np.testing.assert_allclose(_values(g["torque_rate_jump"], w), 0.0, atol=1e-8)
+    t_b = tr.motion_times["torque_rate_jump"]
+    expect_b = (id_at(t_b + dt) - id_at(t_b - dt)) / (2 * dt)
+    got_b = _values(g["torque_rate_jump"], w).reshape(-1, n) * tr.stall
+    np.testing.assert_allclose(got_b, expect_b, rtol=1e-6, atol=1e-5)
+
+
+def test_boundary_rows_add_the_acceleration_jump_over_one_tick() -> None:
+    """qdot with a kink at the boundary t_b = 3 h: qddot jumps by k there. The tick across it sees
+    ``k f + jerk`` (f = 1 kHz) and the feedforward step ``ID(qddot+) - ID(qddot-)`` times f."""
+    tr = transcription(seed({"jerk": 1.0, "torque_rate": 1.0}, elements=8))
+    n, h, f = tr.n, tr.grid.h, 1000.0
+    a, c, k, q0, t_b = np.array([0.3, -0.2]), np.array([-0.7, 0.9]), np.array([0.4, -0.25]), np.array([0.2, 0.5]), 3 * h
+
+    def qd_of(t):
+        t = np.asarray(t)[:, None]
+        return a + c * t**2 + k * np.maximum(0.0, t - t_b)
+
+    def q_of(t):
+        t = np.asarray(t)[:, None]
+        return q0 + a * t + c * t**3 / 3 + k * np.maximum(0.0, t - t_b) ** 2 / 2
+
+    w = np.zeros(tr.nw)
+    w[tr.ix[:, :n]] = q_of(tr.times)
+    w[tr.ix[:, n:]] = qd_of(tr.times)
+    # the start node of element 3 sits at t_b: it belongs to the right side (already qd_of(t_b))
+    w[tr.imp] = 0.5
+    from app.solver.motion_limits import _values
+
+    jj = (tr.motion_groups["jerk_jump"].G @ w).reshape(-1, n)
+    t_j = tr.motion_times["jerk_jump"]
+    at = np.isclose(t_j, t_b)
+    np.testing.assert_allclose(jj[at], np.tile(k * f + 2 * c, (2, 1)), rtol=1e-9)
+    np.testing.assert_allclose(jj[~at], np.tile(2 * c, (int(np.sum(~at)), 1)), atol=1e-6)
+    ID = tr.p.arm.inverse_dynamics
+    qb, vb = q_of([t_b])[0], qd_of([t_b])[0]
+    acc_l, acc_r = 2 * c * t_b, 2 * c * t_b + k
+    step = np.asarray(ID(qb, vb, acc_r, 0.5)).ravel() - np.asarray(ID(qb, vb, acc_l, 0.5)).ravel()
+    rows = _values(tr.motion_groups["torque_rate_jump"], w).reshape(-1, n) * tr.stall
+    at_r = np.isclose(tr.motion_times["torque_rate_jump"], t_b)
+    dt = 1e-6
+
+    def id_rate(acc, jerk):  # d ID/dt of the left or right polynomial at t_b, by central differences
+        qq = [qb - vb * dt + acc * dt**2 / 2, qb + vb * dt + acc * dt**2 / 2]
+        vv = [vb - acc * dt, vb + acc * dt]
+        aa = [acc - jerk * dt, acc + jerk * dt]
+        lo, hi = (np.asarray(ID(x, y, z, 0.5)).ravel() for x, y, z in zip(qq, vv, aa, strict=True))
+        return (hi - lo) / (2 * dt)
+
+    expect = np.stack([f * step + id_rate(acc_l, 2 * c), f * step + id_rate(acc_r, 2 * c)])
+    np.testing.assert_allclose(rows[at_r], expect, rtol=1e-6)
 
 
 def test_measured_figures_match_the_closed_form_of_a_held_torque_run() -> None:
@@ -130,29 +180,32 @@ def _rows(result: dict, quantity: str) -> list[dict]:
     return [r for r in result["verification"]["utilisation"] if r["quantity"] == quantity]
 
 
-def test_seed_with_an_acceleration_limit_verifies_as_deployed_and_names_it() -> None:
-    free = solve_job(seed())
-    limited = solve_job(seed({"acceleration": 10.0}))
+@pytest.fixture(scope="module")
+def free_seed() -> dict:
+    return solve_job(seed())
+
+
+@pytest.mark.parametrize(
+    ("key", "quantity", "limit"),
+    [("acceleration", "acceleration", 10.0), ("torque_rate", "torque rate", 300.0), ("jerk", "jerk", 500.0)],
+)
+def test_seed_with_a_limit_verifies_as_deployed_and_names_it(
+    free_seed: dict, key: str, quantity: str, limit: float
+) -> None:
+    """The seed harmonic case as deployed (1 kHz ZOH, independent plant): the run's worst value
+    is inside the limit, the free design's is not, the capacity drops and ``binding`` says why."""
+    limited = solve_job(seed({key: limit}))
+    free = free_seed
     assert free["verification"]["passed"] and limited["verification"]["passed"]
     assert limited["verification"]["hold"] == "zoh" and limited["verification"]["rate_hz"] == 1000.0
-    acc = _rows(limited, "acceleration")
-    assert len(acc) == 2 and all(r["limit"] == 10.0 and r["worst"] <= 10.0 for r in acc)
-    assert max(r["worst"] for r in _rows(free, "acceleration")) > 10.0  # the limit changed the motion
+    rows = _rows(limited, quantity)
+    assert len(rows) == 2 and all(r["limit"] == limit and r["worst"] <= limit for r in rows)
+    assert max(r["worst"] for r in _rows(free, quantity)) > limit  # the limit changed the motion
+    assert all(r["limit"] is None for r in free["verification"]["utilisation"])
     assert limited["dlcc_kg"] < free["dlcc_kg"] * (1 - 1e-3)
-    assert any(b["constraint"] == "acceleration limit" for b in limited["binding"])
-    assert not any(b["constraint"] == "acceleration limit" for b in free["binding"])
-
-
-@pytest.mark.full
-def test_seed_with_a_torque_rate_limit_verifies_as_deployed() -> None:
-    free = solve_job(seed())
-    limited = solve_job(seed({"torque_rate": 300.0}))
-    assert limited["verification"]["passed"]
-    rate = _rows(limited, "torque rate")
-    assert all(r["limit"] == 300.0 and r["worst"] <= 300.0 * (1 + 1e-6) for r in rate)
-    assert max(r["worst"] for r in _rows(free, "torque rate")) > 300.0
-    assert limited["dlcc_kg"] < free["dlcc_kg"] * (1 - 1e-3)
-    assert any(b["constraint"] == "torque rate limit" for b in limited["binding"])
+    name = f"{quantity} limit"
+    assert any(b["constraint"] == name for b in limited["binding"])
+    assert not any(b["constraint"] == name for b in free["binding"])
 
 
 @pytest.mark.parametrize(
