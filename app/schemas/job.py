@@ -449,7 +449,7 @@ class JobDocument(_Strict):
         None, description="Model error; when given, robust_dlcc_kg and robust_bound_kg are computed."
     )
     motion_limits: MotionLimitsSpec | None = Field(
-        None, description="Joint acceleration, jerk and torque-rate limits (docs/limits.md); absent: none."
+        None, description="Joint acceleration, jerk and torque-rate limits (docs/motion-limits.md); absent: none."
     )
 
     @model_validator(mode="after")

@@ -5,7 +5,7 @@ positive number for every joint, or one positive number per joint (the count is 
 the robot's joints by :func:`app.solver.problem.build_problem`, naming the field). Units: rad/s^2,
 rad/s^3 and N m/s at the joint (after the gear: the drive's current slew times its torque
 constant and gear ratio). Velocity and position limits stay where they were: ``robot.joint_limits``
-(planar) and the URDF's ``<limit>`` (URDF and library robots). See docs/limits.md.
+(planar) and the URDF's ``<limit>`` (URDF and library robots). See docs/motion-limits.md.
 """
 
 from __future__ import annotations

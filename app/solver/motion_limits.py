@@ -1,4 +1,4 @@
-"""Joint acceleration, jerk and torque-rate limits (``motion_limits``, docs/limits.md) in the NLP.
+"""Joint acceleration, jerk and torque-rate limits (``motion_limits``, docs/motion-limits.md) in the NLP.
 
 Limits per joint (``None``: no limit, and then no row is built at all, so a job without limits
 has exactly the NLP it had before). Units: rad/s^2, rad/s^3, N m/s.
