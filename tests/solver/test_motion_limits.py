@@ -12,7 +12,7 @@ import pytest
 
 from app.solver.actuators import Actuator
 from app.solver.motion_figures import measured, motion_rows
-from app.solver.motion_limits import binding_rows
+from app.solver.motion_limits import _values, binding_rows
 from app.solver.nlp import StageSettings
 from app.solver.pipeline import solve_job
 from app.solver.plants import independent_plant
@@ -68,8 +68,6 @@ def test_rows_are_the_derivatives_of_a_known_motion() -> None:
     np.testing.assert_allclose((g["jerk"].G @ w).reshape(-1, n), np.tile(2 * c, (len(t), 1)), atol=1e-7)
     # no acceleration jump: the tick across a boundary sees the jerk of either side
     np.testing.assert_allclose((g["jerk_jump"].G @ w).reshape(-1, n), np.tile(2 * c, (2 * 7, 1)), atol=1e-6)
-    from app.solver.motion_limits import _values
-
     rate = _values(g["torque_rate"], w).reshape(-1, n) * tr.stall
     ID = tr.p.arm.inverse_dynamics
     dt = 1e-5
@@ -107,8 +105,6 @@ def test_boundary_rows_add_the_acceleration_jump_over_one_tick() -> None:
     w[tr.ix[:, n:]] = qd_of(tr.times)
     # the start node of element 3 sits at t_b: it belongs to the right side (already qd_of(t_b))
     w[tr.imp] = 0.5
-    from app.solver.motion_limits import _values
-
     jj = (tr.motion_groups["jerk_jump"].G @ w).reshape(-1, n)
     t_j = tr.motion_times["jerk_jump"]
     at = np.isclose(t_j, t_b)
@@ -242,3 +238,30 @@ def test_cli_refuses_a_non_positive_limit_with_exit_2(tmp_path: Path) -> None:
     assert r.returncode == 2
     reason = "every limit must be > 0 (got -1); omit the field for no limit"
     assert r.stderr.strip() == f"error: motion_limits.acceleration: {reason}"
+
+
+def test_galerkin_torque_rate_is_the_time_derivative_of_its_law() -> None:
+    """Algorithm 1 ships its law tau(q, qdot, c): the row is d tau/dt along the state and
+    coefficient polynomials, here against central differences of the law in time."""
+    tr = Transcription(build_problem(validate_job(seed({"torque_rate": 1.0}, elements=6))), "hjb-galerkin")
+    n = tr.n
+    rng = np.random.default_rng(3)
+    w = tr.initial_guess(0.7)
+    w[tr.iv] += 0.1 * rng.standard_normal(tr.iv.shape)
+    t_n = tr.times[:, None]  # q' = qdot exactly (the rows use qdot as dq/dt, as at a solution)
+    w[tr.ix[:, :n]] = 0.2 + 0.3 * t_n + 0.55 * t_n**2 - 0.2 * t_n**3
+    w[tr.ix[:, n:]] = 0.3 + 1.1 * t_n - 0.6 * t_n**2
+    rows = _values(tr.motion_groups["torque_rate"], w).reshape(-1, n) * tr.stall
+    t = tr.motion_times["torque_rate"]
+    inside = (t / tr.grid.h) % 1.0
+    pick = (inside > 0.05) & (inside < 0.95)
+    dt = 1e-6
+
+    F_tau = tr._point_functions().F_tau  # (q, qdot, v, m_p) -> the law's torque (N m)
+
+    def tau_at(s: np.ndarray) -> np.ndarray:
+        X, V = tr.grid.interpolate(w[tr.ix], s), tr.grid.interpolate(w[tr.iv], s)
+        return np.stack([np.asarray(F_tau(x[:n], x[n:], v, 0.7)).ravel() for x, v in zip(X, V, strict=True)])
+
+    expect = (tau_at(t[pick] + dt) - tau_at(t[pick] - dt)) / (2 * dt)
+    np.testing.assert_allclose(rows[pick], expect, rtol=1e-5, atol=1e-4)
