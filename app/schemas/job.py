@@ -17,6 +17,7 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 
 from app.schemas.fields import Finite, NonNegative, Positive, StrictInt
 from app.schemas.fields import Strict as _Strict
+from app.schemas.limits import MotionLimitsSpec
 from app.schemas.load_limits import DutyCycle, RatedTorque, ToolLimitsSpec
 from app.schemas.payload import PayloadBodyFields as _PayloadBodyFields
 from app.schemas.payload import PayloadBodySpec
@@ -479,6 +480,9 @@ class JobDocument(_Strict):
         None, description="Flange rating: largest force (N) and moment (N m) at the tool point."
     )
     duty_cycle: DutyCycle
+    motion_limits: MotionLimitsSpec | None = Field(
+        None, description="Joint acceleration, jerk and torque-rate limits (docs/motion-limits.md); absent: none."
+    )
 
     @model_validator(mode="after")
     def _finite_everywhere(self) -> JobDocument:

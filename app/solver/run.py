@@ -114,6 +114,7 @@ class Run:
             torque_tolerance=v.torque_tolerance,
             sample_rate=max(1000.0, table.rate_hz),
             load_limits=load_limits_of(problem),
+            motion_limits=problem.motion_limits.document(),
         )
         self.verify_seconds += time.perf_counter() - t
         self.last_simulation = sim

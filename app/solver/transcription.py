@@ -44,6 +44,7 @@ from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial,
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
 from app.solver.load_limits import limit_groups
+from app.solver.motion_limits import motion_limit_groups
 from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
@@ -137,6 +138,7 @@ class Transcription:
             *held_envelope_groups(self, sym, self.corners),
             *self._tolerance_groups(),
             *limit_groups(self, sym),
+            *motion_limit_groups(self, sym, CHECKS_PER_INTERVAL),
         ]
         run, wq, H0 = self._objective(sym)
         self._assemble(groups, run, wq, H0, sym)

@@ -23,7 +23,10 @@ Figures (rad, N m):
   (default :data:`ENVELOPE_ALLOWANCE`) and spectral radius < 1;
 * ``tracking_error_per_joint``, ``torque_violation_per_joint``: the same maxima joint by joint
   (the pipeline grows each joint's design margins by its own overshoot);
-* ``hold``, ``rate_hz``, ``delay``: how the table was run.
+* ``hold``, ``rate_hz``, ``delay``: how the table was run;
+* ``utilisation``: rows ``{quantity, joint, worst, limit, ratio, unit}`` of the run's worst
+  acceleration, jerk and torque rate (:mod:`motion_figures`) against the job's motion limits;
+  ``passed`` is also False when a row is over its limit.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
 from app.solver.load_limits import LoadLimits, apply_row_limits, utilisation_rows
 from app.solver.models import actuators_from_spec
+from app.solver.motion_figures import motion_rows
 from app.solver.parallel import forked_map
 from app.solver.plants import independent_plant
 from app.solver.sampled import SUBSTEPS, Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
@@ -113,6 +117,7 @@ def verify_table(
     rate_hz: float | None = None,
     spectral_radius: bool = True,
     load_limits: LoadLimits | None = None,
+    motion_limits: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
@@ -121,7 +126,9 @@ def verify_table(
     continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
     skips the sampled-loop spectral radius (reported as None, not part of ``passed``).
     ``load_limits``: the job's flange and RMS limits, measured into ``utilisation``
-    (:func:`load_limits.utilisation_rows`) and part of ``passed``."""
+    (:func:`load_limits.utilisation_rows`); ``motion_limits`` (per quantity, one value per joint or
+    None; ``MotionLimits.document()``): the limits the run's acceleration, jerk and torque rate are
+    checked against (:func:`motion_figures.motion_rows`). A row over its limit fails ``passed``."""
     table = GainTable.from_document(gains_doc)
     hold = hold or table.hold
     delay = table.delay if delay is None else int(delay)
@@ -163,7 +170,9 @@ def verify_table(
     )
     fig["passed"] = bool(fig["passed"] and (radius is None or radius < 1.0))
     gear = np.array([a.gear_ratio for a in actuators])
-    fig.setdefault("utilisation", []).extend(utilisation_rows(sim, table.robot, plant, payload, load_limits, gear))
+    step = SUBSTEPS if hold == "zoh" else 1
+    rows = utilisation_rows(sim, table.robot, plant, payload, load_limits, gear)
+    fig.setdefault("utilisation", []).extend([*rows, *motion_rows(sim, plant, payload, motion_limits, step)])
     apply_row_limits(fig)
     return fig, sim
 
