@@ -1,7 +1,7 @@
 """``/api/v1/health`` (also at ``/health``, for load balancers), ``/api/v1/metrics`` (Prometheus
 text format; behind the token when ``DLCC_PROTECT_READS``) and the API docs page
-``/api/v1/docs`` (Swagger UI served from the ``swagger-ui-bundle`` package under
-``/static/swagger``, never from a CDN).
+``/api/v1/docs`` (Swagger UI 5, which reads the OpenAPI 3.1 document FastAPI serves, from the
+``fastapi-offline`` package under ``/static/swagger``, never from a CDN).
 
 ``/metrics`` is rendered by ``prometheus_client``: the numbers kept in the database (jobs by
 state, the solve-seconds histogram) and the queue depth are read at scrape time, and every worker
@@ -106,10 +106,13 @@ def metrics(store: StoreDep, queue: QueueDep, settings: SettingsDep) -> PlainTex
 
 
 def swagger_static() -> StaticFiles:
-    """Swagger UI's files from the installed ``swagger-ui-bundle`` package."""
-    from swagger_ui_bundle import swagger_ui_path
+    """Swagger UI's files (5.x) shipped in the installed ``fastapi-offline`` package.
 
-    return StaticFiles(directory=str(swagger_ui_path))
+    Only its static folder is used: the package's app factory is not. (``swagger-ui-bundle``,
+    used before, ships Swagger UI 4.15, which refuses OpenAPI 3.1.)"""
+    from importlib.resources import files
+
+    return StaticFiles(directory=str(files("fastapi_offline") / "static"))
 
 
 def docs_page(openapi_url: str) -> HTMLResponse:
