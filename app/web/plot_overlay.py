@@ -4,7 +4,8 @@ velocities, tracking error and joint torques, one colour per job and a legend na
 Drawn from the stored result documents only, like :mod:`app.web.plots`. Every line of job ``k``
 carries the SVG id ``job-<k>-...`` (``set_gid``) and text is kept as text in SVG, so a reader
 (or a test) can tell the series apart. Angles in rad, velocities in rad/s, torques in N m, time
-in s; the tracking error is q - q_d (rad).
+in s; the tracking error is the one each job's verification measures (:mod:`app.web.tracking_error`:
+q - q_d on paths, q - q_ref for point-to-point moves; rad).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from app.web import plots
+from app.web.tracking_error import tracking_error
 
 MAX_JOBS = 6
 _RC = {**plots._RC, "svg.fonttype": "none"}
@@ -65,7 +67,8 @@ def _per_joint(
 
 
 def _angles(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list[dict[str, Any]]) -> None:
-    _per_joint(fig, runs, "q", "q_d", "rad", "angle", "Joint angles of each job (dashed: desired)")
+    title = "Joint angles of each job (dashed: desired; point-to-point: initial guess)"
+    _per_joint(fig, runs, "q", "q_d", "rad", "angle", title)
 
 
 def _velocities(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list[dict[str, Any]]) -> None:
@@ -87,21 +90,32 @@ def _torques(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list
 
 
 def _error(fig: Figure, runs: list[tuple[str, dict[str, Any]]], results: list[dict[str, Any]]) -> None:
-    errors = []
-    for label, s in runs:
-        q, q_d = plots._arr(s, "q"), plots._arr(s, "q_d")
-        if q is not None and q_d is not None:
-            errors.append((label, {"time": s["time"], "e": (q - q_d).tolist()}))
+    errors, measured = [], []
+    for (label, s), result in zip(runs, results, strict=True):
+        err = tracking_error(result, s)
+        if err is not None:
+            errors.append((label, {"time": s["time"], "e": err.e.tolist()}))
+            measured.append((result, err))
     if not errors:
         raise plots.PlotUnavailable("no angle series in these jobs")
-    _per_joint(fig, errors, "e", None, "rad", "tracking error", "Tracking error q - q_d of each job")
-    for k, result in enumerate(results):
+    symbols = " / ".join(dict.fromkeys(err.symbol for _r, err in measured))
+    _per_joint(fig, errors, "e", None, "rad", "tracking error", f"Tracking error {symbols} of each job")
+    for k, (result, err) in enumerate(measured):
         tol = plots._tolerance(result)
-        if tol is not None:
-            for ax in fig.axes:
+        if tol is None:
+            continue
+        for ax in fig.axes:
+            if err.final_only:  # checked at the goal only: an interval at t_f, not a band
+                ax.errorbar([err.time[-1]], [0.0], yerr=[tol], color=f"C{k}", capsize=6, lw=1)
+            else:
                 ax.axhline(tol, color=f"C{k}", ls=":", lw=1)
                 ax.axhline(-tol, color=f"C{k}", ls=":", lw=1)
-    fig.suptitle("Tracking error q - q_d of each job (dotted: its tolerance ±ε)")
+    notes = []
+    if any(not err.final_only for _r, err in measured):
+        notes.append("paths: q - q_d, dotted ±ε")
+    if any(err.final_only for _r, err in measured):
+        notes.append("point-to-point: q - q_ref, ±ε at t_f")
+    fig.suptitle(f"Tracking error of each job ({'; '.join(notes)})")
 
 
 def _path(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list[dict[str, Any]]) -> None:

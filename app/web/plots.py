@@ -26,9 +26,10 @@ from matplotlib.figure import Figure
 from app.db.summary import result_parts
 from app.services.file_cache import HeavyReads, cached_file
 from app.web.plot_tube import draw_tube, tube_data
+from app.web.tracking_error import TrackingError, is_point_to_point, tracking_error
 
 RENDERS: dict[str, int] = {}  # renders per plot name in this process (tests, diagnostics)
-VERSION = "v2"  # bump when the drawings change: old cache files are then ignored
+VERSION = "v3"  # bump when the drawings change: old cache files are then ignored
 FORMATS = {"png": "image/png", "svg": "image/svg+xml"}
 _RC = {
     "font.size": 12,
@@ -131,7 +132,8 @@ def _draw_path(fig: Figure, result: dict[str, Any]) -> None:
             )
         ax.plot([0], [0], "ks", ms=10, zorder=4, label="base")
     if tool_d is not None:
-        ax.plot(tool_d[:, 0], tool_d[:, 1], "--", color="C1", lw=2, label="desired tool path")
+        label = "initial-guess tool path (not tracked)" if is_point_to_point(result) else "desired tool path"
+        ax.plot(tool_d[:, 0], tool_d[:, 1], "--", color="C1", lw=2, label=label)
     if tool is not None:
         ax.plot(tool[:, 0], tool[:, 1], "-", color="C0", lw=2, label="simulated tool path")
         ax.plot(tool[0, 0], tool[0, 1], "o", color="C2", ms=8, label="start")
@@ -155,17 +157,21 @@ def _draw_pair(
     if y is None:
         raise PlotUnavailable(f"no {key} series")
     n = y.shape[1]
+    p2p = is_point_to_point(result)  # its q_d is only the NLP's initial guess: the path is free
+    desired = "initial guess (not tracked)" if p2p else "desired"
+    tracked = "optimised reference (tracked)" if p2p else "controller reference"
     for k, ax in enumerate(_joint_axes(fig, n)):
         ax.plot(t, y[:, k], "-", color="C0", lw=2, label="simulated")
         if y_d is not None:
-            ax.plot(t, y_d[:, k], "--", color="C1", lw=2, label="desired")
+            ax.plot(t, y_d[:, k], "--", color="C1", lw=1.5 if p2p else 2, label=desired)
         if ref is not None:
-            ax.plot(t, ref[:, k], ":", color="C2", lw=2, label="controller reference")
+            ax.plot(t, ref[:, k], ":", color="C2", lw=2, label=tracked)
         ax.set_title(f"joint {k + 1}")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{what} {k + 1} ({unit})")
         ax.legend(loc="best")
-    fig.suptitle(f"Joint {plural}: simulated closed loop vs desired")
+    against = ("the optimised reference" if ref is not None else "the initial guess") if p2p else "desired"
+    fig.suptitle(f"Joint {plural}: simulated closed loop vs {against}")
 
 
 def _draw_angles(fig: Figure, result: dict[str, Any]) -> None:
@@ -177,12 +183,13 @@ def _draw_velocities(fig: Figure, result: dict[str, Any]) -> None:
 
 
 def _draw_error(fig: Figure, result: dict[str, Any]) -> None:
-    s = _series(result)
-    t = np.asarray(s["time"], dtype=float)
-    q, q_d = _arr(s, "q"), _arr(s, "q_d")
-    if q is None or q_d is None:
+    err = tracking_error(result, _series(result))
+    if err is None:
         raise PlotUnavailable("no angle series")
-    e = q - q_d
+    if err.final_only:
+        _draw_final_error(fig, err, _tolerance(result))
+        return
+    t, e = err.time, err.e
     tol = _tolerance(result)
     worst = np.unravel_index(np.argmax(np.abs(e)), e.shape)
     zoom = tol is not None and abs(e[worst]) > 2 * tol  # diverged: add a panel on the band itself
@@ -193,7 +200,7 @@ def _draw_error(fig: Figure, result: dict[str, Any]) -> None:
             ax.axhline(tol, color="C2", lw=1)
             ax.axhline(-tol, color="C2", lw=1)
         for k in range(e.shape[1]):
-            ax.plot(t, e[:, k], lw=2, color=f"C{k}", label=f"joint {k + 1}: q - q_d")
+            ax.plot(t, e[:, k], lw=2, color=f"C{k}", label=f"joint {k + 1}: {err.symbol}")
         if i == 0:
             ax.plot(
                 t[worst[0]],
@@ -204,7 +211,7 @@ def _draw_error(fig: Figure, result: dict[str, Any]) -> None:
                 label=f"worst |error| {abs(e[worst]):.3g} rad at t = {t[worst[0]]:.3g} s",
             )
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("tracking error (rad)")
+        ax.set_ylabel(f"tracking error {err.symbol} (rad)")
     if zoom:
         axes[1].set_ylim(-2 * tol, 2 * tol)
         axes[1].set_title("zoom on the tolerance band")
@@ -214,6 +221,31 @@ def _draw_error(fig: Figure, result: dict[str, Any]) -> None:
     else:
         axes[0].set_title("Joint-angle tracking error and the tolerance band")
         axes[0].legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
+
+
+def _draw_final_error(fig: Figure, err: TrackingError, tol: float | None) -> None:
+    """Point-to-point: the error from the tracked reference over time, and the final-point error
+    the verification checks against the tolerance at t_f (an interval there, not a band)."""
+    t, e = err.time, err.e
+    final = np.abs(e[-1])
+    j = int(np.argmax(final))
+    ax = fig.subplots()
+    for k in range(e.shape[1]):
+        ax.plot(t, e[:, k], lw=2, color=f"C{k}", label=f"joint {k + 1}: {err.symbol}")
+    ax.plot(t[-1], e[-1, j], "kx", ms=10, mew=2, label=f"final-point error {final[j]:.3g} rad (joint {j + 1})")
+    inside = tol is None or final[j] <= tol
+    if tol is not None:
+        # drawn to scale only when the error is of the tolerance's size; else the limits say it
+        span = max(float(np.max(np.abs(e))), 1e-12)
+        if span >= tol / 20:
+            ax.errorbar([t[-1]], [0.0], yerr=[tol], color="C2", capsize=8, lw=2, label=f"tolerance ±{tol:g} rad at t_f")
+        else:
+            ax.plot([], [], " ", label=f"tolerance ±{tol:g} rad at t_f ({tol / span:.2g}× the largest error)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"{err.symbol} (rad)")
+    verdict = "" if inside else " (the final-point error exceeds it)"
+    fig.suptitle(f"Joint-angle error from {err.reference}; the tolerance is checked at the goal, t_f{verdict}")
+    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
 
 
 def _draw_torques(fig: Figure, result: dict[str, Any]) -> None:
@@ -374,7 +406,8 @@ PLOTS: dict[str, PlotSpec] = {
     ),
     "error": PlotSpec(
         "Tracking error",
-        "Joint-angle tracking error over time with the tolerance band and the worst point marked",
+        "Joint-angle tracking error over time (from the desired path, or for a point-to-point move from the"
+        " optimised reference with the tolerance at the goal) and the worst point marked",
         "series",
         _draw_error,
     ),
