@@ -106,10 +106,10 @@ def get_table(
     status_code=202,
     response_model=StudyView,
     dependencies=[WriteAuth],
-    responses=responses(401, 404, 422),
+    responses=responses(401, 404, 409, 422),
     summary="Cancel a study (every queued or running point)",
 )
 def cancel_study(study_id: StudyId, request: Request, store: StoreDep) -> StudyView:
     """Queued points are cancelled at once; running ones are stopped within about a second;
-    finished points keep their results."""
+    finished points keep their results. A study whose points have all ended answers 409."""
     return studies.cancel(_store(store), study_id)

@@ -41,7 +41,7 @@ from app.schemas.study import (
     StudyView,
 )
 from app.services import validation
-from app.services.errors import DocumentRejected, NotFound, public_error
+from app.services.errors import Conflict, DocumentRejected, NotFound, public_error
 from app.services.jobs import cancel as cancel_job
 from app.settings import Settings
 from worker.queue import JobQueue
@@ -320,8 +320,11 @@ def listing(store: StudyStore, *, limit: int, offset: int) -> tuple[list[StudySu
 
 def cancel(store: StudyStore, study_id: str) -> StudyView:
     """Cancel every unfinished point through the jobs' own cancel path (queued ones at once,
-    running ones stopped by their supervisor). Raises :class:`NotFound`."""
-    get(store, study_id)
+    running ones stopped by their supervisor). Like a job's cancel: raises :class:`NotFound`, or
+    :class:`Conflict` for a study whose points have all ended (cancelling again is a no-op)."""
+    study = get(store, study_id)
+    if not study.cancel_requested and summary(study, store.points(study_id)).status == StudyStatus.finished:
+        raise Conflict("study already finished: every point has ended")
     store.mark_cancel(study_id)
     for row in store.points(study_id):
         if row.status in (JobStatus.queued, JobStatus.running):
