@@ -1,5 +1,7 @@
-"""The study page and its plot.
+"""The studies list, the study page and its plot.
 
+- ``GET /studies``: every study, newest first (50 a page, ``?offset=``), with its status,
+  progress, axes and points by outcome, each linking to its page.
 - ``GET /studies/{id}``: live progress (``static/study.js`` polls ``GET /api/v1/studies/{id}``
   and redraws the plot as points end), the plot (:mod:`app.web.study_plots`: capacity against
   the parameter, a load diagram against the payload's centre-of-mass offset, or a map over the
@@ -12,7 +14,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import HTMLResponse, Response
 from starlette.concurrency import run_in_threadpool
@@ -28,6 +30,17 @@ from app.web.routes import page
 router = APIRouter(tags=["web"])
 plot_router = APIRouter(prefix=f"{API_PREFIX}/studies", tags=["studies"])
 StudyId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+PAGE_SIZE = 50
+
+
+@router.get("/studies", response_class=HTMLResponse, dependencies=[ReadAuth], responses=page_responses(401, 429))
+def studies_page(
+    request: Request, store: StoreDep, offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0
+) -> HTMLResponse:
+    """Every study, newest first: status, points done, axes and outcomes."""
+    items, total = studies.listing(StudyStore(store), limit=PAGE_SIZE, offset=offset)
+    context = {"items": items, "total": total, "offset": offset, "page_size": PAGE_SIZE, "axis_label": axis_label}
+    return page(request, "studies.html", context)
 
 
 @router.get(
