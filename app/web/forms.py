@@ -377,15 +377,29 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
     return out
 
 
-def problem_count(errors: Mapping[str, list[str]]) -> int:
-    """Fields to fix: one per form field, and in JSON mode one per document path reported."""
-    count = 0
+def summary_items(errors: Mapping[str, list[str]]) -> list[tuple[str, str, list[str]]]:
+    """The error summary's bullets, ``(form field key, label, reasons)``: one per form field, and
+    in JSON mode one per document path reported (``"tolerance: must be > 0"`` is the bullet
+    ``tolerance`` with reason ``must be > 0``), in the order first reported."""
+    items: list[tuple[str, str, list[str]]] = []
     for key, reasons in errors.items():
-        if key == "document":
-            count += len({reason.split(": ", 1)[0] if ": " in reason else reason for reason in reasons})
-        else:
-            count += 1
-    return count
+        if key != "document":
+            items.append((key, field_label(key), list(reasons)))
+            continue
+        by_path: dict[str, list[str]] = {}
+        for reason in reasons:
+            path, sep, why = reason.partition(": ")
+            if sep:
+                by_path.setdefault(path, []).append(why)
+            else:
+                by_path.setdefault(field_label(key), []).append(reason)
+        items.extend((key, path, whys) for path, whys in by_path.items())
+    return items
+
+
+def problem_count(errors: Mapping[str, list[str]]) -> int:
+    """Fields to fix: one per bullet of :func:`summary_items`."""
+    return len(summary_items(errors))
 
 
 def json_depth(value: Any) -> int:

@@ -58,6 +58,7 @@ templates.env.globals.update(
     ROBOT_CHOICES=forms.ROBOT_CHOICES,
     field_label=forms.field_label,
     problem_count=forms.problem_count,
+    summary_items=forms.summary_items,
     TRAJECTORY_TYPES=forms.TRAJECTORY_TYPES,
     CONTROLLERS=forms.CONTROLLERS,
     MAX_JOINTS=forms.MAX_JOINTS,
