@@ -73,9 +73,42 @@ def _series(result: dict[str, Any]) -> dict[str, Any]:
     return s
 
 
+MAX_COLUMNS = 3  # joint panels per row: more joints wrap into rows (small multiples)
+
+
+def _grid(n: int) -> tuple[int, int]:
+    """(rows, columns) of the panels of ``n`` joints."""
+    cols = min(max(n, 1), MAX_COLUMNS)
+    return -(-max(n, 1) // cols), cols
+
+
 def _joint_axes(fig: Figure, n: int, sharey: bool = False) -> list[Any]:
-    axes = fig.subplots(1, n, squeeze=False, sharey=sharey)[0]
-    return list(axes)
+    """One panel per joint, in rows of :data:`MAX_COLUMNS`; the grid's spare cells removed."""
+    rows, cols = _grid(n)
+    axes = list(fig.subplots(rows, cols, squeeze=False, sharey=sharey).ravel())
+    for ax in axes[n:]:
+        fig.delaxes(ax)
+    return axes[:n]
+
+
+def _joint_legends(fig: Figure, axes: list[Any], loc: str = "best") -> None:
+    """A legend in each panel for one row of joints; beyond, one legend for the whole figure
+    (every panel draws the same series) below the panels."""
+    if len(axes) <= MAX_COLUMNS:
+        for ax in axes:
+            ax.legend(loc=loc)
+        return
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4))
+
+
+def dof(result: dict[str, Any]) -> int:
+    """The joint count of a result (its summary is enough): from the verification, else 2."""
+    per_joint = (result.get("verification") or {}).get("tracking_error_per_joint")
+    if per_joint:
+        return len(per_joint)
+    q = (result.get("series") or {}).get("q")
+    return len(q[0]) if q else 2
 
 
 def _tolerance(result: dict[str, Any]) -> float | None:
@@ -139,12 +172,31 @@ def _draw_path(fig: Figure, result: dict[str, Any]) -> None:
         ax.plot(tool[0, 0], tool[0, 1], "o", color="C2", ms=8, label="start")
         ax.plot(tool[-1, 0], tool[-1, 1], "X", color="C3", ms=9, label="end")
     ax.set_aspect("equal", adjustable="datalim")
-    spatial = ((result.get("spec") or {}).get("robot") or {}).get("type") == "urdf"
+    spatial, gravity = _gravity(result)
     ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)" if spatial else "y (m)  (gravity along -y)")
+    ax.set_ylabel("y (m)" if spatial else f"y (m)  ({gravity})")
     drawn = ", arm drawn at six instants" if arm is not None and q is not None else ""
-    ax.set_title(("Tool path projected on the base x-y plane" if spatial else "Tool path in the plane") + drawn)
+    title = f"Tool path projected on the base x-y plane ({gravity})" if spatial else "Tool path in the plane"
+    ax.set_title(title + drawn)
     ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5))
+
+
+def _gravity(result: dict[str, Any]) -> tuple[bool, str]:
+    """(spatial arm?, the job's gravity in words): planar arms have it along -y (or none),
+    spatial ones (URDF, library) the robot document's vector, -z by default."""
+    robot = (result.get("spec") or {}).get("robot") or {}
+    spatial = robot.get("type") not in (None, "planar", "preset") or bool((result.get("series") or {}).get("tool_xyz"))
+    g = robot.get("gravity")
+    if not spatial:
+        return False, "gravity along -y" if g is None or float(g) > 0 else "horizontal plane, no gravity"
+    v = np.asarray(g if isinstance(g, list | tuple) else (0.0, 0.0, -9.81), dtype=float)
+    nonzero = np.flatnonzero(v)
+    if nonzero.size == 0:
+        return True, "no gravity"
+    if nonzero.size == 1:
+        k = int(nonzero[0])
+        return True, f"gravity along {'-' if v[k] < 0 else '+'}{'xyz'[k]}"
+    return True, "gravity (" + ", ".join(f"{x:g}" for x in v) + ") m/s²"
 
 
 def _draw_pair(
@@ -160,7 +212,8 @@ def _draw_pair(
     p2p = is_point_to_point(result)  # its q_d is only the NLP's initial guess: the path is free
     desired = "initial guess (not tracked)" if p2p else "desired"
     tracked = "optimised reference (tracked)" if p2p else "controller reference"
-    for k, ax in enumerate(_joint_axes(fig, n)):
+    axes = _joint_axes(fig, n)
+    for k, ax in enumerate(axes):
         ax.plot(t, y[:, k], "-", color="C0", lw=2, label="simulated")
         if y_d is not None:
             ax.plot(t, y_d[:, k], "--", color="C1", lw=1.5 if p2p else 2, label=desired)
@@ -169,7 +222,7 @@ def _draw_pair(
         ax.set_title(f"joint {k + 1}")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"{what} {k + 1} ({unit})")
-        ax.legend(loc="best")
+    _joint_legends(fig, axes)
     against = ("the optimised reference" if ref is not None else "the initial guess") if p2p else "desired"
     fig.suptitle(f"Joint {plural}: simulated closed loop vs {against}")
 
@@ -257,7 +310,8 @@ def _draw_torques(fig: Figure, result: dict[str, Any]) -> None:
     gains = result.get("gains") or {}
     uff = np.asarray(gains["u_ff"], dtype=float) if gains.get("u_ff") else None
     t_ff = np.asarray(gains["time"], dtype=float) if uff is not None else None
-    for k, ax in enumerate(_joint_axes(fig, u.shape[1])):
+    axes = _joint_axes(fig, u.shape[1])
+    for k, ax in enumerate(axes):
         if lo is not None and hi is not None:
             ax.plot(t, hi[:, k], "-", color="C3", lw=1.5, label="envelope u_max(ω)")
             ax.plot(t, lo[:, k], "-", color="C4", lw=1.5, label="envelope u_min(ω)")
@@ -268,7 +322,11 @@ def _draw_torques(fig: Figure, result: dict[str, Any]) -> None:
         ax.set_title(f"joint {k + 1}")
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"torque {k + 1} (N m)")
-        ax.legend(loc="best")
+    if len(axes) > MAX_COLUMNS:  # the feedforward may be drawn in some panels only: every label once
+        by_label = {lb: h for ax in axes for h, lb in zip(*ax.get_legend_handles_labels(), strict=True)}
+        fig.legend(list(by_label.values()), list(by_label), loc="outside lower center", ncols=len(by_label))
+    else:
+        _joint_legends(fig, axes)
     fig.suptitle("Joint torques within the speed-dependent motor envelope")
 
 
@@ -287,6 +345,9 @@ def _draw_coefficients(fig: Figure, result: dict[str, Any]) -> None:
         groups[min(2, sum(p for i, p in enumerate(e) if i >= n))].append(j)
     labels = {0: "position × position", 1: "position × velocity", 2: "velocity × velocity"}
     sym = "z" if g.get("coordinates") == "error" else "x"
+    if n > MAX_COLUMNS:
+        _draw_coefficient_norms(fig, g, t, c, basis, reach, n, groups, sym)
+        return
     used = [k for k in (0, 1, 2) if groups[k]]
     axes = fig.subplots(1, len(used), squeeze=False)[0]
     for ax, k in zip(axes, used, strict=True):
@@ -307,10 +368,50 @@ def _draw_coefficients(fig: Figure, result: dict[str, Any]) -> None:
     )
 
 
+def _draw_coefficient_norms(
+    fig: Figure,
+    g: dict[str, Any],
+    t: np.ndarray,
+    c: np.ndarray,
+    basis: list[tuple[int, ...]],
+    reach: list[bool],
+    n: int,
+    groups: dict[int, list[int]],
+    sym: str,
+) -> None:
+    """Many joints: one line per joint, the 2-norm over the used monomials of a group that
+    contain that joint's velocity (the coefficients that shape joint j's feedback)."""
+    labels = {1: "position × velocity", 2: "velocity × velocity"}
+    used = [k for k in (1, 2) if any(reach[j] for j in groups[k])]
+    if not used:
+        raise PlotUnavailable("no coefficient reaches the torque")
+    axes = fig.subplots(1, len(used), squeeze=False)[0]
+    for ax, k in zip(axes, used, strict=True):
+        for joint in range(n):
+            cols = [j for j in groups[k] if reach[j] and basis[j][n + joint] > 0]
+            if cols:
+                ax.plot(t, np.linalg.norm(c[:, cols], axis=1), lw=2, color=f"C{joint}", label=f"joint {joint + 1}")
+        if all(line.get_ydata().min() > 0 for line in ax.get_lines()):
+            ax.set_yscale("log")
+        ax.set_title(f"{labels[k]} monomials")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("‖c‖₂ over that joint's monomials")
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside right center")
+    n_used, n_pos = sum(bool(r) for r in reach), len(groups[0])
+    fig.suptitle(
+        f"Galerkin coefficients over {sym} ({g.get('coordinates', 'state')} coordinates), per joint: {n_used} of "
+        f"{len(basis)} monomials reach the torque; the {n_pos} position × position ones never do",
+        fontsize=11,
+    )
+
+
 def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
     ver = result.get("verification")
     if not ver or ver.get("max_tracking_error") is None:
         raise PlotUnavailable("this job has no verification figures")
+    if not ver.get("robustness"):
+        raise PlotUnavailable("perturbed-plant runs were not requested for this job")
     cases = [{"case": "nominal", **ver}, *(ver.get("robustness") or [])]
     names = [c["case"] for c in cases]
     err = [float(c.get("max_tracking_error") or 0.0) for c in cases]
@@ -336,10 +437,7 @@ def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
     ax2.invert_yaxis()
     ax2.set_xlabel("worst torque-envelope violation (N m)")
     ax2.set_title("torque envelope")
-    note = "" if ver.get("robustness") else " (perturbed-plant runs were not requested)"
-    fig.suptitle(
-        "Independent simulation: nominal and perturbed plants (green = passed, red = failed)" + note, fontsize=12
-    )
+    fig.suptitle("Independent simulation: nominal and perturbed plants (green = passed, red = failed)", fontsize=12)
 
 
 def _draw_tube(fig: Figure, result: dict[str, Any]) -> None:
@@ -443,13 +541,21 @@ DPI = 110
 _WIDE = {"angles", "velocities", "torques", "coefficients", "robustness", "spatial"}
 
 
-def _size(name: str) -> tuple[float, float]:
+_PER_JOINT = {"angles", "velocities", "torques"}
+
+
+def _size(name: str, joints: int = 2) -> tuple[float, float]:
+    """Figure size (in) of plot ``name`` for an arm of ``joints`` joints: the per-joint plots
+    grow a row of panels (and a figure legend) per :data:`MAX_COLUMNS` joints."""
+    rows, _ = _grid(joints)
+    if name in _PER_JOINT and rows > 1:
+        return (11.0, 3.3 * rows + 1.3)
     return (11.0, 4.6) if name in _WIDE else (10.0, 5.6)
 
 
-def pixel_size(name: str) -> tuple[int, int]:
+def pixel_size(name: str, joints: int = 2) -> tuple[int, int]:
     """Width and height (px) of the PNG of plot ``name`` (for the img tag's layout)."""
-    w, h = _size(name)
+    w, h = _size(name, joints)
     return round(w * DPI), round(h * DPI)
 
 
@@ -463,7 +569,9 @@ def available(result: dict[str, Any] | None, parts: dict[str, Any] | None = None
     have = {
         "series": int(series.get("samples") or 0) > 0,
         "gains": bool((parts.get("gains") or {}).get("coefficients")),
-        "verification": (result.get("verification") or {}).get("max_tracking_error") is not None,
+        # the robustness chart compares perturbed plants: without any it would be one nominal bar
+        "verification": (result.get("verification") or {}).get("max_tracking_error") is not None
+        and bool((result.get("verification") or {}).get("robustness")),
         "spatial": bool(series.get("spatial")),
         "robust": bool((result.get("robust") or {}).get("scenarios")),
     }
@@ -477,7 +585,7 @@ def render(result: dict[str, Any], name: str, fmt: str = "png") -> bytes:
     if fmt not in FORMATS:
         raise KeyError(fmt)
     with _LOCK, matplotlib.rc_context(_RC):
-        fig = Figure(figsize=_size(name), dpi=DPI, layout="constrained")
+        fig = Figure(figsize=_size(name, dof(result)), dpi=DPI, layout="constrained")
         FigureCanvasAgg(fig)
         spec.draw(fig, result)
         buf = io.BytesIO()

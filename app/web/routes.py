@@ -97,6 +97,7 @@ def _job_context(job: Job) -> dict[str, Any]:
     if result and series.get("samples") and series.get("planar") and gains.get("link_lengths"):
         anim = {"src": f"/jobs/{job.id}/animation.json", "samples": int(series["samples"])}
     binding = explain.binding_words((result or {}).get("binding") or []) if result else []
+    ver = (result or {}).get("verification") or {}
     return {
         "job": view,
         "doc": job.document or {},
@@ -104,6 +105,8 @@ def _job_context(job: Job) -> dict[str, Any]:
         "parts": {"series": parts.get("series"), "gains": parts.get("gains")},
         "verdict": explain.verdict(str(job.status), result, job.error),
         "plot_names": plots.available(result, parts),
+        "plot_size": lambda name, n=plots.dof(result or {}): plots.pixel_size(name, n),
+        "no_robustness": ver.get("max_tracking_error") is not None and not ver.get("robustness"),
         "animation": anim,
         "binding": binding,
         "terminal": str(job.status) in explain.TERMINAL,

@@ -112,11 +112,13 @@ def test_submit_form_progress_result_downloads(
     assert job["status"] == "succeeded", job
     result = api.get(f"/jobs/{job_id}/result").json()
 
-    # every plot loads, PNG links for every plot of the issue
-    names = ["path", "angles", "velocities", "error", "torques", "coefficients", "robustness"]
+    # every plot loads, PNG links for every plot of the issue; no perturbed-plant runs: said in words
+    names = ["path", "angles", "velocities", "error", "torques", "coefficients"]
     for n in names:
         assert page.locator(f"#plot-{n} img").count() == 1, n
         assert page.locator(f"#plot-{n} img").get_attribute("alt")
+    assert page.locator("#plot-robustness").count() == 0
+    assert "perturbed-plant runs were not requested" in page.inner_text("#no-robustness")
     assert _images_loaded(page, "#plots") == []
 
     # the DLCC shown is the API's
