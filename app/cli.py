@@ -11,6 +11,7 @@ from importlib.metadata import version as package_version
 
 import typer
 
+from app.export_cli import register as register_export
 from app.gateway.cli import register as register_gateway
 from app.robots_cli import register as register_robots
 from app.service_cli import register as register_service
@@ -53,6 +54,7 @@ register_robots(app)
 register_study(app)
 register_service(app)
 register_gateway(app)
+register_export(app)
 
 
 def main() -> None:

@@ -132,10 +132,13 @@ def simulate_zoh(
     rate_hz: float | None = None,
     delay: int = 0,
     substeps: int = SUBSTEPS,
+    law: Callable[[float, np.ndarray], np.ndarray] | None = None,
 ) -> Simulation:
-    """Run the table as deployed (see the module docstring) from ``x0`` for ``duration`` s."""
+    """Run the table as deployed (see the module docstring) from ``x0`` for ``duration`` s.
+    ``law`` ``(t_k, x) -> u`` (N m) replaces the table's own (:func:`controller_law`), e.g. the
+    exported C library's (tests/export); the delay is still applied here."""
     rate = float(rate_hz or table.rate_hz)
-    law = controller_law(table)
+    law = law or controller_law(table)
     too_far = _divergence_check(table, _guide(table))
     n = plant.dof
     ticks = int(np.ceil(duration * rate - 1e-9))

@@ -28,6 +28,7 @@ Figures (rad, N m):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -111,13 +112,16 @@ def verify_table(
     delay: int | None = None,
     rate_hz: float | None = None,
     spectral_radius: bool = True,
+    law: Callable[[float, np.ndarray], np.ndarray] | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
     ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
     ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
     continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
-    skips the sampled-loop spectral radius (reported as None, not part of ``passed``)."""
+    skips the sampled-loop spectral radius (reported as None, not part of ``passed``). ``law``
+    ``(t_k, x) -> u`` (N m) runs another implementation of the table's law in the as-deployed
+    loop (the exported C library; ZOH only; the spectral radius stays the table's)."""
     table = GainTable.from_document(gains_doc)
     hold = hold or table.hold
     delay = table.delay if delay is None else int(delay)
@@ -139,7 +143,7 @@ def verify_table(
         t_out = np.linspace(0.0, reference.duration, steps)
         sim = simulate_continuous(table, plant, payload, actuators, x0, reference.duration, t_out, rtol=rtol)
     else:
-        sim = simulate_zoh(table, plant, payload, actuators, x0, reference.duration, rate_hz=rate, delay=delay)
+        sim = simulate_zoh(table, plant, payload, actuators, x0, reference.duration, rate_hz=rate, delay=delay, law=law)
     limit = torque_tolerance * max(a.joint_stall_torque for a in actuators)
     fig = figures(sim, reference, tolerance, limit)
     x_lin = None if np.any(table.x_ref) else _ticks_of(sim, table)
