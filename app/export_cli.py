@@ -16,7 +16,7 @@ from typing import Any
 
 import typer
 
-from app.export.limits import MAX_BYTES, MAX_ROWS, ExportRefused, Limits, unverified_reason
+from app.export.limits import MAX_BYTES, MAX_ROWS, ExportRefused, Limits, require_gains, unverified_reason
 
 EXPORT_EPILOG = (
     "Example: dlcc solve examples/seed-harmonic.json --out out/ && dlcc export out/result.json --c firmware/"
@@ -69,12 +69,12 @@ def export(
         raise _fail("--c, --mat or --npz: nothing to write; give at least one")
     result = _result_of(source)
     try:
-        why = unverified_reason(result)
+        gains = require_gains(result)
     except ExportRefused as exc:
         raise _fail(str(exc)) from None
+    why = unverified_reason(result)
     if why and not force:
         raise _fail(f"status: {why}; pass --force to export it anyway (recorded in the export)")
-    gains = result["gains"]
     written: list[str] = []
     try:
         if c_dir is not None:

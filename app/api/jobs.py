@@ -21,7 +21,7 @@ from app.api.offloop_body import OffLoopBodyRoute
 from app.api.views import API_PREFIX, JobList, JobView, job_view, responses
 from app.db.models import TERMINAL_STATUSES as TERMINAL
 from app.schemas import JobDocument, JobStatus, ResultDocument
-from app.services import downloads, jobs
+from app.services import controller_download, downloads, jobs
 from app.services.errors import Conflict
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=OffLoopBodyRoute)
@@ -180,6 +180,32 @@ def get_gains(
             headers={"Content-Disposition": f'attachment; filename="gains-{job_id}.csv"'},
         )
     return FileResponse(path, media_type="application/json")
+
+
+@router.get(
+    "/{job_id}/controller.zip",
+    dependencies=[ReadAuth],
+    responses={
+        **responses(401, 404, 409, 422, 503),
+        200: {"description": "The C99 controller library (zip).", "content": {"application/zip": {}}},
+    },
+    summary="Controller as C99 firmware (zip)",
+)
+def get_controller_zip(
+    job_id: JobId,
+    request: Request,
+    store: StoreDep,
+    settings: SettingsDep,
+    force: Annotated[bool, Query(description="Export a controller that did not pass verification.")] = False,
+) -> Response:
+    """``dlcc export --c`` as a download (docs/firmware.md); 409 for an unverified controller
+    unless ``force``."""
+    path = controller_download.controller_file(store, settings.data_dir, request.app.state.heavy_reads, job_id, force)
+    return FileResponse(
+        path,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="controller-{job_id}.zip"'},
+    )
 
 
 @router.post(

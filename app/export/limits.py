@@ -28,11 +28,17 @@ class Limits:
     max_bytes: int = MAX_BYTES
 
 
-def unverified_reason(result: dict[str, Any]) -> str | None:
-    """Why ``result`` (a ``dlcc-result/1`` document) must not be exported unforced, or ``None``
-    when its controller passed the independent verification (:attr:`ResultDocument.verified`)."""
+def require_gains(result: dict[str, Any]) -> dict[str, Any]:
+    """The gain table of ``result``; :class:`ExportRefused` naming ``gains`` when it has none."""
     if not isinstance(result.get("gains"), dict) or not result["gains"]:
         raise ExportRefused("gains", f"the result ({result.get('status', 'no status')}) has no gain table to export")
+    return result["gains"]
+
+
+def unverified_reason(result: dict[str, Any]) -> str | None:
+    """Why ``result`` (a ``dlcc-result/1`` document, or its summary without ``gains`` and
+    ``series``) must not be exported unforced, or ``None`` when its controller passed the
+    independent verification (:attr:`ResultDocument.verified`)."""
     try:
         doc = ResultDocument.from_json({k: v for k, v in result.items() if k not in ("gains", "series")})
     except ValueError:
