@@ -470,13 +470,15 @@ int main(int argc, char **argv) {
 }
 """
 
-MAKEFILE = """# Desktop build of the exported controller (docs/firmware.md). `make` builds both examples.
+MAKEFILE = """# Desktop build of the exported controller (docs/firmware.md). `make` builds both examples;
+# `make cortex-m4` the float32 objects for a Cortex-M4F (no library calls beyond sinf, cosf, sqrtf:
+# -fno-tree-loop-distribute-patterns keeps GCC from turning zeroing loops into memset).
 CC ?= cc
 CFLAGS ?= -std=c99 -Wall -Wextra -Werror -O2
 SRC = dlcc_controller.c dlcc_table.c
 ARM_CC ?= arm-none-eabi-gcc
 ARM_FLAGS = -std=c99 -Wall -Wextra -Werror -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os \\
-\t-ffunction-sections -fdata-sections -DDLCC_FLOAT=1
+\t-ffunction-sections -fdata-sections -fno-tree-loop-distribute-patterns -DDLCC_FLOAT=1
 
 all: example example_f32
 

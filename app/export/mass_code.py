@@ -57,7 +57,8 @@ def mass_code(f: ca.Function) -> MassCode:
     n = f.size1_in(0)
     sp = f.sparsity_out(0)
     rows, cols = sp.get_triplet()
-    lines = [f"  D[{i}] = 0;" for i in range(n * n)] if sp.nnz() < n * n else []
+    filled = {r * n + c for r, c in zip(rows, cols, strict=True)}
+    lines = [f"  D[{i}] = 0;" for i in range(n * n) if i not in filled]  # structural zeros only (no memset)
     counts: Counter[str] = Counter()
     for k in range(f.n_instructions()):
         op = f.instruction_id(k)
