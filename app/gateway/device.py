@@ -5,7 +5,8 @@ status bytes; :mod:`app.gateway.virtual` attaches it to a pseudo-terminal. On AR
 builds the simulated arm from the slot's robot model (:func:`app.solver.plants.independent_plant`
 on the slot's planar links or its URDF blob, the same physics the solver's verification
 integrates); on RUN the stored controller runs on it the way firmware runs it
-(:mod:`app.gateway.run`): once per tick from the slot's own float32 rows, the torque held until the
+(:mod:`app.gateway.run`): once per tick from the slot's own float32 rows (through the slot's compiled
+C export when a C compiler is present, :mod:`app.gateway.native`), the torque held until the
 next tick, the plant integrated in between, the tracking error and the envelope measured at every
 integration step. A run's figures (registers 72 and 76) equal the solver's verification of the
 table the device holds (its float32 rows); the envelope flag is raised only beyond the solver's
@@ -22,10 +23,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from app.export.native import NativeLaw
 from app.gateway import control_table as ct
 from app.gateway import protocol as p
 from app.gateway.envelope import envelope, envelope_allowance, envelope_violation
 from app.gateway.law import SlotController, inverse
+from app.gateway.native import native_enabled, native_law
 from app.gateway.run import SUBSTEPS, RunResult, SampledRun, Tick
 from app.solver.plants import Plant, independent_plant
 
@@ -59,6 +62,7 @@ class GatewayDevice:
         substeps: int = SUBSTEPS,
         rate_hz: int = 1000,
         max_basis: int = 255,
+        native: bool | None = None,
     ) -> None:
         if not 0 <= device_id <= p.MAX_ID:
             raise ValueError(f"device id must be 0..{p.MAX_ID}")
@@ -74,6 +78,8 @@ class GatewayDevice:
         self._slot = bytearray()
         self._decoded: ct.Slot | None = None
         self._plant: tuple[int, Plant] | None = None  # (slot CRC, the arm built from its model)
+        self.native = native_enabled() if native is None else native  # run the compiled export's law
+        self._native: tuple[int, NativeLaw | None] | None = None  # (slot CRC, its compiled law)
         self._pending: tuple[int, bytes] | None = None  # REG_WRITE
         self._run_thread: threading.Thread | None = None
         self._stop_run = threading.Event()
@@ -342,8 +348,10 @@ class GatewayDevice:
         self.regs[ct.ADDR_ERROR_FLAGS] &= ~(ct.FLAG_ENVELOPE | ct.FLAG_TOLERANCE | ct.FLAG_DIVERGED)
         self._stop_run.clear()
         self._set_state(ct.STATE_RUNNING)
-        run = SampledRun(self._decoded, self._plant[1], self.substeps)
-        self._run_thread = threading.Thread(target=self._run, args=(run,), name="gateway-run", daemon=True)
+        slot, crc, plant = self._decoded, self._plant[0], self._plant[1]
+        self._run_thread = threading.Thread(
+            target=self._run, args=(slot, crc, plant), name="gateway-run", daemon=True
+        )
         self._run_thread.start()
         return 0
 
@@ -400,9 +408,24 @@ class GatewayDevice:
         elif tick.tick % 20 == 0:
             time.sleep(0)
 
-    def _run(self, run: SampledRun) -> None:
-        """The run thread: advance ``run`` tick by tick (telemetry, stop, pacing), then set the
-        flags and the final state."""
+    def _compiled(self, slot: ct.Slot, crc: int) -> NativeLaw | None:
+        """The slot's compiled law (built on the first run of a slot), or None: the Python law."""
+        if not self.native:
+            return None
+        if self._native is None or self._native[0] != crc:
+            self._native = (crc, native_law(slot, crc))
+        return self._native[1]
+
+    def _run(self, slot: ct.Slot, crc: int, plant: Plant) -> None:
+        """The run thread: build the run (with the compiled law when there is one), advance it
+        tick by tick (telemetry, stop, pacing), then set the flags and the final state."""
+        try:
+            run = SampledRun(slot, plant, self.substeps, self._compiled(slot, crc))
+        except Exception:
+            with self._tel_lock:
+                self._flag(ct.FLAG_DIVERGED)
+                self._set_state(ct.STATE_FAULT)
+            raise
         res = run.result
         self.last_run = res
         wall0 = time.monotonic()

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.export.native import NativeLaw
 from app.gateway.envelope import envelope_violation
 from app.gateway.law import SlotController
 from app.gateway.slot import Slot
@@ -67,26 +68,30 @@ class RunResult:
     wall_s: float = 0.0
     completed: bool = False
     diverged: bool = False
+    law: str = "python"  # what computed the torques: "c" (the compiled export) or "python"
 
 
 class SampledRun:
     """One run of ``slot`` on ``plant``; iterate :meth:`ticks` to advance it tick by tick and
     read :attr:`result` (filled as it goes)."""
 
-    def __init__(self, slot: Slot, plant: Plant, substeps: int = SUBSTEPS) -> None:
+    def __init__(self, slot: Slot, plant: Plant, substeps: int = SUBSTEPS, native: NativeLaw | None = None) -> None:
         if plant.dof != slot.dof:
             raise ValueError(f"the plant has {plant.dof} joints, the slot {slot.dof}")
         self.slot = slot
         self.plant = plant
         self.law = SlotController(slot)
+        self.native = native  # the compiled export of the slot (app.gateway.native), else the Python law
         self.substeps = max(1, int(substeps))
         self.q_d = slot.q_d.astype(np.float64)  # row k: the desired path at tick k
         self.final_only = slot.tracking_mode == "final"
-        self.result = RunResult()
+        self.result = RunResult(law="c" if native is not None else "python")
         self._worst = 0.0
         self._viol = 0.0
 
     def _commanded(self, k: int, x: np.ndarray) -> np.ndarray:
+        if self.native is not None:
+            return self.native.law(k, x)[0]
         n = self.slot.dof
         return self.law.tick_torque(k, x, self.plant.mass_matrix(x[:n], self.slot.payload_kg))
 
