@@ -31,7 +31,9 @@ def test_version_prints_the_package_version() -> None:
     assert r.stdout.strip() == f"dlcc {PYPROJECT['project']['version']}"
 
 
-@pytest.mark.parametrize("command", [[], ["solve"], ["serve"], ["worker"], ["gateway-sim"], ["db", "upgrade"]])
+@pytest.mark.parametrize(
+    "command", [[], ["solve"], ["serve"], ["worker"], ["gateway-sim"], ["db", "upgrade"], ["export"]]
+)
 def test_help_shows_no_bool_type_on_flags(command: list[str]) -> None:
     r = _dlcc(*command, "--help")
     assert r.returncode == 0, r.stderr

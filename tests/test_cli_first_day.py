@@ -87,7 +87,7 @@ def test_an_unknown_field_suggests_the_one_meant_in_the_api(tmp_path: Path) -> N
 @pytest.mark.parametrize(
     "command",
     [["solve"], ["robots"], ["study"], ["load-diagram"], ["serve"], ["worker"], ["gateway-sim"], ["compose-env"],
-     ["db", "upgrade"]],
+     ["export"], ["db", "upgrade"]],
 )  # fmt: skip
 def test_every_command_help_carries_an_example(command: list[str]) -> None:
     r = _dlcc(*command, "--help")

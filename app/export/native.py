@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -87,7 +88,7 @@ class NativeLaw:
         self.lib.dlcc_mass_matrix(self._p(qq), self._p(D))
         return D.reshape(self.n, self.n).astype(np.float64)
 
-    def loop_law(self, rate_hz: float):  # noqa: ANN201 - a (t, x) -> u callable
+    def loop_law(self, rate_hz: float) -> Callable[[float, np.ndarray], np.ndarray]:
         """``(t_k, x) -> u`` for :func:`app.solver.sampled.simulate_zoh`: ``dlcc_law`` at tick
         ``round(t_k * rate_hz)`` (the delay stays the simulation's)."""
         return lambda t, x: self.law(int(round(t * rate_hz)), x)[0]
