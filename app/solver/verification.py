@@ -31,6 +31,7 @@ Figures (rad, N m):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -118,13 +119,16 @@ def verify_table(
     spectral_radius: bool = True,
     load_limits: LoadLimits | None = None,
     motion_limits: dict[str, Any] | None = None,
+    law: Callable[[float, np.ndarray], np.ndarray] | None = None,
 ) -> tuple[dict[str, Any], Simulation]:
     """Run a gain-table document on the (possibly perturbed) independent plant; figures and run.
 
     ``hold``, ``delay`` and ``rate_hz`` default to the table's own (``sampled`` in the document;
     ZOH, no delay, the table's rate); ``sample_rate`` (Hz) and ``rtol`` only matter for the
     continuous diagnostic (its output grid and solve_ivp tolerance). ``spectral_radius=False``
-    skips the sampled-loop spectral radius (reported as None, not part of ``passed``).
+    skips the sampled-loop spectral radius (reported as None, not part of ``passed``). ``law``
+    ``(t_k, x) -> u`` (N m) runs another implementation of the table's law in the as-deployed
+    loop (the exported C library; ZOH only; the spectral radius stays the table's).
     ``load_limits``: the job's flange and RMS limits, measured into ``utilisation``
     (:func:`load_limits.utilisation_rows`); ``motion_limits`` (per quantity, one value per joint or
     None; ``MotionLimits.document()``): the limits the run's acceleration, jerk and torque rate are
@@ -150,7 +154,7 @@ def verify_table(
         t_out = np.linspace(0.0, reference.duration, steps)
         sim = simulate_continuous(table, plant, payload, actuators, x0, reference.duration, t_out, rtol=rtol)
     else:
-        sim = simulate_zoh(table, plant, payload, actuators, x0, reference.duration, rate_hz=rate, delay=delay)
+        sim = simulate_zoh(table, plant, payload, actuators, x0, reference.duration, rate_hz=rate, delay=delay, law=law)
     limit = torque_tolerance * max(a.joint_stall_torque for a in actuators)
     fig = figures(sim, reference, tolerance, limit)
     x_lin = None if np.any(table.x_ref) else _ticks_of(sim, table)
