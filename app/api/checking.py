@@ -8,13 +8,16 @@ ran in a thread), not the event loop.
   its wait); one that waited ``DLCC_VALIDATION_TIMEOUT`` s for a free process is withdrawn:
   :class:`CheckBusy` (503, ``Retry-After``). So is a new one while more than ``QUEUE_FACTOR`` x
   workers are waiting.
-- A check that started but did not finish in time is answered as a field-named problem
-  (``(document)``: "checking this document took longer than ... s"), and its process is ended
-  (the pool is replaced; checks that shared it are answered :class:`CheckBusy`).
+- A check that started but did not finish in time has its process ended (the pool is replaced;
+  checks that shared it are answered :class:`CheckBusy`), and whose fault it was is read from the
+  CPU time its process spent on it: at least :data:`OWN_WORK_SHARE` of the cap means the document
+  is too heavy, a field-named problem (``(document)``: "checking this document takes more than
+  ... s of computing"); less means the check was starved by the machine's load, a server
+  condition: :class:`CheckBusy` (503, ``Retry-After``).
+- A study's points (:meth:`DocumentChecker.check_many`) are checked in the same processes, split
+  among them, all within one cap of ``DLCC_VALIDATION_TIMEOUT`` s (a study is one request).
 - A check that crashed is logged with its traceback; the caller sees a reason, never the
   exception's text.
-- Numbers of no physical size are refused first, with their field named
-  (:func:`app.services.numbers.out_of_range`).
 """
 
 from __future__ import annotations
@@ -24,18 +27,23 @@ import logging
 import multiprocessing
 import os
 import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from app.schemas import JobDocument
-from app.services import numbers, validation
-from app.services.errors import ServiceError
+import psutil
+
+from app.services import validation
+from app.services.errors import DocumentRejected, ServiceError
 from app.settings import Settings
 
 log = logging.getLogger("dlcc.api.checking")
 
 QUEUE_FACTOR = 4
+STARTS_KEPT = 256
+OWN_WORK_SHARE = 0.5  # CPU s / cap: a timed-out check that computed this long was the document's fault
 CRASHED = "could not be checked ("
 CRASH_REASON = "the document could not be checked (an internal error, logged on the server)"
 
@@ -57,12 +65,16 @@ def public_problems(problems: list[tuple[str, str]]) -> list[tuple[str, str]]:
     return out
 
 
-def check_in_worker(document: Any, settings: Settings) -> validation.CheckedDocument:
-    """One check, run in a pool process: numbers first, then :func:`app.services.validation.check`."""
-    raw = document.model_dump(mode="python") if isinstance(document, JobDocument) else document
-    big = numbers.out_of_range(raw)
-    if big:
-        return validation.CheckedDocument(None, big)
+_started: Any = None  # in a pool process: the queue its checks announce themselves on
+
+
+def _announce(task: int) -> None:
+    """Tell the server which process runs check ``task`` and its CPU time (s) at the start."""
+    if _started is not None:
+        _started.put((task, os.getpid(), time.process_time()))
+
+
+def _one(document: Any, settings: Settings) -> validation.CheckedDocument:
     try:
         checked = validation.check(document, settings)
     except Exception:  # validation promises not to raise; if it does, the caller gets a reason
@@ -71,14 +83,33 @@ def check_in_worker(document: Any, settings: Settings) -> validation.CheckedDocu
     return validation.CheckedDocument(checked.job, public_problems(checked.problems))
 
 
+def check_in_worker(document: Any, settings: Settings, task: int = 0) -> validation.CheckedDocument:
+    """One check, run in a pool process: :func:`app.services.validation.check`."""
+    _announce(task)
+    return _one(document, settings)
+
+
+def check_all_in_worker(documents: list[Any], settings: Settings, task: int = 0) -> list[list[tuple[str, str]]]:
+    """The problems of each of ``documents`` (a study's points), run in a pool process."""
+    _announce(task)
+    return [_one(document, settings).problems for document in documents]
+
+
 CHECK_NICE = 10  # checks yield the CPU to the server's own requests
 
 
-def _warm() -> None:
-    """Pool initializer: lower the process's priority, import the checks' modules."""
+def _warm(started: Any = None) -> None:
+    """Pool initializer: keep the queue checks announce themselves on, lower the process's
+    priority, import the checks' modules."""
+    global _started
+    _started = started
     os.nice(CHECK_NICE)
     import app.solver.problem  # noqa: F401
     import app.solver.urdf  # noqa: F401
+
+
+class TooHeavy(Exception):
+    """A check computed for most of its time cap and did not finish: the document's fault."""
 
 
 class DocumentChecker:
@@ -92,14 +123,21 @@ class DocumentChecker:
         self._lock = threading.Lock()
         self._pool: ProcessPoolExecutor | None = None
         self._free: asyncio.Semaphore | None = None  # processes free for a check (event loop side)
+        self._context = multiprocessing.get_context("spawn")
+        self._started: Any = None  # (task, pid, CPU s at start) from the pool's processes
+        self._starts: dict[int, tuple[int, float]] = {}
+        self._tasks = 0
 
     def _executor(self) -> ProcessPoolExecutor:
         with self._lock:
             if self._pool is None:
+                if self._started is None:
+                    self._started = self._context.Queue()
                 self._pool = ProcessPoolExecutor(
                     self.settings.validation_workers,
-                    mp_context=multiprocessing.get_context("spawn"),
+                    mp_context=self._context,
                     initializer=_warm,
+                    initargs=(self._started,),
                 )
             return self._pool
 
@@ -110,7 +148,41 @@ class DocumentChecker:
             pool.submit(int)
 
     async def check(self, document: Any) -> validation.CheckedDocument:
-        """Check ``document``; raises :class:`CheckBusy` when the pool is saturated."""
+        """Check ``document``; raises :class:`CheckBusy` when the pool is saturated or the check
+        was starved of CPU."""
+        deadline = time.monotonic() + self.timeout
+        try:
+            return await self._slot(deadline, check_in_worker, document)
+        except TooHeavy:
+            reason = f"checking this document takes more than {self.timeout:g} s of computing; make it smaller"
+            return validation.CheckedDocument(None, [("(document)", reason)])
+
+    async def check_many(self, documents: list[Any]) -> list[list[tuple[str, str]]]:
+        """The problems of each of ``documents`` (a study's points), split among the pool's
+        processes, all within one cap of ``DLCC_VALIDATION_TIMEOUT`` s. Raises :class:`CheckBusy`
+        as :meth:`check`; points too heavy to check in the cap are one problem of ``points``."""
+        if not documents:
+            return []
+        deadline = time.monotonic() + self.timeout
+        parts = min(self.settings.validation_workers, len(documents))
+        size = -(-len(documents) // parts)
+        chunks = [documents[i : i + size] for i in range(0, len(documents), size)]
+        outcomes = await asyncio.gather(
+            *(self._slot(deadline, check_all_in_worker, chunk) for chunk in chunks), return_exceptions=True
+        )
+        if any(isinstance(o, TooHeavy) for o in outcomes):
+            reason = (
+                f"checking the study's {len(documents)} points takes more than {self.timeout:g} s of computing; "
+                "use fewer points or a lighter base document"
+            )
+            raise DocumentRejected([("axes", reason)])
+        for outcome in outcomes:
+            if isinstance(outcome, BaseException):
+                raise outcome
+        return [problems for chunk in outcomes for problems in chunk]  # type: ignore[union-attr]
+
+    async def _slot(self, deadline: float, fn: Callable[..., Any], payload: Any) -> Any:
+        """``fn(payload, settings, task)`` in a free pool process, by ``deadline`` (monotonic s)."""
         with self._lock:
             if self._pending >= self.limit:
                 raise CheckBusy(f"{self._pending} documents are being checked; retry in a few seconds")
@@ -119,32 +191,72 @@ class DocumentChecker:
             if self._free is None:
                 self._free = asyncio.Semaphore(self.settings.validation_workers)
             try:
-                await asyncio.wait_for(self._free.acquire(), self.timeout)
+                await asyncio.wait_for(self._free.acquire(), max(deadline - time.monotonic(), 0.0))
             except TimeoutError:
                 raise CheckBusy("the service is busy checking other documents; retry in a few seconds") from None
             try:
-                return await self._run(document)
+                return await self._run(fn, payload, deadline)
             finally:
                 self._free.release()
         finally:
             with self._lock:
                 self._pending -= 1
 
-    async def _run(self, document: Any) -> validation.CheckedDocument:
+    async def _run(self, fn: Callable[..., Any], payload: Any, deadline: float) -> Any:
         pool = self._executor()
+        with self._lock:
+            self._tasks += 1
+            task = self._tasks
+        started = time.monotonic()
         try:
-            future: Future[validation.CheckedDocument] = pool.submit(check_in_worker, document, self.settings)
-            return await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(future)), self.timeout)
-        except TimeoutError:
-            log.warning("a document check took longer than %g s: its process is ended", self.timeout)
-            self._replace(pool)
-            return validation.CheckedDocument(
-                None,
-                [("(document)", f"checking this document took longer than {self.timeout:g} s; make it smaller")],
+            future: Future[Any] = pool.submit(fn, payload, self.settings, task)
+            return await asyncio.wait_for(
+                asyncio.shield(asyncio.wrap_future(future)), max(deadline - time.monotonic(), 0.0)
             )
+        except TimeoutError:
+            computed = self._computed(task)
+            self._replace(pool)
+            waited = time.monotonic() - started
+            log.warning("a document check ran %.1f s (%.1f s of CPU): its process is ended", waited, computed)
+            if computed >= OWN_WORK_SHARE * self.timeout:
+                raise TooHeavy from None
+            raise CheckBusy(
+                f"the server is loaded: a check got {computed:.1f} s of computing in {waited:.0f} s; "
+                "retry in a few seconds"
+            ) from None
         except BrokenProcessPool:
             self._replace(pool)
             raise CheckBusy("the document checker restarted; retry in a few seconds") from None
+        finally:
+            self._drain()
+            with self._lock:
+                self._starts.pop(task, None)
+
+    def _drain(self) -> None:
+        """Read the processes' announcements (every check sends one) into ``_starts``."""
+        with self._lock:
+            while self._started is not None:
+                try:
+                    number, pid, cpu = self._started.get_nowait()
+                except Exception:  # queue.Empty; the queue is only read here
+                    break
+                self._starts[number] = (pid, cpu)
+            if len(self._starts) > STARTS_KEPT:  # announcements that came after their check's end
+                for number in sorted(self._starts)[:-STARTS_KEPT]:
+                    del self._starts[number]
+
+    def _computed(self, task: int) -> float:
+        """CPU time (s) the process running ``task`` has spent on it so far; 0 if it never started."""
+        self._drain()
+        with self._lock:
+            start = self._starts.get(task)
+        if start is None:
+            return 0.0
+        try:
+            times = psutil.Process(start[0]).cpu_times()
+        except psutil.Error:
+            return 0.0
+        return max(times.user + times.system - start[1], 0.0)
 
     def _replace(self, pool: ProcessPoolExecutor) -> None:
         """End ``pool``'s processes (a check over its time cap) and start afresh on next use."""

@@ -18,6 +18,7 @@ from app.api.views import API_PREFIX, responses
 from app.db.studies import StudyStore
 from app.schemas.study import StudyList, StudyRequest, StudyView
 from app.services import studies
+from app.services.errors import DocumentRejected
 
 router = APIRouter(prefix="/studies", tags=["studies"], route_class=OffLoopBodyRoute)
 
@@ -38,13 +39,21 @@ def _store(store: StoreDep) -> StudyStore:
     description="Expands the base document over the axes (every combination; the first axis varies slowest), "
     "checks every point like a job, stores the study and one job per point in one transaction, and queues "
     "the jobs. Answers 201 with the study and its URL in `Location`. A bad axis path or an invalid point is "
-    "a 422 naming `axes.N.path` or `points.N.<field>` and the values of that point.",
+    "a 422 naming `axes.N.path` or `points.N.<field>` and the values of that point. The points are checked off "
+    "the event loop within one time cap (`DLCC_VALIDATION_TIMEOUT`); a saturated checker answers 503 with "
+    "`Retry-After`.",
 )
 async def submit_study(
-    body: StudyRequest, response: Response, store: StoreDep, queue: QueueDep, settings: SettingsDep
+    body: StudyRequest, request: Request, response: Response, store: StoreDep, queue: QueueDep, settings: SettingsDep
 ) -> StudyView:
     study_store = _store(store)
-    study = await run_in_threadpool(studies.create, study_store, queue, settings, body)
+    points = await run_in_threadpool(studies.points_of, body, settings)
+    # the points are checked as jobs are: in the checker's processes, within its time cap
+    found = await request.app.state.checker.check_many([p.document for p in points])
+    problems = studies.point_problems(points, found)
+    if problems:
+        raise DocumentRejected(problems)
+    study = await run_in_threadpool(studies.create, study_store, queue, settings, body, points)
     response.headers["Location"] = f"{API_PREFIX}/studies/{study.id}"
     return await run_in_threadpool(studies.view, study_store, study.id)
 

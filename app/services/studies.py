@@ -4,7 +4,8 @@ binds).
 
 Expansion (:func:`expand`) is shared by the API and ``dlcc study``: each axis path is resolved
 against the base document (``*`` becomes every list index), every combination of values is
-written into a copy of the base, and each copy is checked by :func:`app.services.validation.check`.
+written into a copy of the base, and each copy is checked by :func:`app.services.validation.check`
+(the API runs those checks in its checker processes, with their time cap).
 Every problem names the axis (``axes.0.path``) or the point (``points.3.trajectory.duration``)
 and the reason; nothing is stored unless every point is valid.
 
@@ -128,8 +129,19 @@ def _assign(sparse: dict[str, Any], full: dict[str, Any], segs: list[Segment], v
 
 
 def expand(request: StudyRequest, settings: Settings) -> list[Point]:
-    """Every point of the study, each checked. Raises :class:`DocumentRejected` with every
-    problem (axis paths first; then up to :data:`MAX_REPORTED_POINTS` invalid points)."""
+    """Every point of the study, each checked here (:func:`app.services.validation.check`; the
+    API checks them in its checker processes instead: :func:`points_of` then
+    :func:`point_problems`). Raises :class:`DocumentRejected` with every problem (axis paths
+    first; then up to :data:`MAX_REPORTED_POINTS` invalid points)."""
+    points = points_of(request, settings)
+    problems = point_problems(points, [validation.check(p.document, settings).problems for p in points])
+    if problems:
+        raise DocumentRejected(problems)
+    return points
+
+
+def points_of(request: StudyRequest, settings: Settings) -> list[Point]:
+    """Every point of the study, unchecked. Raises :class:`DocumentRejected` for bad axes."""
     sparse = request.base.model_dump(mode="json", exclude_unset=True)
     full = request.base.model_dump(mode="json")
     targets, problems = [], []
@@ -154,17 +166,15 @@ def expand(request: StudyRequest, settings: Settings) -> list[Point]:
             for segs in concrete:
                 _assign(doc, full, segs, value)
         points.append(Point(dict(zip(paths, combo, strict=True)), doc))
-    problems = _check_points(points, settings)
-    if problems:
-        raise DocumentRejected(problems)
     return points
 
 
-def _check_points(points: list[Point], settings: Settings) -> list[tuple[str, str]]:
+def point_problems(points: list[Point], found_per_point: list[list[tuple[str, str]]]) -> list[tuple[str, str]]:
+    """The points' problems (``found_per_point``, one list per point) as the study's: each field
+    prefixed ``points.N.`` and each reason with the point's axis values."""
     problems: list[tuple[str, str]] = []
     bad = 0
-    for i, point in enumerate(points):
-        found = validation.check(point.document, settings).problems
+    for i, (point, found) in enumerate(zip(points, found_per_point, strict=True)):
         if not found:
             continue
         bad += 1
@@ -242,10 +252,12 @@ def job_name(name: str, values: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------------- service
-def create(store: StudyStore, queue: JobQueue, settings: Settings, request: StudyRequest) -> Study:
-    """Expand, store the study with one queued job per point (one transaction), then queue the
-    jobs. Raises :class:`DocumentRejected`."""
-    points = expand(request, settings)
+def create(
+    store: StudyStore, queue: JobQueue, settings: Settings, request: StudyRequest, points: list[Point] | None = None
+) -> Study:
+    """Expand (unless given the checked ``points``), store the study with one queued job per point
+    (one transaction), then queue the jobs. Raises :class:`DocumentRejected`."""
+    points = expand(request, settings) if points is None else points
     spec = request.model_dump(mode="json", exclude_unset=True, exclude={"name"})
     rows = [(p.values, p.document, job_name(request.name, p.values)) for p in points]
     study = store.create(request.name, spec, rows)

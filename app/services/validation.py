@@ -1,4 +1,5 @@
-"""Is a job document acceptable? One path: the schema (:class:`JobDocument`), then the solver's
+"""Is a job document acceptable? One path: numbers of a physical size
+(:func:`app.services.numbers.out_of_range`), the schema (:class:`JobDocument`), then the solver's
 service's request limits (cheap estimates of the work and memory a job implies: gain-table rows,
 NLP variables, result size, IK work, planned solves), then the solver's model checks by building
 the problem once (:func:`app.solver.problem.build_problem`: joint counts, expression syntax,
@@ -26,6 +27,7 @@ from app.schemas import (
     WaypointsTrajectory,
     format_validation_errors,
 )
+from app.services import numbers
 from app.services.local_checks import local_problems, merge
 from app.settings import Settings
 from app.solver.errors import SpecError
@@ -58,6 +60,9 @@ def check(document: Any, settings: Settings | None) -> CheckedDocument:
     with the single-field checks (:func:`app.services.local_checks.local_problems`), then the
     service's limits together with them; the whole-model checks (``build_problem``) run on a
     document without any of those. ``settings=None`` (the CLI): no service limits."""
+    big = numbers.out_of_range(document.model_dump(mode="python") if isinstance(document, JobDocument) else document)
+    if big:  # before the schema: a JobDocument's own ranges leave many fields unbounded above
+        return CheckedDocument(None, big)
     if isinstance(document, JobDocument):
         job = document
         local = local_problems(document.model_dump(mode="json"))

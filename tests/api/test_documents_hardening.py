@@ -3,17 +3,22 @@ refused with the field named, or answered without the server's internals."""
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from app.web import plots
+from bench._attack_docs import slow_document
 from tests.api.harness import AUTH, REPO, TOKEN, quick_job, small_job
 from tests.api.security_app import app_client, submit_form
 from tests.services.conftest import finished_job
@@ -181,3 +186,100 @@ def test_compare_echoes_no_ids_of_the_callers_choosing(tmp_path: Path) -> None:
         r = c.get("/compare", params={"ids": "INJECTED-TEXT,00000000-0000-0000-0000-000000000000"})
         assert r.status_code == 404
         assert "INJECTED" not in r.text and "00000000-0000" not in r.text and "2 of the requested jobs" in r.text
+
+
+# ---------------------------------------------------------------------------- issue 28, items 3 and 8
+def _study(axes: list[dict[str, Any]], base: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {"name": "hardening", "base": base or small_job("study"), "axes": axes}
+
+
+def test_a_study_axis_of_no_physical_size_is_refused_naming_the_point(tmp_path: Path) -> None:
+    with app_client(tmp_path) as c:
+        r = c.post("/api/v1/studies", json=_study([{"path": "tolerance", "values": [0.1, 1e300]}]), headers=AUTH)
+        assert r.status_code == 422, r.text
+        (problem,) = r.json()["detail"]
+        assert problem["field"] == "points.1.tolerance"
+        assert "at tolerance = 1e+300" in problem["reason"] and "out of range" in problem["reason"]
+        assert c.get("/api/v1/jobs").json()["total"] == 0
+
+
+def _warm_up(c: Any, name: str) -> None:
+    """Submit a light job until the checker's processes are up (their imports take seconds)."""
+    deadline = time.monotonic() + 90
+    while c.post("/api/v1/jobs", json=small_job(name), headers=AUTH).status_code != 202:
+        assert time.monotonic() < deadline, "the checker never came up"
+
+
+def _health_probe(c: Any, stop: threading.Event, times: list[float]) -> None:
+    while not stop.is_set():
+        t0 = time.perf_counter()
+        assert c.get("/health").status_code == 200
+        times.append(time.perf_counter() - t0)
+        time.sleep(0.05)
+
+
+def test_a_study_too_heavy_to_check_is_refused_within_the_cap_off_the_event_loop(tmp_path: Path) -> None:
+    """30 points of a 20-waypoint IK document (about 2 s of checking each on this machine): the
+    study is answered within the 3 s cap, not after a minute, and /health is served meanwhile."""
+    axes = [{"path": "tolerance", "start": 0.1, "stop": 0.4, "num": 30}]
+    with app_client(tmp_path, validation_timeout=3.0, max_ik_work=100_000_000) as c:
+        _warm_up(c, "warm")
+        stop, times = threading.Event(), []
+        probe = threading.Thread(target=_health_probe, args=(c, stop, times))
+        probe.start()
+        t0 = time.perf_counter()
+        r = c.post("/api/v1/studies", json=_study(axes, slow_document(waypoints=20)), headers=AUTH)
+        took = time.perf_counter() - t0
+        stop.set()
+        probe.join()
+        assert r.status_code == 422, r.text
+        (problem,) = r.json()["detail"]
+        assert problem["field"] == "axes" and "takes more than 3 s of computing" in problem["reason"]
+        assert took < 8.0, took
+        assert len(times) >= 10 and max(times) < 0.5, times
+        assert c.get("/api/v1/jobs").json()["total"] == 1  # the warm-up job only
+        light = c.post("/api/v1/studies", json=_study(axes), headers=AUTH)  # 30 light points pass the cap
+        assert light.status_code == 201 and light.json()["total"] == 30
+
+
+def test_a_check_starved_by_load_is_503_with_retry_after_not_a_document_error(tmp_path: Path) -> None:
+    """A checker process that gets no CPU (stopped, as by a saturated machine) is the server's
+    condition: the job and the study are answered 503 with Retry-After; once it runs again the
+    same documents are accepted."""
+    with app_client(tmp_path, validation_timeout=2.0) as c:
+        _warm_up(c, "warm")
+        pool = c.app.state.checker._pool
+        pids = [p.pid for p in pool._processes.values()]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            job = c.post("/api/v1/jobs", json=small_job("starved"), headers=AUTH)
+            assert job.status_code == 503, job.text
+            assert int(job.headers["retry-after"]) > 0 and "loaded" in job.json()["detail"]
+        finally:
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGCONT)
+        _warm_up(c, "warm again")
+        pids = [p.pid for p in c.app.state.checker._pool._processes.values()]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            study = c.post("/api/v1/studies", json=_study([{"path": "tolerance", "values": [0.1, 0.2]}]), headers=AUTH)
+            assert study.status_code == 503 and int(study.headers["retry-after"]) > 0, study.text
+        finally:
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGCONT)
+        _warm_up(c, "starved")
+        names = [j["name"] for j in c.get("/api/v1/jobs").json()["items"]]
+        assert sorted(names) == ["starved", "warm", "warm again"]
+
+
+def test_a_document_too_heavy_to_check_is_still_its_own_422(tmp_path: Path) -> None:
+    with app_client(tmp_path, validation_timeout=2.0, max_ik_work=100_000_000) as c:
+        _warm_up(c, "warm")
+        r = c.post("/api/v1/jobs", json=slow_document(waypoints=200), headers=AUTH)
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"][0]["field"] == "(document)"
+        assert "takes more than 2 s of computing" in r.json()["detail"][0]["reason"]
