@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
+from app.solver.allocation import allocation_failed
 from app.solver.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
@@ -480,6 +481,9 @@ class Transcription:
             raise cb.cancelled
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
+        iterations = int(stats.get("iter_count", 0))
+        if allocation_failed(status, iterations):  # raised, so the job fails instead of reading as infeasible
+            raise MemoryError(f"the {stage} solve ended {status} at iteration {iterations} with its memory exhausted")
         w = np.asarray(sol["x"]).ravel()
         return self._result(w, sol, status, stats, seconds, stage)
 

@@ -4,6 +4,7 @@ until it is written, no message taken that cannot be claimed, the per-child memo
 
 from __future__ import annotations
 
+import json
 import logging
 import pickle
 import threading
@@ -17,7 +18,7 @@ from sqlalchemy import text
 from app.db.migrate import upgrade
 from app.db.repo import JobStore
 from app.settings import Settings
-from tests.api.harness import Service, quick_job, small_job, solver_children
+from tests.api.harness import REPO, Service, quick_job, small_job, solver_children
 from tests.conftest import require
 from tests.worker.private_services import PrivatePostgres, PrivateRedis, available, postgres_bin
 from worker.consumer import Worker
@@ -206,6 +207,29 @@ def test_a_solver_child_over_its_memory_limit_fails_the_job_with_that_reason(ser
     assert seen_limit in (None, limit)  # the OS holds the child to it (when seen alive)
     assert done["status"] == "failed"
     assert done["error"].startswith("memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = 0.279 GiB)"), done["error"]
+
+
+@pytest.mark.slow
+def test_a_solve_out_of_memory_is_failed_with_the_memory_limit_not_reported_infeasible(service_factory) -> None:
+    """Issue 28, item 5: under 400 MB MUMPS's allocation fails inside IPOPT, which ends the seed's
+    bound solve Restoration_Failed at iteration 1; that was reported as an infeasible path with a
+    physical reason. The same job under 2 GiB succeeds (so the path is feasible): under the small
+    limit the job must fail, naming the memory limit."""
+    document = json.loads((REPO / "examples" / "seed-harmonic.json").read_text())
+    outcomes = {}
+    for limit in (400_000_000, 2 * 2**30):
+        svc: Service = service_factory(job_memory_limit=limit)
+        svc.start_api()
+        svc.start_worker()
+        with svc.client() as c:
+            job = svc.submit(c, document)
+            outcomes[limit] = svc.wait_status(c, job["id"], {"succeeded", "infeasible", "failed"}, timeout=300)
+        svc.stop()
+    assert outcomes[2 * 2**30]["status"] == "succeeded", outcomes[2 * 2**30]
+    small = outcomes[400_000_000]
+    assert small["status"] == "failed", small
+    assert small["error"].startswith("memory limit exceeded (DLCC_JOB_MEMORY_LIMIT = 0.373 GiB)"), small["error"]
+    assert "Restoration_Failed at iteration" in small["error"], small["error"]
 
 
 def test_the_queue_works_behind_requirepass_and_compose_sets_one(tmp_path: Path) -> None:
