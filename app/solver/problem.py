@@ -5,6 +5,7 @@ Units: rad, rad/s, N m, s, kg. Torques are joint torques (after the gear).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,9 +16,12 @@ from app.schemas import JobDocument, PayloadBodySpec, PlanarRobotSpec, UrdfRobot
 from app.solver.actuators import Actuator, envelope
 from app.solver.collocation import Collocation, Grid
 from app.solver.errors import SpecError
+from app.solver.inertia_path import MAX_CONDITION, worst_on_path
 from app.solver.models import actuators_from_spec, arm_from_spec, payload_body, resolve_robot
 from app.solver.robots import ArmFunctions
 from app.solver.trajectories import Reference, build_reference
+
+log = logging.getLogger("dlcc.solver")
 
 MIN_INERTIA_RATIO = 1e-12  # smallest eigenvalue of D(q) accepted, relative to its largest entry
 
@@ -117,7 +121,36 @@ def build_problem(spec: JobDocument) -> Problem:
     _check_limits(problem)
     if isinstance(planar, UrdfRobotSpec):
         _check_dynamics(arm, np.asarray(reference.x0[:n], dtype=float), "at the start of the trajectory")
+        _check_inertia_along(arm, reference, planar.joints)
     return problem
+
+
+def _check_inertia_along(arm: ArmFunctions, reference: Reference, joints: list[str]) -> None:
+    """D(q) must be well conditioned along the whole path (:mod:`app.solver.inertia_path`), or
+    the job would fail inverting it mid-solve; refused naming ``robot.urdf`` and the joint."""
+    worst = worst_on_path(arm, reference)
+    if worst.condition <= MAX_CONDITION:
+        return
+    i = worst.joint
+    q = ", ".join(f"{v:.3g}" for v in worst.q)
+    raise SpecError(
+        "robot.urdf",
+        f"the joint-space inertia D(q) is singular or nearly so at t = {worst.t:.3g} s of the path (q = [{q}] rad; "
+        f"smallest eigenvalue {worst.smallest:.3g} kg m^2, condition number {worst.condition:.3g} > "
+        f"{MAX_CONDITION:.0e}), along joint {i + 1} ('{joints[i]}', robot.joints.{i}): no link it moves has inertia "
+        f"about its axis there. Check that joint's <axis> (URDF's default is 1 0 0) and the links' inertias",
+    )
+
+
+def backend_refusal(backend: str) -> str:
+    """Why a dynamics library could not use a URDF our parser accepted, in words (its exception
+    text names Python internals, not the document)."""
+    other = "; or try robot.dynamics 'rnea'" if backend != "rnea" else ""
+    return (
+        f"the dynamics model could not be built: the '{backend}' dynamics library could not read this URDF. It "
+        "reads plain URDF only: the <robot> element near the start (no long comment or prolog before it), "
+        f"<link>, <joint> and <inertial> elements, no xacro macros{other}"
+    )
 
 
 def _check_dynamics(arm: ArmFunctions, q: np.ndarray, where: str = "") -> None:
@@ -133,9 +166,10 @@ def _check_dynamics(arm: ArmFunctions, q: np.ndarray, where: str = "") -> None:
         C = np.asarray(arm.coriolis(q, np.zeros_like(q), 0.0), dtype=float)
     except SpecError:
         raise
-    except Exception as exc:  # the backend's own failure, whatever its type
-        last = (str(exc).strip().splitlines() or [""])[-1][:300]
-        raise SpecError(field, f"the dynamics model could not be built ({type(exc).__name__}: {last})") from None
+    except Exception as exc:  # the backend's own failure, whatever its type: logged, answered in words
+        backend = str(getattr(arm, "backend", "urdf"))
+        log.warning("the %s dynamics backend refused a URDF: %s: %s", backend, type(exc).__name__, exc)
+        raise SpecError(field, backend_refusal(backend)) from None
     if not (np.all(np.isfinite(D)) and np.all(np.isfinite(G)) and np.all(np.isfinite(C))):
         raise SpecError(field, f"the dynamics are not finite{at} (masses, inertias or lengths too large)")
     eig, vec = np.linalg.eigh(0.5 * (D + D.T))

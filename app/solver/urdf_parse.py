@@ -2,8 +2,10 @@
 
 Parsed with :mod:`xml.etree` before any dynamics library sees it; anything unsupported is a
 :class:`SpecError` naming ``robot.urdf``, ``robot.joints.<i>`` or ``robot.tool``: DOCTYPE or
-ENTITY declarations, malformed XML, floating or planar joints, closed chains, several roots,
-movable joints off the chain to the tool, links moved by a joint without an inertial, inertia
+ENTITY declarations, malformed XML, elements nested deeper than :data:`MAX_DEPTH` or more than
+:data:`MAX_ELEMENTS` of them (the dynamics libraries' own parsers recurse), floating or planar
+joints, closed chains, several roots, movable joints off the chain to the tool, links moved by a
+joint without an inertial, inertia
 inertials no rigid body can have (:func:`check_physical_inertia`: negative mass, an inertia
 tensor that is not positive semi-definite or breaks the triangle inequality, inertia on a
 massless link), non-finite numbers. Lengths in m, angles in rad,
@@ -23,6 +25,9 @@ from app.solver.errors import SpecError
 MOVABLE = ("revolute", "continuous", "prismatic")
 KNOWN = (*MOVABLE, "fixed", "floating", "planar")
 INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+MAX_DEPTH = 16  # <robot><link><visual><geometry><mesh/> is 5; xacro-expanded files stay under 10
+MAX_ELEMENTS = 10_000  # a 12-joint arm with visuals, collisions and transmissions has a few hundred
+FEED_CHARS = 65_536
 
 
 @dataclass(frozen=True)
@@ -96,13 +101,33 @@ def count_links(text: str) -> int:
 
 
 def _parse_xml(text: str) -> ET.Element:
-    """The ``<robot>`` element (no DOCTYPE or ENTITY declarations: no entity expansion)."""
+    """The ``<robot>`` element (no DOCTYPE or ENTITY declarations: no entity expansion; at most
+    :data:`MAX_DEPTH` levels and :data:`MAX_ELEMENTS` elements, counted while reading, so a
+    hostile document is refused before it is built)."""
     if "<!DOCTYPE" in text or "<!ENTITY" in text:
         raise _error("DOCTYPE and ENTITY declarations are not accepted in URDF text")
+    parser = ET.XMLPullParser(events=("start", "end"))
+    root_el: ET.Element | None = None
+    depth = elements = 0
     try:
-        root_el = ET.fromstring(text)
+        for start in range(0, len(text), FEED_CHARS):
+            parser.feed(text[start : start + FEED_CHARS])
+            for event, el in parser.read_events():
+                if event == "end":
+                    depth -= 1
+                    continue
+                depth += 1
+                elements += 1
+                root_el = el if root_el is None else root_el
+                if depth > MAX_DEPTH:
+                    raise _error(f"elements are nested {depth} deep (<{el.tag}>); a URDF needs at most {MAX_DEPTH}")
+                if elements > MAX_ELEMENTS:
+                    raise _error(f"the URDF has more than {MAX_ELEMENTS} elements; this service reads at most that")
+        parser.close()
     except ET.ParseError as exc:
         raise _error(f"not well-formed XML: {exc}") from None
+    if root_el is None:
+        raise _error("not well-formed XML: no element found")
     if root_el.tag != "robot":
         raise _error(f"the root element is <{root_el.tag}>; a URDF has <robot>")
     return root_el

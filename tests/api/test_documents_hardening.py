@@ -283,3 +283,55 @@ def test_a_document_too_heavy_to_check_is_still_its_own_422(tmp_path: Path) -> N
         assert r.status_code == 422, r.text
         assert r.json()["detail"][0]["field"] == "(document)"
         assert "takes more than 2 s of computing" in r.json()["detail"][0]["reason"]
+
+
+# ---------------------------------------------------------------------------- issue 28, items 7 and 15
+SEED2R = (REPO / "examples" / "urdf" / "seed2r.urdf").read_text()
+
+
+def _urdf_job(text: str, dynamics: str = "rnea", elbow_amplitude: float = 1.0) -> dict[str, Any]:
+    return {
+        "name": "urdf hardening",
+        "robot": {
+            "type": "urdf",
+            "urdf": text,
+            "joints": ["shoulder", "elbow"],
+            "tool": "tool",
+            "gravity": [0.0, -9.81, 0.0],
+            "dynamics": dynamics,
+        },
+        "actuators": [{"stall_torque": 50.0, "no_load_speed": 5.6}] * 2,
+        "trajectory": {
+            "type": "harmonic",
+            "joints": [{"amplitude": 1.0, "frequency": 1.0}, {"amplitude": elbow_amplitude, "frequency": 1.0}],
+            "duration": 1.0,
+        },
+        "discretization": {"elements": 10, "degree": 3},
+    }
+
+
+def test_urdf_nesting_singular_paths_and_backend_refusals_are_422s_in_words(tmp_path: Path) -> None:
+    deep = "<a>" * 100_000 + "</a>" * 100_000
+    nested = SEED2R.replace('<link name="tool"/>', f'<link name="tool">{deep}</link>')
+    # the shoulder's default axis (x) along links with no inertia about x, the forearm turned 90
+    # degrees: D(q) is regular at the start and singular where q2 = 2 sin(t) reaches pi/2
+    turned = SEED2R.replace('<axis xyz="0 0 1"/>', "<axis/>", 1).replace('ixx="0.01"', 'ixx="0"')
+    elbow = '<origin xyz="1 0 0" rpy="0 0 0"/>\n    <axis'
+    turned = turned.replace(elbow, '<origin xyz="1 0 0" rpy="0 0 1.5707963267948966"/>\n    <axis')
+    prolog = '<?xml version="1.0"?><!--' + "x" * 5000 + "-->" + SEED2R.split("?>", 1)[1]
+    cases = [
+        (_urdf_job(nested), "elements are nested 17 deep"),
+        (_urdf_job(turned, elbow_amplitude=2.0), "along joint 1 ('shoulder', robot.joints.0)"),
+        (_urdf_job(prolog, "adam"), "the 'adam' dynamics library could not read this URDF"),
+    ]
+    with app_client(tmp_path, max_body_bytes=2_000_000) as c:
+        for doc, words in cases:
+            r = c.post("/api/v1/jobs", json=doc, headers=AUTH)
+            assert r.status_code == 422, r.text[:300]
+            ((problem),) = r.json()["detail"]
+            assert problem["field"] == "robot.urdf" and words in problem["reason"], problem
+            assert not any(w in problem["reason"] for w in ("Error", "Exception", "Traceback", "Got:")), problem
+        assert c.get("/api/v1/jobs").json()["total"] == 0
+        # the same arms where the trouble is absent are accepted: the check refuses only the defect
+        assert c.post("/api/v1/jobs", json=_urdf_job(turned, elbow_amplitude=1.0), headers=AUTH).status_code == 202
+        assert c.post("/api/v1/jobs", json=_urdf_job(prolog, "rnea"), headers=AUTH).status_code == 202

@@ -255,15 +255,78 @@ def test_dynamics_that_overflow_are_refused() -> None:
     assert field == "robot.urdf" and "not finite" in reason
 
 
-@pytest.mark.parametrize(
-    "text",
-    [
-        '<?xml version="1.0"?><!--' + "x" * 100_000 + "-->" + GOOD.split("?>", 1)[1],  # long prolog
-        GOOD.replace('<link name="tool"/>', '<link name="tool">' + "<a>" * 3000 + "</a>" * 3000 + "</link>"),
-    ],
-    ids=["long-prolog", "deep-nesting"],
-)
-def test_adam_backend_failures_are_refused_at_validation(text: str) -> None:
+def test_adam_backend_failures_are_refused_at_validation_in_words() -> None:
+    """adam reads a string as a URDF only if ``<robot`` is in its first 2048 characters: a long
+    prolog, which our parser reads, is refused naming the field, in words (issue 28, item 15:
+    no exception class or Python message)."""
+    text = '<?xml version="1.0"?><!--' + "x" * 100_000 + "-->" + GOOD.split("?>", 1)[1]
     assert _errors(text, "rnea") == []  # our parser reads it
     ((field, reason),) = _errors(text, "adam")
     assert field == "robot.urdf" and reason.startswith("the dynamics model could not be built")
+    assert "'adam' dynamics library could not read this URDF" in reason and "robot.dynamics 'rnea'" in reason
+    assert not any(word in reason for word in ("Error", "Exception", "Got:", "<class"))
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (
+            GOOD.replace('<link name="tool"/>', '<link name="tool">' + "<a>" * 100_000 + "</a>" * 100_000 + "</link>"),
+            "elements are nested 17 deep (<a>); a URDF needs at most 16",
+        ),
+        (
+            GOOD.replace('<link name="tool"/>', '<link name="tool">' + "<a/>" * 20_000 + "</link>"),
+            "the URDF has more than 10000 elements",
+        ),
+    ],
+    ids=["deep-nesting", "many-elements"],
+)
+@pytest.mark.parametrize("dynamics", ["rnea", "adam"])
+def test_deep_or_huge_urdf_is_refused_by_our_parser_on_both_backends(text: str, words: str, dynamics: str) -> None:
+    """Issue 28, item 7: 100 000 nested elements were accepted and failed the job at verification
+    (urdfdom's depth limit); now refused at submission, in words, before any library reads it."""
+    ((field, reason),) = _errors(text, dynamics)
+    assert field == "robot.urdf" and reason.startswith(words), reason
+    assert "Error" not in reason
+
+
+def _elbow_turned(text: str) -> str:
+    """The seed arm with the shoulder's <axis/> left to URDF's default (x, along the upper arm),
+    no link inertia about x, and the forearm mounted turned 90 degrees about the elbow's z: D_11
+    = (m r^2 + iyy) cos^2 q2 = (2 * 0.5^2 + 0.166) cos^2 q2, singular only where q2 = pi/2."""
+    turned = text.replace('<axis xyz="0 0 1"/>', "<axis/>", 1).replace('ixx="0.01"', 'ixx="0"')
+    elbow = '<origin xyz="1 0 0" rpy="0 0 0"/>\n    <axis'
+    assert turned.count(elbow) == 1
+    return turned.replace(elbow, '<origin xyz="1 0 0" rpy="0 0 1.5707963267948966"/>\n    <axis')
+
+
+def _harmonic_doc(text: str, elbow_amplitude: float) -> dict:
+    doc = _seed_urdf_doc()
+    doc["robot"]["urdf"] = text
+    doc["trajectory"] = {
+        "type": "harmonic",
+        "joints": [{"amplitude": 1.0, "frequency": 1.0}, {"amplitude": elbow_amplitude, "frequency": 1.0}],
+        "duration": 1.0,
+    }
+    return doc
+
+
+def test_a_mass_matrix_singular_along_the_path_not_at_its_start_is_refused_naming_the_joint() -> None:
+    """q2 = 2 sin(t) reaches pi/2 at t = asin(pi/4) = 0.9033 s, between the samples: D(q) is
+    regular at q = 0 and at the start, singular there. The refusal names the shoulder and the
+    time; an elbow amplitude of 1 rad never reaches pi/2 and is accepted (D_11 >= 0.666 cos^2 1)."""
+    import math
+
+    from app.solver.problem import job_errors
+
+    text = _elbow_turned(GOOD)
+    ((field, reason),) = job_errors(_harmonic_doc(text, 2.0))
+    assert field == "robot.urdf", reason
+    assert "along joint 1 ('shoulder', robot.joints.0)" in reason and "URDF's default is 1 0 0" in reason
+    t_reported = float(reason.split("at t = ")[1].split(" s")[0])
+    assert abs(t_reported - math.asin(math.pi / 4)) < 2e-3, reason
+    assert job_errors(_harmonic_doc(text, 1.0)) == []
+    arm = urdf_arm(text, ("shoulder", "elbow"), "tool", (0.0, -9.81, 0.0))
+    for q2 in (0.0, 0.7, 1.0):  # the closed form the docstring states
+        d11 = float(np.asarray(arm.mass_matrix(np.array([0.3, q2]), 0.0))[0, 0])
+        assert abs(d11 - (2 * 0.25 + 0.166) * math.cos(q2) ** 2) < 1e-9, (q2, d11)
