@@ -118,7 +118,10 @@ class Settings(BaseSettings):
     )
     validation_workers: int = Field(2, ge=1, le=64, description="Threads checking job documents at once.")
     validation_timeout: float = Field(
-        20.0, gt=0, description="Longest a document check may take, queueing included (s)."
+        20.0,
+        gt=0,
+        description="Longest a document check (or all of a study's points) may take, queueing included (s); "
+        "one over it that computed for under half of it was starved by load: 503.",
     )
     max_json_depth: int = Field(64, ge=4, le=1000, description="Deepest nesting of a submitted JSON document.")
     auth_failures_per_minute: int = Field(
