@@ -120,8 +120,15 @@ class Settings(BaseSettings):
     validation_timeout: float = Field(
         20.0,
         gt=0,
-        description="Longest a document check (or all of a study's points) may take, queueing included (s); "
-        "one over it that computed for under half of it was starved by load: 503.",
+        description="CPU time a document check (or a checker process's share of a study's points) may "
+        "compute (s); over it: 422.",
+    )
+    validation_load_factor: float = Field(
+        3.0,
+        ge=1,
+        le=100,
+        description="A check may take this many times DLCC_VALIDATION_TIMEOUT of wall time, queueing included, "
+        "before the machine's load is blamed: 503 with Retry-After.",
     )
     max_json_depth: int = Field(64, ge=4, le=1000, description="Deepest nesting of a submitted JSON document.")
     auth_failures_per_minute: int = Field(

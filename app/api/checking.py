@@ -1,23 +1,23 @@
 """Job documents are checked off the event loop, in other processes: a pool of
-``DLCC_VALIDATION_WORKERS`` processes (spawned, so they share nothing with the server's threads)
-with a time cap of ``DLCC_VALIDATION_TIMEOUT`` s. A check holds no lock the server needs: not
-the GIL (a CasADi or NumPy call that keeps it for 250 ms would stall every request if the check
-ran in a thread), not the event loop.
+``DLCC_VALIDATION_WORKERS`` processes (spawned, so they share nothing with the server's threads).
+A check holds no lock the server needs: not the GIL (a CasADi or NumPy call that keeps it for
+250 ms would stall every request if the check ran in a thread), not the event loop.
 
-- A check is handed to the pool only when a process is free (so the cap times the check, not
-  its wait); one that waited ``DLCC_VALIDATION_TIMEOUT`` s for a free process is withdrawn:
-  :class:`CheckBusy` (503, ``Retry-After``). So is a new one while more than ``QUEUE_FACTOR`` x
-  workers are waiting.
-- A check that started but did not finish in time has its process ended (the pool is replaced;
-  checks that shared it are answered :class:`CheckBusy`), and whose fault it was is read from the
-  CPU time its process spent on it: at least :data:`OWN_WORK_SHARE` of the cap means the document
-  is too heavy, a field-named problem (``(document)``: "checking this document takes more than
-  ... s of computing"); less means the check was starved by the machine's load, a server
-  condition: :class:`CheckBusy` (503, ``Retry-After``).
-- A study's points (:meth:`DocumentChecker.check_many`) are checked in the same processes, split
-  among them, all within one cap of ``DLCC_VALIDATION_TIMEOUT`` s (a study is one request).
-- A check that crashed is logged with its traceback; the caller sees a reason, never the
-  exception's text.
+Two caps, so that every refusal says whose fault it is:
+
+- the document's: a check may compute ``DLCC_VALIDATION_TIMEOUT`` s of CPU time (its process's,
+  read every :data:`CPU_POLL_S` s). Over it, its process is ended (the pool is replaced; checks
+  that shared it are answered :class:`CheckBusy`) and the document is refused, a field-named
+  problem (``(document)``: "checking this document takes more than ... s of computing");
+- the server's: a check may take ``DLCC_VALIDATION_TIMEOUT`` x ``DLCC_VALIDATION_LOAD_FACTOR`` s
+  of wall time, the wait for a free process included. Over it (the machine was too loaded to give
+  it its CPU time), :class:`CheckBusy` (503, ``Retry-After``); a check that never began (its
+  process still starting, or busy) is withdrawn without ending anything. So is a new one while
+  more than ``QUEUE_FACTOR`` x workers are waiting.
+
+A study's points (:meth:`DocumentChecker.check_many`) are checked in the same processes, split
+among them, each process's share under the same two caps (a study is one request). A check that
+crashed is logged with its traceback; the caller sees a reason, never the exception's text.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ log = logging.getLogger("dlcc.api.checking")
 
 QUEUE_FACTOR = 4
 STARTS_KEPT = 256
-OWN_WORK_SHARE = 0.5  # CPU s / cap: a timed-out check that computed this long was the document's fault
+CPU_POLL_S = 0.2  # how often a running check's CPU time is read
 CRASHED = "could not be checked ("
 CRASH_REASON = "the document could not be checked (an internal error, logged on the server)"
 
@@ -117,7 +117,8 @@ class DocumentChecker:
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.timeout = settings.validation_timeout
+        self.timeout = settings.validation_timeout  # CPU s a check may compute
+        self.wall = settings.validation_timeout * settings.validation_load_factor  # s it may take, queueing included
         self.limit = settings.validation_workers * QUEUE_FACTOR
         self._pending = 0
         self._lock = threading.Lock()
@@ -150,7 +151,7 @@ class DocumentChecker:
     async def check(self, document: Any) -> validation.CheckedDocument:
         """Check ``document``; raises :class:`CheckBusy` when the pool is saturated or the check
         was starved of CPU."""
-        deadline = time.monotonic() + self.timeout
+        deadline = time.monotonic() + self.wall
         try:
             return await self._slot(deadline, check_in_worker, document)
         except TooHeavy:
@@ -163,7 +164,7 @@ class DocumentChecker:
         as :meth:`check`; points too heavy to check in the cap are one problem of ``points``."""
         if not documents:
             return []
-        deadline = time.monotonic() + self.timeout
+        deadline = time.monotonic() + self.wall
         parts = min(self.settings.validation_workers, len(documents))
         size = -(-len(documents) // parts)
         chunks = [documents[i : i + size] for i in range(0, len(documents), size)]
@@ -210,20 +211,26 @@ class DocumentChecker:
         started = time.monotonic()
         try:
             future: Future[Any] = pool.submit(fn, payload, self.settings, task)
-            return await asyncio.wait_for(
-                asyncio.shield(asyncio.wrap_future(future)), max(deadline - time.monotonic(), 0.0)
-            )
-        except TimeoutError:
-            computed = self._computed(task)
-            self._replace(pool)
+            done = asyncio.wrap_future(future)
+            while (left := deadline - time.monotonic()) > 0:
+                try:
+                    return await asyncio.wait_for(asyncio.shield(done), min(CPU_POLL_S, left))
+                except TimeoutError:
+                    if self._computed(task) >= self.timeout:  # the document's own work: over its budget
+                        self._replace(pool)
+                        log.warning("a document check computed %g s: its process is ended", self.timeout)
+                        raise TooHeavy from None
+            computed, began = self._computed(task), self._began(task)
             waited = time.monotonic() - started
+            if not began:  # still queued behind a starting or busy process: nothing to end
+                future.cancel()
+                raise CheckBusy("the document checker is starting or busy; retry in a few seconds")
+            self._replace(pool)
             log.warning("a document check ran %.1f s (%.1f s of CPU): its process is ended", waited, computed)
-            if computed >= OWN_WORK_SHARE * self.timeout:
-                raise TooHeavy from None
             raise CheckBusy(
                 f"the server is loaded: a check got {computed:.1f} s of computing in {waited:.0f} s; "
                 "retry in a few seconds"
-            ) from None
+            )
         except BrokenProcessPool:
             self._replace(pool)
             raise CheckBusy("the document checker restarted; retry in a few seconds") from None
@@ -231,6 +238,10 @@ class DocumentChecker:
             self._drain()
             with self._lock:
                 self._starts.pop(task, None)
+
+    def _began(self, task: int) -> bool:
+        with self._lock:
+            return task in self._starts
 
     def _drain(self) -> None:
         """Read the processes' announcements (every check sends one) into ``_starts``."""

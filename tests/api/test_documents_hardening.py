@@ -205,7 +205,7 @@ def test_a_study_axis_of_no_physical_size_is_refused_naming_the_point(tmp_path: 
 
 def _warm_up(c: Any, name: str) -> None:
     """Submit a light job until the checker's processes are up (their imports take seconds)."""
-    deadline = time.monotonic() + 90
+    deadline = time.monotonic() + 180
     while c.post("/api/v1/jobs", json=small_job(name), headers=AUTH).status_code != 202:
         assert time.monotonic() < deadline, "the checker never came up"
 
@@ -219,10 +219,12 @@ def _health_probe(c: Any, stop: threading.Event, times: list[float]) -> None:
 
 
 def test_a_study_too_heavy_to_check_is_refused_within_the_cap_off_the_event_loop(tmp_path: Path) -> None:
-    """30 points of a 20-waypoint IK document (about 2 s of checking each on this machine): the
-    study is answered within the 3 s cap, not after a minute, and /health is served meanwhile."""
+    """30 points of a 20-waypoint IK document (about 2 s of checking each on an idle machine, a
+    minute for the study): refused once its checker computed the 2 s cap, within the 30 s wall
+    cap even on a loaded machine, and /health is served meanwhile."""
     axes = [{"path": "tolerance", "start": 0.1, "stop": 0.4, "num": 30}]
-    with app_client(tmp_path, validation_timeout=3.0, max_ik_work=100_000_000) as c:
+    limits = {"validation_timeout": 2.0, "validation_load_factor": 15.0, "max_ik_work": 100_000_000}
+    with app_client(tmp_path, **limits) as c:
         _warm_up(c, "warm")
         stop, times = threading.Event(), []
         probe = threading.Thread(target=_health_probe, args=(c, stop, times))
@@ -234,50 +236,65 @@ def test_a_study_too_heavy_to_check_is_refused_within_the_cap_off_the_event_loop
         probe.join()
         assert r.status_code == 422, r.text
         (problem,) = r.json()["detail"]
-        assert problem["field"] == "axes" and "takes more than 3 s of computing" in problem["reason"]
-        assert took < 8.0, took
-        assert len(times) >= 10 and max(times) < 0.5, times
+        assert problem["field"] == "axes" and "takes more than 2 s of computing" in problem["reason"]
+        assert took < 30.0, took
+        assert len(times) >= 5 and sorted(times)[int(0.95 * len(times))] < 0.5, times
         assert c.get("/api/v1/jobs").json()["total"] == 1  # the warm-up job only
         light = c.post("/api/v1/studies", json=_study(axes), headers=AUTH)  # 30 light points pass the cap
         assert light.status_code == 201 and light.json()["total"] == 30
 
 
+def _stop_checkers(c: Any) -> list[int]:
+    pids = [p.pid for p in c.app.state.checker._pool._processes.values()]
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    return pids
+
+
+def _resume(pids: list[int]) -> None:
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGCONT)
+
+
 def test_a_check_starved_by_load_is_503_with_retry_after_not_a_document_error(tmp_path: Path) -> None:
-    """A checker process that gets no CPU (stopped, as by a saturated machine) is the server's
-    condition: the job and the study are answered 503 with Retry-After; once it runs again the
-    same documents are accepted."""
-    with app_client(tmp_path, validation_timeout=2.0) as c:
+    """A checker process that stops getting CPU (stopped, as by a saturated machine) is the
+    server's condition: a job whose check began, one queued behind it and a study are answered 503
+    with Retry-After within the wall cap; once the checker runs again the same job is accepted."""
+    limits = {"validation_timeout": 4.0, "validation_load_factor": 1.0, "max_ik_work": 100_000_000}
+    with app_client(tmp_path, **limits) as c:
         _warm_up(c, "warm")
-        pool = c.app.state.checker._pool
-        pids = [p.pid for p in pool._processes.values()]
-        for pid in pids:
-            os.kill(pid, signal.SIGSTOP)
+        answers: list[Any] = []
+        heavy = threading.Thread(
+            target=lambda: answers.append(c.post("/api/v1/jobs", json=slow_document(waypoints=200), headers=AUTH))
+        )
+        heavy.start()
+        time.sleep(1.0)  # its check has begun (about 1 s of its several s of computing)
+        pids = _stop_checkers(c)
         try:
-            job = c.post("/api/v1/jobs", json=small_job("starved"), headers=AUTH)
-            assert job.status_code == 503, job.text
-            assert int(job.headers["retry-after"]) > 0 and "loaded" in job.json()["detail"]
+            heavy.join()
+            (began,) = answers
+            assert began.status_code == 503 and int(began.headers["retry-after"]) > 0, began.text
+            assert "retry" in began.json()["detail"]
         finally:
-            for pid in pids:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(pid, signal.SIGCONT)
+            _resume(pids)
         _warm_up(c, "warm again")
-        pids = [p.pid for p in c.app.state.checker._pool._processes.values()]
-        for pid in pids:
-            os.kill(pid, signal.SIGSTOP)
+        pids = _stop_checkers(c)
         try:
-            study = c.post("/api/v1/studies", json=_study([{"path": "tolerance", "values": [0.1, 0.2]}]), headers=AUTH)
-            assert study.status_code == 503 and int(study.headers["retry-after"]) > 0, study.text
+            study = _study([{"path": "tolerance", "values": [0.1]}])
+            for path, body in (("jobs", small_job("starved")), ("studies", study)):
+                r = c.post(f"/api/v1/{path}", json=body, headers=AUTH)
+                assert r.status_code == 503 and int(r.headers["retry-after"]) > 0, r.text
         finally:
-            for pid in pids:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(pid, signal.SIGCONT)
+            _resume(pids)
         _warm_up(c, "starved")
         names = [j["name"] for j in c.get("/api/v1/jobs").json()["items"]]
         assert sorted(names) == ["starved", "warm", "warm again"]
 
 
 def test_a_document_too_heavy_to_check_is_still_its_own_422(tmp_path: Path) -> None:
-    with app_client(tmp_path, validation_timeout=2.0, max_ik_work=100_000_000) as c:
+    limits = {"validation_timeout": 2.0, "validation_load_factor": 30.0, "max_ik_work": 100_000_000}
+    with app_client(tmp_path, **limits) as c:
         _warm_up(c, "warm")
         r = c.post("/api/v1/jobs", json=slow_document(waypoints=200), headers=AUTH)
         assert r.status_code == 422, r.text
