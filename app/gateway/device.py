@@ -79,7 +79,8 @@ class GatewayDevice:
         self._decoded: ct.Slot | None = None
         self._plant: tuple[int, Plant] | None = None  # (slot CRC, the arm built from its model)
         self.native = native_enabled() if native is None else native  # run the compiled export's law
-        self._native: tuple[int, NativeLaw | None] | None = None  # (slot CRC, its compiled law)
+        # (slot CRC, ([its compiled law or None], built event)): compiled in the background from ARM on
+        self._native: tuple[int, tuple[list[NativeLaw | None], threading.Event]] | None = None
         self._pending: tuple[int, bytes] | None = None  # REG_WRITE
         self._run_thread: threading.Thread | None = None
         self._stop_run = threading.Event()
@@ -336,6 +337,8 @@ class GatewayDevice:
             return err
         self.regs[ct.ADDR_ERROR_FLAGS] &= ~ct.FLAG_NOT_ARMED
         self._set_state(ct.STATE_ARMED)
+        assert self._decoded is not None and self._plant is not None
+        self._start_build(self._decoded, self._plant[0])
         return 0
 
     def _cmd_run(self) -> int:
@@ -408,13 +411,35 @@ class GatewayDevice:
         elif tick.tick % 20 == 0:
             time.sleep(0)
 
+    def _start_build(self, slot: ct.Slot, crc: int) -> None:
+        """Compile the slot's law in a thread of its own (from ARM on), so that no command waits
+        for the compiler: the bus keeps answering, and a STOP during the build is served."""
+        if not self.native or (self._native is not None and self._native[0] == crc):
+            return
+        done = threading.Event()
+        holder: list[NativeLaw | None] = [None]
+
+        def build() -> None:
+            try:
+                holder[0] = native_law(slot, crc)
+            finally:
+                done.set()
+
+        self._native = (crc, (holder, done))
+        threading.Thread(target=build, name="gateway-c-build", daemon=True).start()
+
     def _compiled(self, slot: ct.Slot, crc: int) -> NativeLaw | None:
-        """The slot's compiled law (built on the first run of a slot), or None: the Python law."""
+        """The slot's compiled law, waited for in steps that watch for a STOP (then None: the
+        run stops at its first tick), or None without a compiler: the Python law runs."""
         if not self.native:
             return None
         if self._native is None or self._native[0] != crc:
-            self._native = (crc, native_law(slot, crc))
-        return self._native[1]
+            self._start_build(slot, crc)
+        holder, done = self._native[1]
+        while not done.wait(0.05):
+            if self._stop_run.is_set():
+                return None
+        return holder[0]
 
     def _run(self, slot: ct.Slot, crc: int, plant: Plant) -> None:
         """The run thread: build the run (with the compiled law when there is one), advance it

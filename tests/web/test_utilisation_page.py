@@ -66,7 +66,10 @@ def test_the_job_page_shows_the_utilisation_table(browser_page: tuple[Any, Any],
     result = api.get(f"/jobs/{job_id}/result").json()
     rows = result["verification"]["utilisation"]
     quantities = [u["quantity"] for u in rows]
-    assert quantities == ["peak torque", "peak torque", "RMS torque", "RMS torque", "flange force", "flange moment"]
+    load = ["peak torque", "RMS torque", "flange force", "flange moment"]
+    assert [q for q in quantities if q in load] == ["peak torque", "peak torque", "RMS torque", "RMS torque",
+                                                    "flange force", "flange moment"]  # fmt: skip
+    assert set(quantities) - set(load) <= {"acceleration", "jerk", "torque rate"}  # the motion rows, no limit here
     assert result["verification"]["passed"] is True
 
     page.goto(f"/jobs/{job_id}")
