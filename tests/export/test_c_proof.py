@@ -33,6 +33,7 @@ FLOAT32_LOOP_RAD = 1e-6  # max tracking error, float32 law in the loop vs the ve
 
 CASES = {"seed-harmonic": 20, "ur5": 12, "seed-harmonic-robust": None}  # collocation elements; None: stored
 PARAMS = [pytest.param(n, marks=pytest.mark.full) if n == "ur5" else n for n in CASES]
+TWO_JOINT = [n for n in CASES if n != "ur5"]  # the C is the same for every arm: one run of each build check
 
 
 def _result(name: str) -> dict[str, Any]:
@@ -131,11 +132,10 @@ def test_step_adds_the_delay_the_envelope_and_the_end_of_the_table(case: Exporte
     assert outside and flags & 1
 
 
+@pytest.mark.parametrize("case", TWO_JOINT, indirect=True)
 def test_example_replays_the_verification_states_under_sanitizers(case: Exported, tmp_path: Path) -> None:
     """example_main.c built with -fsanitize=address,undefined, fed the recorded states on stdin:
     its printed torques are the solver's law's (the desktop replay a user runs first)."""
-    if case.name == "ur5":
-        pytest.skip("one sanitizer run per 2R export is enough; the UR5 code is the same C")
     d = case.directory
     cmd = ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-g", "-fsanitize=address,undefined",
            "-fno-sanitize-recover=all", "-o", str(tmp_path / "example_san"), "dlcc_controller.c", "dlcc_table.c",
@@ -153,9 +153,8 @@ def test_example_replays_the_verification_states_under_sanitizers(case: Exported
     assert _relative(out[:, 1:-1], P) <= 1e-9
 
 
+@pytest.mark.parametrize("case", TWO_JOINT, indirect=True)
 def test_makefile_builds_both_examples(case: Exported) -> None:
-    if case.name == "ur5":
-        pytest.skip("the Makefile is the same for every export")
     run = subprocess.run(["make", "-s", "all"], cwd=case.directory, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     ref = subprocess.run(["./example"], cwd=case.directory, capture_output=True, text=True, check=True)
