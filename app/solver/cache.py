@@ -7,9 +7,11 @@ what reaches it only through the bounds of a stage (:func:`app.solver.stage_boun
 reads ``tolerance``, ``final_state`` and the payload mass from ``tr.p`` at every solve; the
 payload body is part of the model, so of the key). So two jobs
 that differ only there (a ``tolerance`` or ``payload.mass`` axis, or the same document twice)
-share one transcription: on a hit it is rebound to the new job's problem and solved as built.
-Every solve passes its own start point and multipliers, so a reused transcription gives the
-same iterates as a fresh one.
+share one transcription: on a hit it is rebound to the new job's problem and reset to the hold
+points it was built with (:meth:`~app.solver.transcription.Transcription.reset`; the refined
+NLPs of the previous job are kept, so re-refining to the same points rebuilds nothing). Every
+solve passes its own start point and multipliers, so a reused transcription gives the same
+iterates as a fresh one.
 
 The cache is per process and bounded (:data:`MAX_ENTRIES`, least recently used first out);
 :func:`stats` counts hits and builds (for benchmarks and tests).
@@ -58,6 +60,7 @@ def transcription(problem: Problem, family: str, time_limit: float = 600.0, hold
             _entries.move_to_end(k)
             _counts["hits"] += 1
             tr.p = problem
+            tr.reset()
             return tr
     tr = Transcription(problem, family, time_limit, hold_seconds=hold_seconds)
     with _lock:

@@ -32,6 +32,7 @@ the Lagrangian without differentiating the whole expanded graph.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -63,6 +64,10 @@ GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
+MAX_BUILT_STATES = 8  # NLPs of other refinement-point sets a transcription keeps (Transcription._switch)
+# attributes that are the transcription's, not one refinement state's
+_PERSISTENT = frozenset({"p", "family", "time_limit", "hold_seconds", "corners", "_layouts", "_built", "_built_key",
+                         "_base_key"})  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -125,6 +130,9 @@ class Transcription:
         self.extra_hold_times = np.zeros(0) if extra_hold_times is None else np.asarray(extra_hold_times, dtype=float)
         self._layouts: dict[int, dict[str, slice]] = {}  # g slices of every size built so far
         self._build()
+        self._built_key = self._hold_key()
+        self._base_key = self._built_key
+        self._built: OrderedDict[tuple[float, ...], dict[str, Any]] = OrderedDict()  # see _switch
 
     def _build(self) -> None:
         """Every constraint group and the objective (again after :meth:`refine`)."""
@@ -449,8 +457,38 @@ class Transcription:
 
     def refine(self, times: np.ndarray) -> None:
         """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""
-        self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
-        self._build()
+        self._switch(np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)]))
+
+    def reset(self) -> None:
+        """Back to the hold points it was constructed with: a reused transcription (:mod:`cache`)
+        then poses the same NLPs, and IPOPT takes the same iterates, as a fresh one. Kept
+        refinement points from another job made later stages start on an NLP their warm start
+        was not solved on (UR5 design attempt 1: 139 iterations instead of 61 + 30)."""
+        self._switch(np.array(self._base_key, dtype=float))
+
+    def _hold_key(self) -> tuple[float, ...]:
+        return tuple(float(t) for t in self.extra_hold_times)
+
+    def _switch(self, extra: np.ndarray) -> None:
+        """Make the NLP with refinement points ``extra`` (s) current: restored from
+        :attr:`_built` (its functions and IPOPT instances, so no rebuild) or built, the current
+        one kept there (at most :data:`MAX_BUILT_STATES`, the constructed one always)."""
+        key = tuple(float(t) for t in extra)
+        if key == self._built_key:
+            return
+        self._built[self._built_key] = {k: v for k, v in self.__dict__.items() if k not in _PERSISTENT}
+        state = self._built.pop(key, None)
+        if state is not None:
+            self.__dict__.update(state)
+        else:
+            self.extra_hold_times = np.asarray(extra, dtype=float)
+            self._build()
+        self._built_key = key
+        for old in list(self._built):
+            if len(self._built) <= MAX_BUILT_STATES:
+                break
+            if old != self._base_key:
+                del self._built[old]
 
     def solve_once(
         self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, warm_mode: bool = False

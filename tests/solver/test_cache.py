@@ -5,10 +5,14 @@ gives the same capacities as a fresh build (compared with a build in an emptied 
 from __future__ import annotations
 
 import copy
+import json
+from pathlib import Path
 
 from app.solver import cache
 from app.solver.pipeline import solve
 from tests.api.harness import quick_job
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def _doc(tolerance: float) -> dict:
@@ -42,3 +46,26 @@ def test_a_different_motion_builds_its_own_transcription() -> None:
     solve(a)
     solve(b)
     assert cache.stats()["builds"] == 2 and cache.stats()["hits"] == 0
+
+
+def _iterations(result) -> list[tuple[str, int]]:
+    return [(s.stage, s.iterations) for s in result.stages]
+
+
+def test_a_second_identical_job_takes_the_iterations_of_a_fresh_build() -> None:
+    """Issue 27, item 3: the cached transcription comes back with the previous job's refinement
+    points; the second job must still pose the NLPs of a fresh build (the oracle: a run in an
+    emptied cache), so it takes no more iterations than the first and finds the same numbers."""
+    doc = json.loads((EXAMPLES / "seed-harmonic.json").read_text())
+    cache.clear()
+    first = solve(doc)
+    (tr,) = cache._entries.values()
+    assert len(tr.extra_hold_times) > 0  # the first job refined: the reuse below is the warm case
+    second = solve(doc)
+    assert cache.stats()["hits"] == 1
+    cache.clear()
+    fresh = solve(doc)
+    assert first.status == second.status == fresh.status == "succeeded"
+    assert sum(i for _, i in _iterations(second)) <= sum(i for _, i in _iterations(first))
+    assert _iterations(second) == _iterations(fresh)
+    assert second.dlcc_kg == fresh.dlcc_kg and second.bounds.open_loop_dlcc_kg == fresh.bounds.open_loop_dlcc_kg
