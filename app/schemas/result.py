@@ -115,6 +115,7 @@ class Stage(_Open):
     iterations: int
     seconds: float
     payload_kg: float | None = None
+    reason: str | None = Field(None, description="Why a stage that did not succeed stopped (e.g. its iteration cap).")
 
 
 class Attempt(_Open):

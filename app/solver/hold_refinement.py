@@ -33,7 +33,8 @@ def solve_refined(
     """One stage solved, then (``settings.refine``, bounded held torques) re-solved with hold
     points added where its held torque left the bound between them, until none does or
     ``MAX_REFINEMENTS`` rounds; the result counts the iterations and seconds of every solve.
-    ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``."""
+    ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``;
+    ``settings.max_iterations`` caps the iterations of all the solves together."""
     result = tr.solve_once(settings, stage, progress, warm_mode=settings.ipopt_warm and settings.warm is not None)
     for _ in range(MAX_REFINEMENTS):
         if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
@@ -42,7 +43,11 @@ def solve_refined(
         if not len(times):
             break
         tr.refine(times)
-        again = tr.solve_once(replace(settings, warm=result, initial={}), stage, progress, warm_mode=True)
+        left = None if settings.max_iterations is None else settings.max_iterations - result.iterations
+        again = tr.solve_once(replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
+                              warm_mode=True)  # fmt: skip
+        if again.reason is not None:
+            again.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
         again.iterations += result.iterations
         again.seconds += result.seconds
         result = again

@@ -32,6 +32,7 @@ WARM_START = {
 
 
 TOL = 1e-8  # IPOPT's convergence tolerance (scaled NLP error) of every stage unless it says otherwise
+CAPPED_STATUS = "Maximum_Iterations_Exceeded"  # a stage stopped at its StageSettings.max_iterations
 
 
 def ipopt_options(time_limit: float, warm: bool = False, tol: float | None = None) -> dict[str, Any]:
@@ -71,6 +72,7 @@ class NlpResult:
     U: np.ndarray  # (nodes + 1, n) joint torques (N m)
     V: np.ndarray  # (nodes + 1, nv) raw control variables (scaled)
     stage: str = ""
+    reason: str | None = None  # why a stage that did not succeed ended, when IPOPT's status does not say
 
 
 @dataclass(frozen=True)
@@ -122,6 +124,9 @@ class StageSettings:
     # fraction of each motion limit kept free (a number, or by quantity: "acceleration", "jerk",
     # "torque_rate"); 0 at the bound, the design loop's for its stages (motion_limits.motion_bounds)
     motion_margin: float | dict[str, float] = 0.0
+    # IPOPT iterations the stage may take over all its solves (refinement re-solves included);
+    # reaching it stops the stage unsolved (CAPPED_STATUS, with a reason). None: IPOPT's max_iter
+    max_iterations: int | None = None
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""
@@ -168,7 +173,8 @@ class StageSettings:
 
 class IterationCallback(ca.Callback):
     """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
-    user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after."""
+    user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after. With a
+    ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``)."""
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
@@ -176,6 +182,8 @@ class IterationCallback(ca.Callback):
         self.handler = None
         self.iteration = 0
         self.cancelled: Cancelled | None = None
+        self.limit: int | None = None  # iterations this solve may take
+        self.capped = False
         self.construct("iteration_callback", {"enable_fd": False})
 
     def get_n_in(self) -> int:
@@ -203,10 +211,12 @@ class IterationCallback(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg: list) -> list[int]:
-        self.iteration += 1
+        self.iteration += 1  # IPOPT calls back at iteration 0 too: iteration - 1 taken so far
         if self.handler is not None and self.cancelled is None:
             try:
                 self.handler(self.iteration)
             except Cancelled as exc:
                 self.cancelled = exc
-        return [1 if self.cancelled is not None else 0]
+        if self.limit is not None and self.iteration > self.limit:
+            self.capped = True
+        return [1 if self.cancelled is not None or self.capped else 0]

@@ -96,6 +96,7 @@ class Run:
                 iterations=r.iterations,
                 seconds=round(r.seconds, 4),
                 payload_kg=r.payload,
+                reason=getattr(r, "reason", None),
             )
         )
 

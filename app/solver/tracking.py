@@ -49,6 +49,10 @@ WARM_DESIGN_MOVE = 1e-3  # relative margin-payload change below which a design r
 # (35 -> 26); harmonic -0.003 (41 -> 33), -0.001 (29 -> 21); point-to-point -0.000. 1e-5 lost up to
 # 0.12 of the back-off (polynomial, N = 20)
 MARGIN_TOL = 1e-6
+# IPOPT iterations a margin or design stage may take (refinements included) before the attempt
+# ends with the cap as its reason and the next one starts: converging stages of the examples take
+# 20-110 (seed, UR5); the README's z1 crawled 891 in a design stage that ended infeasible
+STAGE_MAX_ITERATIONS = 300
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 # fraction of each motion limit (acceleration, jerk, torque rate) the designs keep free for the
 # feedback and the held torque; grown by what a verification measured over a limit
@@ -255,7 +259,7 @@ class TrackingDesign:
             else:
                 shrunk = self._margin_stage(k, base, span)
                 if not shrunk.success:
-                    self.records.append({**record, **self._margins(), "status": shrunk.status})
+                    self.records.append({**record, **self._margins(), "status": shrunk.status, "reason": shrunk.reason})
                     return None
                 self.warm = shrunk
                 self.solvable = (self.torque_margins.copy(), self.tolerance_margins.copy())
@@ -267,7 +271,8 @@ class TrackingDesign:
             restart = self.last_design if self.warm_restarts and moved < WARM_DESIGN_MOVE else None
             design = self._design(k, m_design, base, span, warm=restart)
         if not design.success:
-            self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status})
+            self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status,
+                                 "reason": design.reason})  # fmt: skip
             return None
         self.run.report(f"riccati #{k + 1}", base + 2 * span / 3, 0, "HJB (Riccati) coefficients")
         table = self.controller_table(design)
@@ -294,6 +299,7 @@ class TrackingDesign:
         settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, warm or self.warm)
         settings = self.staged(settings)
         settings.ipopt_warm = warm is not None  # a design re-solved from a design: same objective
+        settings.max_iterations = STAGE_MAX_ITERATIONS
         stage = stage or f"design #{k + 1}"
         design = self.run.nlp(self.open_loop, settings, stage, base + span / 3, base + 2 * span / 3)
         if design.success:
@@ -365,6 +371,7 @@ class TrackingDesign:
         settings = StageSettings.maximize(self.bound.payload, self.torque_margins, self.tolerance_margins, self.warm)
         settings = self.staged(settings)
         settings.refine, settings.tol = False, MARGIN_TOL
+        settings.max_iterations = STAGE_MAX_ITERATIONS
         settings.ipopt_warm = self.warm_restarts and self.warm is not self.bound and self._small_change()
         return self.run.nlp(self.open_loop, settings, stage, base, base + span / 3)
 

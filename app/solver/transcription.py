@@ -46,7 +46,7 @@ from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
 from app.solver.load_limits import limit_groups
 from app.solver.motion_limits import motion_limit_groups
-from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
+from app.solver.nlp import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
 from app.solver.structured import (
@@ -514,6 +514,7 @@ class Transcription:
         cb.iteration = 0
         cb.cancelled = None
         cb.handler = progress
+        cb.limit, cb.capped = settings.max_iterations, False
         opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
@@ -524,7 +525,11 @@ class Transcription:
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         w = np.asarray(sol["x"]).ravel()
-        return self._result(w, sol, status, stats, seconds, stage)
+        result = self._result(w, sol, status, stats, seconds, stage)
+        if cb.capped:
+            result.status, result.success = CAPPED_STATUS, False
+            result.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
+        return result
 
     def _result(self, w: np.ndarray, sol: dict, status: str, stats: dict, seconds: float, stage: str) -> NlpResult:
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
