@@ -7,8 +7,11 @@ as C and compiled (measured on the PUMA 560's Hessian blocks, 202 nonzeros: 7.1 
 per map over 90 points, loaded machine). They depend on the robot, its actuators and the hold,
 never on the mesh or the stage, so one compiled library serves every job of that robot.
 
-Cache: ``DLCC_FUNCTION_CACHE`` names a directory (the worker sets ``<data_dir>/functions``;
-unset = no compilation, the SX functions are used). A function is stored as
+Cache: ``DLCC_FUNCTION_CACHE`` names a directory (the worker sets ``<data_dir>/functions``);
+unset, every other solve (the CLI, studies, benchmarks, the library) uses the user's cache,
+``$XDG_CACHE_HOME/dlcc/functions`` or ``~/.cache/dlcc/functions`` (:func:`default_dir`);
+``off`` (or empty) = no compilation, the SX functions are used (the test suite sets it, so that a
+compile finishing in the background never changes a test's iterates). A function is stored as
 ``<name>_<key>.so``, ``key`` the SHA-256 of its serialized expression, the CasADi version and the
 compiler flags, so a changed robot or model is a new file and a stale one is never loaded. A
 missing library is compiled in a detached background process (``cc -O1``; written to a
@@ -36,10 +39,24 @@ FLAGS = ("-O1", "-shared", "-fPIC")
 COMPILE_SECONDS = 600.0  # a blocking compile waits at most this long
 
 
+OFF_VALUES = frozenset({"", "off", "0", "false", "no", "none"})  # DLCC_FUNCTION_CACHE values that disable it
+
+
+def default_dir() -> Path:
+    """The per-user cache of compiled functions: ``$XDG_CACHE_HOME/dlcc/functions``, else
+    ``~/.cache/dlcc/functions``."""
+    base = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(base) if base else Path.home() / ".cache") / "dlcc" / "functions"
+
+
 def cache_dir() -> Path | None:
-    """The cache directory, or None when compilation is off."""
-    value = os.environ.get(CACHE_ENV, "").strip()
-    return Path(value) if value else None
+    """The cache directory (``DLCC_FUNCTION_CACHE``, or :func:`default_dir` when it is unset), or
+    None when compilation is off."""
+    value = os.environ.get(CACHE_ENV)
+    if value is None:
+        return default_dir()
+    value = value.strip()
+    return None if value.lower() in OFF_VALUES else Path(value)
 
 
 def library_path(F: ca.Function, directory: Path) -> Path:

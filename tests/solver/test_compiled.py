@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from app.solver.compiled import CACHE_ENV, WAIT_ENV, compiled, library_path
+from app.solver.compiled import CACHE_ENV, WAIT_ENV, cache_dir, compiled, library_path
 
 
 def _function(scale: float) -> ca.Function:
@@ -32,10 +32,27 @@ def test_compiled_function_equals_the_sx_function_and_is_reused(tmp_path, monkey
     assert library_path(_function(3.0), tmp_path) != so  # another expression, another file
 
 
-def test_without_a_cache_directory_the_sx_function_is_used(monkeypatch) -> None:
-    monkeypatch.delenv(CACHE_ENV, raising=False)
+@pytest.mark.parametrize("value", ["off", "OFF", ""])
+def test_with_the_cache_off_the_sx_function_is_used(value, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(CACHE_ENV, value)
+    monkeypatch.setenv(WAIT_ENV, "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     F = _function(2.0)
-    assert compiled(F) is F
+    assert cache_dir() is None and compiled(F) is F
+    assert not any(tmp_path.rglob("*"))  # nothing compiled anywhere
+
+
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
+def test_unset_the_user_cache_directory_is_used(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.setenv(WAIT_ENV, "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    F = _function(4.0)
+    assert compiled(F).class_name() == "External"
+    assert library_path(F, tmp_path / "xdg" / "dlcc" / "functions").exists()
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_dir() == tmp_path / "home" / ".cache" / "dlcc" / "functions"
 
 
 def test_background_compile_leaves_this_job_on_the_sx_function(tmp_path, monkeypatch) -> None:
