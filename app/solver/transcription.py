@@ -32,6 +32,7 @@ the Lagrangian without differentiating the whole expanded graph.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -46,7 +47,7 @@ from app.solver.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.hold_refinement import map_duals, solve_refined
 from app.solver.load_limits import limit_groups
 from app.solver.motion_limits import motion_limit_groups
-from app.solver.nlp import IterationCallback, NlpResult, StageSettings, ipopt_options
+from app.solver.nlp import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.problem import Problem
 from app.solver.stage_bounds import stage_bounds
 from app.solver.structured import (
@@ -64,6 +65,10 @@ GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
 CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
 TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
+MAX_BUILT_STATES = 8  # NLPs of other refinement-point sets a transcription keeps (Transcription._switch)
+# attributes that are the transcription's, not one refinement state's
+_PERSISTENT = frozenset({"p", "family", "time_limit", "hold_seconds", "corners", "_layouts", "_built", "_built_key",
+                         "_base_key"})  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,9 @@ class Transcription:
         self.extra_hold_times = np.zeros(0) if extra_hold_times is None else np.asarray(extra_hold_times, dtype=float)
         self._layouts: dict[int, dict[str, slice]] = {}  # g slices of every size built so far
         self._build()
+        self._built_key = self._hold_key()
+        self._base_key = self._built_key
+        self._built: OrderedDict[tuple[float, ...], dict[str, Any]] = OrderedDict()  # see _switch
 
     def _build(self) -> None:
         """Every constraint group and the objective (again after :meth:`refine`)."""
@@ -450,8 +458,38 @@ class Transcription:
 
     def refine(self, times: np.ndarray) -> None:
         """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""
-        self.extra_hold_times = np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)])
-        self._build()
+        self._switch(np.concatenate([self.extra_hold_times, np.asarray(times, dtype=float)]))
+
+    def reset(self) -> None:
+        """Back to the hold points it was constructed with: a reused transcription (:mod:`cache`)
+        then poses the same NLPs, and IPOPT takes the same iterates, as a fresh one. Kept
+        refinement points from another job made later stages start on an NLP their warm start
+        was not solved on (UR5 design attempt 1: 139 iterations instead of 61 + 30)."""
+        self._switch(np.array(self._base_key, dtype=float))
+
+    def _hold_key(self) -> tuple[float, ...]:
+        return tuple(float(t) for t in self.extra_hold_times)
+
+    def _switch(self, extra: np.ndarray) -> None:
+        """Make the NLP with refinement points ``extra`` (s) current: restored from
+        :attr:`_built` (its functions and IPOPT instances, so no rebuild) or built, the current
+        one kept there (at most :data:`MAX_BUILT_STATES`, the constructed one always)."""
+        key = tuple(float(t) for t in extra)
+        if key == self._built_key:
+            return
+        self._built[self._built_key] = {k: v for k, v in self.__dict__.items() if k not in _PERSISTENT}
+        state = self._built.pop(key, None)
+        if state is not None:
+            self.__dict__.update(state)
+        else:
+            self.extra_hold_times = np.asarray(extra, dtype=float)
+            self._build()
+        self._built_key = key
+        for old in list(self._built):
+            if len(self._built) <= MAX_BUILT_STATES:
+                break
+            if old != self._base_key:
+                del self._built[old]
 
     def solve_once(
         self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, warm_mode: bool = False
@@ -477,6 +515,7 @@ class Transcription:
         cb.iteration = 0
         cb.cancelled = None
         cb.handler = progress
+        cb.limit, cb.capped = settings.max_iterations, False
         opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
@@ -490,7 +529,11 @@ class Transcription:
         if allocation_failed(status, iterations):  # raised, so the job fails instead of reading as infeasible
             raise MemoryError(f"the {stage} solve ended {status} at iteration {iterations} with its memory exhausted")
         w = np.asarray(sol["x"]).ravel()
-        return self._result(w, sol, status, stats, seconds, stage)
+        result = self._result(w, sol, status, stats, seconds, stage)
+        if cb.capped:
+            result.status, result.success = CAPPED_STATUS, False
+            result.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
+        return result
 
     def _result(self, w: np.ndarray, sol: dict, status: str, stats: dict, seconds: float, stage: str) -> NlpResult:
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
