@@ -18,3 +18,11 @@ class SpecError(ValueError):
 
 class Cancelled(Exception):
     """Raised from a progress callback to stop the pipeline; the job ends as ``cancelled``."""
+
+
+TIME_LIMIT_STATUSES = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
+
+
+class StageTimeLimit(RuntimeError):
+    """An NLP stage stopped at IPOPT's time limit (the job's ``time_limit``, s per solve) before
+    it converged: the job failed for want of time, which says nothing about the robot."""

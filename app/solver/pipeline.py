@@ -36,7 +36,7 @@ from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStat
 from app.solver import cache, load_limits, report
 from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
-from app.solver.errors import Cancelled
+from app.solver.errors import TIME_LIMIT_STATUSES, Cancelled, StageTimeLimit
 from app.solver.gains import GainTable
 from app.solver.motion_limits import binding_rows
 from app.solver.nlp import NlpResult, StageSettings
@@ -68,6 +68,9 @@ def solve(document: dict[str, Any] | JobDocument, progress: ProgressCallback | N
     except Cancelled as exc:
         result = report.document(problem, run, status=ResultStatus.cancelled, message=str(exc) or "cancelled")
         result.solve_seconds = run.elapsed()
+    except StageTimeLimit as exc:  # a reason in words: the job ran out of time, not the robot of torque
+        result = report.document(problem, run, status=ResultStatus.failed, message=str(exc))
+        result.solve_seconds = run.elapsed()
     except Exception as exc:  # a failed job must say why, never crash the caller
         result = report.document(problem, run, status=ResultStatus.failed, message=f"{type(exc).__name__}: {exc}")
         result.solve_seconds = run.elapsed()
@@ -92,6 +95,11 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     static = static_dlcc(problem)
 
     bound = _maximize(open_loop, run, StageSettings.maximize(max_mass if not fixed else 1e5), "bound", 0.0, 0.35)
+    if bound is not None and bound.status in TIME_LIMIT_STATUSES:
+        raise StageTimeLimit(
+            f"the bound stage stopped at the time limit (time_limit = {spec.time_limit:g} s per solve) after "
+            f"{bound.iterations} IPOPT iterations, before it converged: raise time_limit, or use fewer elements"
+        )
     if bound is None or not bound.success:
         return _infeasible(problem, run, open_loop, 0.0 if not fixed else spec.payload.mass)
     m_open_loop = bound.payload

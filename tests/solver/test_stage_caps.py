@@ -50,3 +50,19 @@ def test_a_design_stage_at_its_cap_ends_the_attempt_with_the_reason_and_the_next
     assert first.status == CAPPED_STATUS and f"cap of {cap}" in first.model_extra["reason"]
     assert len(r.attempts) >= 2 and any(s.stage.startswith("margin #2") for s in r.stages)  # the next attempt ran
     assert all(s.iterations <= cap for s in r.stages if s.stage.startswith(("margin", "design")))
+
+
+def test_a_bound_stopped_by_the_time_limit_fails_saying_so() -> None:
+    """A bound stage that IPOPT stopped at the job's ``time_limit`` is no answer about the robot:
+    the job fails naming the limit (it used to read "infeasible ... even with unlimited torque")."""
+    import json
+
+    from app.solver.pipeline import solve_job
+    from tests.api.harness import REPO
+
+    doc = json.loads((REPO / "examples" / "seed-harmonic.json").read_text())
+    doc["time_limit"] = 0.02
+    result = solve_job(doc)
+    assert [s["status"] for s in result["stages"]] == ["Maximum_WallTime_Exceeded"]
+    assert result["status"] == "failed" and result["dlcc_kg"] is None and result["infeasibility"] is None
+    assert result["message"].startswith("the bound stage stopped at the time limit (time_limit = 0.02 s per solve)")
