@@ -6,28 +6,17 @@ page at 1000 and 1400 px (screenshots in ./screenshots/, boxes checked for overl
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import httpx
 import pytest
 
-from tests.api.harness import AUTH, small_job
+from tests.api.harness import AUTH, Service, small_job
 from tests.web.conftest import screenshot
 
 pytestmark = pytest.mark.browser
 
 TERMINAL = {"succeeded", "infeasible", "failed", "cancelled"}
-
-
-def _wait_done(api: httpx.Client, job_id: str, timeout: float = 180.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job = api.get(f"/jobs/{job_id}").json()
-        if job["status"] in TERMINAL:
-            return job
-        time.sleep(0.2)
-    raise TimeoutError(job_id)
 
 
 def _limited_job() -> dict[str, Any]:
@@ -58,10 +47,12 @@ def _overlap(a: dict[str, float], b: dict[str, float]) -> bool:
     )
 
 
-def test_the_job_page_shows_the_utilisation_table(browser_page: tuple[Any, Any], api: httpx.Client) -> None:
+def test_the_job_page_shows_the_utilisation_table(
+    browser_page: tuple[Any, Any], api: httpx.Client, service: Service
+) -> None:
     page, log = browser_page
     job_id = api.post("/jobs", json=_limited_job(), headers=AUTH).json()["id"]
-    job = _wait_done(api, job_id)
+    job = service.wait_status(api, job_id, TERMINAL, timeout=180.0)
     assert job["status"] == "succeeded", job
     result = api.get(f"/jobs/{job_id}/result").json()
     rows = result["verification"]["utilisation"]
