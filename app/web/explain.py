@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from app.services.errors import public_error
@@ -19,6 +20,16 @@ def num(v: Any, unit: str = "", digits: int = 4) -> str:
     if v is None:
         return "–"
     return f"{float(v):.{digits}g}{' ' + unit if unit else ''}"
+
+
+_POINT = re.compile(r"^(?P<head>.+?)\s+(?P<point>\[[^\[\]]*\])$")
+
+
+def name_parts(name: str) -> tuple[str, str]:
+    """A job name split into its head and a study point's trailing ``[path=value, ...]`` (empty
+    for other names), so the list can cut each to one line and keep the point's values in view."""
+    m = _POINT.match(name)
+    return (m["head"], m["point"]) if m else (name, "")
 
 
 def robot_label(doc: dict[str, Any] | None) -> str:

@@ -56,6 +56,7 @@ templates.env.globals.update(
     num=explain.num,
     robot_label=explain.robot_label,
     path_label=explain.path_label,
+    name_parts=explain.name_parts,
     PLOTS=plots.PLOTS,
     plot_size=plots.pixel_size,
     ROBOT_CHOICES=forms.ROBOT_CHOICES,

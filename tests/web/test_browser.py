@@ -176,10 +176,10 @@ def test_compare_two_jobs_from_the_list(
     # one chart per plot with both jobs on it, not two charts side by side
     for name in ("path", "angles", "velocities", "error", "torques"):
         assert page.locator(f"#overlay-{name} img").count() == 1, name
-        assert page.locator(f"table.compare img[src*='/plots/{name}.png']").count() == 0, name
+        assert page.locator(f"#per-job img[src*='/plots/{name}.png']").count() == 0, name
         caption = page.text_content(f"#overlay-{name} figcaption") or ""
         assert harmonic["name"] in caption and "polynomial" in caption, caption
-    assert page.locator("table.compare img").count() >= 2  # coefficients, robustness: still per job
+    assert page.locator("#per-job img").count() >= 2  # coefficients, robustness: still per job
     assert _images_loaded(page) == []
     assert "polynomial" in (page.text_content("table.compare") or "")
     screenshot(page, "compare")
