@@ -25,6 +25,8 @@ from app.schemas import FeedbackWeights
 from app.solver.basis import quadratic_basis
 from app.solver.robots import PlanarArm
 
+MAX_WEIGHT_SPREAD = 1e12  # largest / smallest torque weight cap_poles may reach (scipy's CARE refuses ~4e15)
+
 
 def feedback_weights(
     w: FeedbackWeights,
@@ -65,14 +67,20 @@ def min_torque_weight(qp: float, qv: float, inertia: np.ndarray, omega: float) -
     return 1.0 / np.minimum(sigma_position, sigma_velocity) ** 2
 
 
-def fastest_pole(A: np.ndarray, B: np.ndarray, Q: np.ndarray, r: np.ndarray) -> float:
-    """Largest pole magnitude (rad/s) of the frozen LQR loop ``A - B R^-1 B' S`` (S: the CARE)."""
+def fastest_pole(A: np.ndarray, B: np.ndarray, Q: np.ndarray, r: np.ndarray, fixed: np.ndarray | None = None) -> float:
+    """Largest pole magnitude (rad/s) of the frozen LQR loop ``A - B R^-1 B' S`` (S: the CARE),
+    leaving out the loop's poles within 1 % of one of the plant poles ``fixed`` (see
+    :func:`cap_poles`); 0 when none is left."""
     R = np.diag(r)
     try:
         S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError):
         return float("inf")
-    return float(np.max(np.abs(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ S)))))
+    poles = np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ S))
+    if fixed is not None and len(fixed):
+        near = np.abs(poles[:, None] - fixed[None, :]) <= 0.01 * np.abs(fixed[None, :])
+        poles = poles[~near.any(axis=1)]
+    return float(np.max(np.abs(poles))) if len(poles) else 0.0
 
 
 def cap_poles(
@@ -84,21 +92,32 @@ def cap_poles(
     The per-joint rule of :func:`feedback_weights` ignores the coupling through ``D^-1`` (a light
     wrist behind heavy joints can put a coupled pole far above every joint's own), so each
     iteration takes the worst sample, measures how much doubling each joint's weight lowers its
-    fastest pole, and raises the weights of the joints that matter most (x4)."""
+    fastest pole, and raises the weights of the joints that matter most (x4).
+
+    A pole of the plant itself above ``omega`` (the fast, well-damped mode a steep Coulomb
+    friction smoothing ``fc / w`` gives a light joint) stays however cheap the feedback is made:
+    the loop's poles near such a plant pole are not counted, and the weights never spread beyond
+    ``MAX_WEIGHT_SPREAD`` (the CARE needs a well-conditioned R). Without plant poles above
+    ``omega`` the caps are exactly the per-pole rule above."""
     r = np.diag(R).astype(float).copy()
+    fixed = []
+    for a in A:
+        mu = np.linalg.eigvals(a)
+        fixed.append(mu[np.abs(mu) > omega])
     for _ in range(iterations):
-        fast = [fastest_pole(a, b, Q, r) for a, b in zip(A, B, strict=True)]
+        fast = [fastest_pole(a, b, Q, r, f) for a, b, f in zip(A, B, fixed, strict=True)]
         k = int(np.argmax(fast))
-        if fast[k] <= omega:
+        if fast[k] <= omega or r.max() / r.min() >= MAX_WEIGHT_SPREAD:
             break
         gain = np.empty(len(r))
         for j in range(len(r)):
             trial = r.copy()
             trial[j] *= 2.0
-            gain[j] = fast[k] - fastest_pole(A[k], B[k], Q, trial)
+            gain[j] = fast[k] - fastest_pole(A[k], B[k], Q, trial, fixed[k])
         if gain.max() <= 0:
             break
         r[gain >= 0.5 * gain.max()] *= 4.0
+        r = np.minimum(r, r.min() * MAX_WEIGHT_SPREAD)
     return np.diag(r)
 
 

@@ -96,6 +96,31 @@ def test_cap_poles_caps_a_coupled_arm() -> None:
     assert np.all(np.diag(Rc) >= np.diag(R))
 
 
+def test_cap_poles_leaves_a_plant_pole_above_the_cap_alone() -> None:
+    """Two decoupled joints; the second is light with a steep friction slope b (its open-loop pole
+    b / D = 3000 rad/s sits far above the 300 rad/s cap: no torque weight can lower it). The caps
+    must stop just above that pole instead of raising the weight without end (a torque weight
+    matrix spread past 1e15 makes scipy's CARE refuse it: 'Matrix r is numerically singular')."""
+    from app.solver.riccati import MAX_WEIGHT_SPREAD, cap_poles, fastest_pole
+
+    D1, D2, b = 1.0, 0.01, 30.0  # kg m^2, kg m^2, N m s/rad
+    A = np.zeros((4, 4))
+    A[0, 2] = A[1, 3] = 1.0
+    A[3, 3] = -b / D2
+    B = np.zeros((4, 2))
+    B[2, 0], B[3, 1] = 1.0 / D1, 1.0 / D2
+    Q, R = np.diag([1e4, 1e4, 100.0, 100.0]), np.diag([1e-6, 1e-6])
+    plant_pole = b / D2
+    assert fastest_pole(A, B, Q, np.diag(R), np.array([-plant_pole])) > 300.0
+    Rc = cap_poles(A[None], B[None], Q, R, 300.0)
+    r = np.diag(Rc)
+    assert r.max() / r.min() <= MAX_WEIGHT_SPREAD
+    poles = np.sort(np.abs(_lqr_poles(A, B, Q, Rc)))  # scipy's CARE: a usable design, no ValueError
+    assert abs(poles[-1] - plant_pole) <= 0.01 * plant_pole  # the plant's own pole, left where it is
+    assert poles[-2] <= 300.0  # every pole the feedback sets is capped, the free joint's too
+    assert fastest_pole(A, B, Q, np.diag(R)) > 1e3  # which the uncapped weights were not
+
+
 def test_frozen_riccati_is_the_algebraic_solution_at_every_sample() -> None:
     from app.solver.riccati import frozen_riccati
 
