@@ -16,6 +16,7 @@ install: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports --no-cache --no-logo
 
 # Two processes (pytest-xdist), whole test files kept together (their module fixtures start a
 # service or solve a job once). `make test`: the fast suite, every test not marked `full`;

@@ -12,7 +12,7 @@ import time
 
 from _service import quick_job, small_job, temp_service
 
-from worker.procutil import rss_bytes
+from app.procutil import rss_bytes
 
 
 def run(svc, c, n: int, tag: str, full: bool) -> None:

@@ -125,7 +125,7 @@ def limit_memory(limit_bytes: int) -> None:
 
 
 def main(argv: list[str]) -> int:
-    from worker.procutil import die_with_parent
+    from app.procutil import die_with_parent
 
     die_with_parent()
     limit = int(argv[1]) if len(argv) > 1 else 0

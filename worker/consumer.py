@@ -21,11 +21,11 @@ import time
 from types import FrameType
 
 from app.db.repo import Claim, JobStore
+from app.services.queue import JobQueue
 from app.settings import Settings
 from app.solver.parallel import share_cores
 from worker import metrics
 from worker.backoff import Backoff
-from worker.queue import JobQueue
 from worker.spares import Spares
 from worker.supervisor import Attempt
 

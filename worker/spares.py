@@ -9,7 +9,7 @@ limit, nothing carried over from another job): a spare only blocks on its stdin 
 document arrives (:mod:`worker.child` imports first, then reads). A spare that died while it
 waited is discarded and the job starts a child of its own, as without spares.
 
-Spares are forked by one long-lived thread: Linux's ``PR_SET_PDEATHSIG`` (:mod:`worker.procutil`)
+Spares are forked by one long-lived thread: Linux's ``PR_SET_PDEATHSIG`` (:mod:`app.procutil`)
 fires when the *thread* that forked a child ends, so a spare forked by a job's thread would be
 killed when that job's thread finishes. An idle spare holds ~150 MB of resident memory.
 """
@@ -25,8 +25,8 @@ import threading
 from dataclasses import dataclass
 from functools import partial
 
+from app.procutil import child_preexec
 from app.settings import Settings
-from worker.procutil import child_preexec
 
 log = logging.getLogger("dlcc.worker")
 

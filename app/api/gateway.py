@@ -15,10 +15,10 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query
 
-from app.api.deps import ReadAuth, SettingsDep, StoreDep, WriteAuth
-from app.api.errors import ErrorBody, ValidationErrorBody, validation_response
 from app.api.jobs import JobId
 from app.api.offloop_body import OffLoopBodyRoute
+from app.http.deps import ReadAuth, SettingsDep, StoreDep, WriteAuth
+from app.http.errors import ErrorBody, ValidationErrorBody, validation_response
 from app.schemas.gateway import (
     DEFAULT_BAUDRATE,
     DeploymentList,

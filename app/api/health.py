@@ -21,7 +21,7 @@ import time
 from typing import Any
 
 from app.db.repo import JobStore
-from worker.queue import JobQueue
+from app.services.queue import JobQueue
 
 log = logging.getLogger("dlcc.api.health")
 

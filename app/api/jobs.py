@@ -1,7 +1,7 @@
 """``/api/v1/jobs``: submit, list, inspect, fetch result and gain table, cancel.
 
 Thin adapters over :mod:`app.services.jobs`; its domain errors become responses in
-:mod:`app.api.errors`."""
+:mod:`app.http.errors`."""
 
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import FileResponse, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from app.api import urdf_upload
-from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
-from app.api.examples import JOB_EXAMPLES
 from app.api.offloop_body import OffLoopBodyRoute
-from app.api.views import API_PREFIX, JobList, JobView, job_view, responses
 from app.db.models import TERMINAL_STATUSES as TERMINAL
+from app.http import urdf_upload
+from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
+from app.http.examples import JOB_EXAMPLES
+from app.http.views import API_PREFIX, JobList, JobView, job_view, responses
 from app.schemas import JobDocument, JobStatus, ResultDocument
 from app.services import controller_download, downloads, jobs
 from app.services.errors import Conflict

@@ -8,7 +8,7 @@ it against the route's body model; FastAPI then receives the validated model ins
 re-validation is a type check. A body the model refuses is answered with the same
 ``RequestValidationError`` (``loc`` starting with ``"body"``) that FastAPI raises itself, so the
 422 reads as before. Smaller bodies take FastAPI's own path. A job document may also come as a
-form with its URDF file (:mod:`app.api.urdf_upload`), turned into the JSON request first.
+form with its URDF file (:mod:`app.http.urdf_upload`), turned into the JSON request first.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pydantic import BaseModel, ValidationError
 from starlette.requests import Request
 from starlette.responses import Response
 
-from app.api import urdf_upload
+from app.http import urdf_upload
 from app.schemas import JobDocument
 
 OFF_LOOP_BYTES = 32 * 1024

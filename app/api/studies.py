@@ -2,7 +2,7 @@
 read the table (JSON or CSV), cancel.
 
 Thin adapters over :mod:`app.services.studies`; its domain errors become responses in
-:mod:`app.api.errors` (a bad axis or point is a 422 naming ``axes.N.path`` or
+:mod:`app.http.errors` (a bad axis or point is a 422 naming ``axes.N.path`` or
 ``points.N.<field>``)."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.api.offloop_body import OffLoopBodyRoute
-from app.api.views import API_PREFIX, responses
 from app.db.studies import StudyStore
+from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
+from app.http.views import API_PREFIX, responses
 from app.schemas.study import StudyList, StudyRequest, StudyView
 from app.services import studies
 from app.services.errors import DocumentRejected

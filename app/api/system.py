@@ -20,9 +20,9 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.api.deps import QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.db.repo import JobStore
-from worker.queue import JobQueue
+from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep
+from app.services.queue import JobQueue
 
 log = logging.getLogger("dlcc.api")
 router = APIRouter(tags=["service"])

@@ -24,7 +24,7 @@ import numpy as np
 
 from app.export.limits import Limits, check_size
 from app.export.mass_code import mass_code, mass_function
-from app.gateway.slot import crc32, encode_slot
+from app.export.slot import crc32, encode_slot
 from app.solver.actuators import ENVELOPE_ALLOWANCE
 from app.solver.gains import GainTable
 

@@ -50,13 +50,13 @@ Telemetry block (read-only, updated at every controller tick while running)::
 Slot window: addresses ``WINDOW_BASE .. WINDOW_BASE + WINDOW_SIZE - 1`` map to slot bytes
 ``window_offset + (address - WINDOW_BASE)``; writes are accepted only in state LOADING.
 
-The slot format (what the window holds) is :mod:`app.gateway.slot`; its names are re-exported
+The slot format (what the window holds) is :mod:`app.export.slot`; its names are re-exported
 here, so ``control_table`` stays the one import of the device's interface.
 """
 
 from __future__ import annotations
 
-from app.gateway import slot as _slot
+from app.export import slot as _slot
 
 # the slot format, re-exported
 COL_Q_D = _slot.COL_Q_D

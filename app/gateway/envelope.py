@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.gateway.slot import Slot
+from app.export.slot import Slot
 from app.solver.actuators import ENVELOPE_ALLOWANCE
 
 

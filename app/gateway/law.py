@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.gateway.slot import Slot
+from app.export.slot import Slot
 
 
 class SlotController:

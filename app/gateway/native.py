@@ -18,7 +18,7 @@ import threading
 from pathlib import Path
 
 from app.export.native import NativeLaw, compiler
-from app.gateway.slot import Slot, slot_to_document
+from app.export.slot import Slot, slot_to_document
 
 log = logging.getLogger("dlcc.gateway")
 _BUILD_LOCK = threading.Lock()

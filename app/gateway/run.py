@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.export.native import NativeLaw
+from app.export.slot import Slot
 from app.gateway.envelope import envelope_violation
 from app.gateway.law import SlotController
-from app.gateway.slot import Slot
 from app.solver.plants import Plant
 from app.solver.sampled import SUBSTEPS, rk4_hold  # the solver's hold rule: RK4 steps per tick, integrator
 

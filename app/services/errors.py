@@ -1,5 +1,5 @@
 """Domain errors of the services. Each carries the HTTP status an adapter answers with (the
-adapters in :mod:`app.api.errors` turn them into responses); none of them is an HTTP object."""
+adapters in :mod:`app.http.errors` turn them into responses); none of them is an HTTP object."""
 
 from __future__ import annotations
 

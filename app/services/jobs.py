@@ -19,8 +19,8 @@ from app.db.repo import IdempotencyConflict, JobStore, body_hash
 from app.schemas import JobDocument, ResultDocument
 from app.services import validation
 from app.services.errors import Conflict, DocumentRejected, NotFound, public_error
+from app.services.queue import JobQueue
 from app.settings import Settings
-from worker.queue import JobQueue
 
 log = logging.getLogger("dlcc.services")
 

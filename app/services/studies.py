@@ -13,7 +13,7 @@ A load diagram (:func:`load_diagram`) is a study whose axes are components of th
 centre of mass (``payload.com.0`` ...): capacity against the offset along the tool axis and
 across it.
 
-Points are queued on the same :class:`~worker.queue.JobQueue` as single jobs (after the commit),
+Points are queued on the same :class:`~app.services.queue.JobQueue` as single jobs (after the commit),
 so any worker on any machine picks them up; a message lost between the commit and the queue is
 recovered by the workers' sweeper, as for single jobs.
 """
@@ -47,9 +47,9 @@ from app.schemas.suggest import closest
 from app.services import validation
 from app.services.errors import Conflict, DocumentRejected, NotFound, public_error
 from app.services.jobs import cancel as cancel_job
+from app.services.queue import JobQueue
 from app.services.work import hours
 from app.settings import Settings
-from worker.queue import JobQueue
 
 log = logging.getLogger("dlcc.services")
 

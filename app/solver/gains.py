@@ -34,7 +34,7 @@ def as_stored(a: np.ndarray) -> np.ndarray:
     """``a`` rounded to the float32 values the gateway's controller slot stores (float64 dtype).
 
     The device keeps the table's rows (coefficients, ``u_ff``, ``x_ref``, ``q_d``) and ``R`` as
-    float32 (slot format 2, ``app/gateway/slot.py``) and runs its law in double on them. Rather
+    float32 (slot format 2, ``app/export/slot.py``) and runs its law in double on them. Rather
     than widen the wire format to float64 (twice the slot and the upload, a protocol change, for
     figures that already agree to ~1e-5), the solver exports those arrays already rounded: the
     table it verifies is, value for value, the one the device holds, so the verification is of

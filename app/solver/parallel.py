@@ -92,7 +92,7 @@ def _run(index: int) -> Any:
 
 def _die_with_parent(parent: int) -> None:
     """SIGKILL this worker when the job's process ``parent`` ends; a parent already gone before
-    the call ends the worker at once (the supervised children's own rule, :mod:`worker.procutil`)."""
-    from worker.procutil import die_with
+    the call ends the worker at once (the supervised children's own rule, :mod:`app.procutil`)."""
+    from app.procutil import die_with
 
     die_with(parent)

@@ -9,7 +9,7 @@
 - :mod:`app.web.plots`: matplotlib (Agg) figures drawn from a result document, cached under
   ``<data_dir>/plots``.
 - :mod:`app.web.explain`: results and failures in words.
-- :mod:`app.web.as_deployed`: how a job was verified (rate, hold, delay), the sampled loop's
+- :mod:`app.services.as_deployed`: how a job was verified (rate, hold, delay), the sampled loop's
   spectral radius, nominal vs robust capacity (shared with the ``dlcc solve`` table).
 - :mod:`app.web.plot_tube`: the tracking-error tube over an uncertainty set (plot ``tube``).
 - :mod:`app.web.deploy`: the job page's "Deploy to arm" section (``static/deploy.js``), served
@@ -19,5 +19,5 @@ Token handling of the form: in development mode (``DLCC_ENV=development``) the p
 the server's own token (it never reaches the browser); in any other mode the form has a token
 field and the server compares it with ``DLCC_API_TOKEN`` before creating the job. The deploy
 section does the same (token field sent as ``X-DLCC-Token`` to our own proxy, never to the API).
-Both rules live in :class:`app.api.deps.PageAuth`.
+Both rules live in :class:`app.http.deps.PageAuth`.
 """

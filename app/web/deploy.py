@@ -2,7 +2,7 @@
 
 The browser never holds the server's token: these endpoints call the gateway services
 (:mod:`app.services.deploy`, :mod:`app.services.devices`) in-process, behind
-:class:`app.api.deps.PageAuth` (``X-DLCC-Page: 1``, same origin, and outside development mode
+:class:`app.http.deps.PageAuth` (``X-DLCC-Page: 1``, same origin, and outside development mode
 the token the user typed, sent as ``X-DLCC-Token``).
 
 - ``GET  /jobs/{id}/deploy/ports?device_id=&baudrate=``: allowlisted ports and what answers.
@@ -27,9 +27,9 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import PageScriptAuth, ReadAuth, SettingsDep, StoreDep
-from app.api.errors import validation_response
-from app.api.views import json_body, page_responses
+from app.http.deps import PageScriptAuth, ReadAuth, SettingsDep, StoreDep
+from app.http.errors import validation_response
+from app.http.views import json_body, page_responses
 from app.schemas import format_validation_errors
 from app.schemas.gateway import DEFAULT_BAUDRATE, DeployRequest, GatewayTarget, RunRequest
 from app.services import deploy as deploy_service

@@ -5,8 +5,8 @@ from __future__ import annotations
 import re
 from typing import Any
 
+from app.services.as_deployed import check_how, spectral_words, verified_how
 from app.services.errors import public_error
-from app.web.as_deployed import check_how, spectral_words, verified_how
 
 TERMINAL = {"succeeded", "infeasible", "failed", "cancelled"}
 

@@ -103,7 +103,7 @@ def examples() -> dict[str, dict[str, Any]]:
             except (OSError, ValueError):
                 continue
     if not out:
-        from app.api.examples import SEED_DOCUMENT, SEED_HARMONIC_SMALL
+        from app.http.examples import SEED_DOCUMENT, SEED_HARMONIC_SMALL
 
         out = {"seed-polynomial": SEED_DOCUMENT, "seed-harmonic": SEED_HARMONIC_SMALL}
     return out

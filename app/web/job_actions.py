@@ -1,6 +1,6 @@
 """Actions on a job from its page: ``POST /jobs/{id}/cancel`` (the progress box's "Cancel job").
 
-A form post, checked like the submit form (:class:`app.api.deps.PageAuth`: same origin, the
+A form post, checked like the submit form (:class:`app.http.deps.PageAuth`: same origin, the
 session's CSRF token, and the server's own token in development mode or the one typed in the
 form otherwise), so a job can be cancelled from the page in development mode too, where the
 JSON API never accepts the public default token. Answers: 303 back to the job page; the page
@@ -16,8 +16,8 @@ from fastapi import Path as PathParam
 from fastapi.responses import RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import TOKEN_REFUSED, PageFormAuth, SettingsDep, StoreDep
-from app.api.views import form_body, page_responses
+from app.http.deps import TOKEN_REFUSED, PageFormAuth, SettingsDep, StoreDep
+from app.http.views import form_body, page_responses
 from app.services import jobs
 from app.services.errors import Conflict, NotFound
 from app.web.routes import render_job_page

@@ -6,7 +6,7 @@
   reasons next to the fields and no job is created; otherwise it is submitted
   (:func:`app.services.jobs.submit`) and the browser is sent to its page (303). Same-origin posts
   only; token: the server's own in development mode, else the form's ``token`` field must equal
-  ``DLCC_API_TOKEN`` (:class:`app.api.deps.PageAuth`).
+  ``DLCC_API_TOKEN`` (:class:`app.http.deps.PageAuth`).
 - ``GET /jobs/{id}``: live progress (``static/job.js`` polls ``GET /api/v1/jobs/{id}``), then the
   summary, plots, animation and downloads.
 - ``/jobs/{id}/deploy...``: the job page's "Deploy to arm" section, proxied server-side
@@ -34,18 +34,18 @@ from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
-from app.api import urdf_upload
-from app.api.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
-from app.api.security import page_csrf, set_session_cookie
-from app.api.views import API_PREFIX, form_body, job_view, page_responses, responses
 from app.db.models import TERMINAL_STATUSES, Job
 from app.db.repo import LARGE_PARTS, JobStore
+from app.http import urdf_upload
+from app.http.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
+from app.http.security import page_csrf, set_session_cookie
+from app.http.views import API_PREFIX, form_body, job_view, page_responses, responses
+from app.services import as_deployed, jobs
 from app.services import deploy as deploy_service
-from app.services import jobs
 from app.services.errors import Conflict, NotFound
 from app.services.file_cache import cached_file
 from app.settings import Settings
-from app.web import as_deployed, deploy, explain, forms, plot_overlay, plots
+from app.web import deploy, explain, forms, plot_overlay, plots
 
 log = logging.getLogger("dlcc.web")
 
@@ -195,7 +195,7 @@ async def submit(
 ) -> Response:
     """The submit form, checked server-side; a malformed submission creates no job.
 
-    Same origin, CSRF and token come first (:class:`app.api.deps.PageAuth`): a submission
+    Same origin, CSRF and token come first (:class:`app.http.deps.PageAuth`): a submission
     without the token is answered before its document is even read. The check itself runs off
     the event loop (:class:`app.api.checking.DocumentChecker`)."""
     raw_form = await request.form()

@@ -19,9 +19,9 @@ from fastapi import Path as PathParam
 from fastapi.responses import HTMLResponse, Response
 from starlette.concurrency import run_in_threadpool
 
-from app.api.deps import ReadAuth, StoreDep
-from app.api.views import API_PREFIX, page_responses, responses
 from app.db.studies import StudyStore
+from app.http.deps import ReadAuth, StoreDep
+from app.http.views import API_PREFIX, page_responses, responses
 from app.schemas.study import axis_label, is_load_diagram
 from app.services import studies
 from app.web import study_plots

@@ -18,7 +18,7 @@ from typing import Any
 
 import httpx
 
-from app.service_cli import api_command
+from app.cli.service import api_command
 
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "test-token-Kq3vZ8pW1xYb7N2mR5tL0cJ9hF4dG6sA"  # >= 32 random bytes' worth (item 16)
@@ -115,7 +115,7 @@ class Service:
 
     def migrate(self) -> None:
         subprocess.run(
-            [sys.executable, "-m", "app.service_cli", "db", "upgrade"],
+            [sys.executable, "-m", "app.cli", "db", "upgrade"],
             cwd=REPO,
             env=self.env,
             check=True,

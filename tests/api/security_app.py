@@ -11,7 +11,7 @@ from typing import Any
 
 from fastapi.testclient import TestClient
 
-from app.api import create_app
+from app.main import create_app
 from app.settings import Settings
 from tests.api.harness import CHECK_TIMEOUT_S, TOKEN
 

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
 from app.export.native import NativeLaw, build, compiler
+from app.main import create_app
 from app.solver.gains import GainTable
 from app.solver.sampled import controller_law
 from tests.api.harness import AUTH

@@ -12,9 +12,9 @@ from sqlalchemy.exc import OperationalError
 from app.api.health import HealthMonitor
 from app.db.migrate import upgrade
 from app.db.repo import JobStore
+from app.services.queue import JobQueue
 from app.settings import Settings
 from tests.api.security_app import app_client
-from worker.queue import JobQueue
 
 
 def _parts(tmp_path: Path) -> tuple[JobStore, JobQueue]:

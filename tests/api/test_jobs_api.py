@@ -111,7 +111,7 @@ def test_default_token_refused_outside_development(api_only: Service) -> None:
     env = {k: v for k, v in api_only.env.items() if k != "DLCC_API_TOKEN"}
     env["DLCC_ENV"] = "production"
     r = subprocess.run(
-        [sys.executable, "-m", "app.service_cli", "serve", "--workers", "0", "--port", "1"],
+        [sys.executable, "-m", "app.cli", "serve", "--workers", "0", "--port", "1"],
         cwd=REPO,
         env=env,
         capture_output=True,

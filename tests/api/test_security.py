@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
+from app.main import create_app
 from app.settings import DEFAULT_API_TOKEN, Settings, token_strength_problem
 from bench._attack_docs import slow_document
 from tests.api.harness import AUTH, REPO, TOKEN, quick_job
@@ -205,7 +205,7 @@ def test_dlcc_serve_refuses_development_mode_on_a_public_address(tmp_path: Path)
     env = {k: v for k, v in os.environ.items() if not k.startswith("DLCC_")}
     env.update({"DLCC_ENV": "development", "DLCC_DATA_DIR": str(tmp_path)})
     r = subprocess.run(
-        [sys.executable, "-m", "app.service_cli", "serve", "--host", "0.0.0.0", "--port", "1", "--workers", "0"],
+        [sys.executable, "-m", "app.cli", "serve", "--host", "0.0.0.0", "--port", "1", "--workers", "0"],
         cwd=REPO,
         env=env,
         capture_output=True,

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.io import loadmat
 
-from app.gateway.slot import encode_slot
+from app.export.slot import encode_slot
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURE = REPO / "tests" / "web" / "fixtures" / "seed-harmonic-robust.result.json"

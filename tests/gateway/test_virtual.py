@@ -170,7 +170,7 @@ def test_stop_halts_a_realtime_run(gain_table: dict) -> None:
 
 def test_gateway_sim_command() -> None:
     code = (
-        "import typer\nfrom app.gateway.cli import register\napp = typer.Typer()\n"
+        "import typer\nfrom app.cli.gateway import register\napp = typer.Typer()\n"
         "@app.callback()\ndef main() -> None: pass\nregister(app)\napp()"
     )
     proc = subprocess.Popen(

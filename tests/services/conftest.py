@@ -12,9 +12,9 @@ import pytest
 from app.db.migrate import upgrade
 from app.db.models import Job
 from app.db.repo import JobStore
+from app.services.queue import JobQueue
 from app.settings import Settings
 from tests.api.harness import small_job
-from worker.queue import JobQueue
 
 
 @pytest.fixture

@@ -14,10 +14,10 @@ from app.db.repo import JobStore
 from app.schemas import JobDocument
 from app.services import jobs, validation
 from app.services.errors import Conflict, DocumentRejected, NotFound
+from app.services.queue import JobQueue
 from app.settings import Settings
 from tests.api.harness import small_job
 from tests.services.conftest import finished_job
-from worker.queue import JobQueue
 
 
 def test_submit_stores_then_queues_the_document(store: JobStore, queue: JobQueue, settings: Settings) -> None:

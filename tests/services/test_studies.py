@@ -14,10 +14,10 @@ from app.db.studies import StudyStore
 from app.schemas.study import StudyRequest
 from app.services import studies
 from app.services.errors import DocumentRejected
+from app.services.queue import JobQueue
 from app.settings import Settings
 from tests.api.harness import small_job
 from tests.services.conftest import finished_job
-from worker.queue import JobQueue
 
 
 def request(axes: list[dict], base: dict | None = None) -> StudyRequest:

@@ -312,7 +312,7 @@ def test_a_body_payload_job_solves_and_verifies_and_a_default_body_changes_nothi
     # the gain table carries the body, so the verification plant and the law's D(q) use it
     assert result["gains"]["robot"]["payload_body"] == {"com": [0.1, 0.05], "inertia": (0.2**2 + 0.1**2) / 12}
     # and so does the device slot (a planar arm with a body carries the model blob too)
-    from app.gateway.slot import decode_slot, encode_slot
+    from app.export.slot import decode_slot, encode_slot
 
     slot = decode_slot(encode_slot(result["gains"]))
     assert slot.robot_document()["payload_body"] == result["gains"]["robot"]["payload_body"]

@@ -21,10 +21,11 @@ import pytest
 from fastapi.testclient import TestClient
 from rich.console import Console
 
-from app.api import create_app
+from app.cli.solve import summary_table
+from app.main import create_app
+from app.services import as_deployed
 from app.settings import Settings
-from app.solve_cli import summary_table
-from app.web import as_deployed, explain, plot_tube, plots
+from app.web import explain, plot_tube, plots
 
 DATA = Path(__file__).resolve().parent / "fixtures"
 ZOH_WORDS = "verified as deployed at 1 kHz (zero-order hold)"

@@ -61,7 +61,7 @@ def test_submit_form_progress_result_downloads(
     page.goto("/?example=seed-harmonic")
     assert page.get_by_label("Trajectory type").input_value() == "harmonic"
     page.get_by_label("Job name").fill("browser: seed harmonic")
-    # the API's quick variant of the example (app.api.examples.SEED_HARMONIC_SMALL): seconds, not minutes
+    # the API's quick variant of the example (app.http.examples.SEED_HARMONIC_SMALL): seconds, not minutes
     page.get_by_label("Tracking tolerance ε (rad)").fill("0.1")
     page.get_by_label("State weight Q").fill("0.1")
     page.get_by_label("Finite elements N").fill("10")

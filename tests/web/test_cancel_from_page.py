@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.api.deps import TOKEN_REFUSED
+from app.http.deps import TOKEN_REFUSED
 from tests.api.harness import TOKEN, Service, small_job
 from tests.api.security_app import app_client, page_csrf, submit_form
 from tests.web.conftest import screenshot

@@ -168,7 +168,7 @@ def test_proxy_asks_for_the_token_outside_development(
     """Outside development mode the page has a token field and the proxy checks it (in-process app)."""
     from fastapi.testclient import TestClient
 
-    from app.api import create_app
+    from app.main import create_app
     from app.settings import Settings
 
     settings = Settings(env="test", api_token=TOKEN, data_dir=service.data_dir, serial_allowlist=[sims["allowed"].port])

@@ -18,10 +18,10 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
 from app.db.engine import make_engine
 from app.db.migrate import upgrade
 from app.db.repo import JobStore
+from app.main import create_app
 from app.settings import Settings
 from app.web import explain, plots
 

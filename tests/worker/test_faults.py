@@ -17,13 +17,13 @@ from sqlalchemy import text
 
 from app.db.migrate import upgrade
 from app.db.repo import JobStore
+from app.services.queue import JobQueue
 from app.settings import Settings
 from tests.api.harness import REPO, Service, quick_job, small_job, solver_children
 from tests.conftest import require
 from tests.worker.private_services import PrivatePostgres, PrivateRedis, available, postgres_bin
 from worker.consumer import Worker
 from worker.final_write import write_final
-from worker.queue import JobQueue
 
 
 class _Boom:

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from huey import RedisHuey, SqliteHuey
 
+from app.services.queue import JobQueue, make_huey
 from app.settings import Settings
-from worker.queue import JobQueue, make_huey
 
 
 def test_queue_backend_follows_the_url(tmp_path: Path) -> None:

@@ -34,7 +34,7 @@ def _serve(svc: Service, workers: int) -> subprocess.Popen[bytes]:
     svc._logs.append(log)
     args = [
         "-m",
-        "app.service_cli",
+        "app.cli",
         "serve",
         "--port",
         str(svc.port),
@@ -149,7 +149,7 @@ def test_serve_on_a_busy_port_fails_fast_with_one_line(tmp_path: Path) -> None:
     try:
         t0 = time.monotonic()
         done = subprocess.run(
-            [sys.executable, "-m", "app.service_cli", "serve", "--port", str(port), "--workers", "1"],
+            [sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--workers", "1"],
             cwd=REPO,
             env=env,
             capture_output=True,

@@ -7,7 +7,7 @@ then each process as it ends), a second SIGINT (or SIGTERM) stops now (workers h
 queue). A child that dies is restarted, except an API that cannot start at all: a busy port
 is refused before anything starts (one line, exit 2), and an API that dies within its first
 seconds stops the whole command instead of restarting forever while the workers join some other
-server's queue. ``python -m app.service_cli`` works without ``app.cli``.
+server's queue.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def _settings() -> Settings:
 
 
 def _worker_preexec(parent: int) -> None:
-    from worker.procutil import die_with_parent
+    from app.procutil import die_with_parent
 
     os.setpgid(0, 0)  # terminal Ctrl-C reaches the supervisor only; it forwards
     die_with_parent(signal.SIGTERM)
@@ -70,7 +70,7 @@ def api_command(host: str, port: int, access_log: bool = True, max_connections: 
     """The API process as ``dlcc serve`` runs it: uvicorn with the guarded h11 protocol
     (:mod:`app.api.connection_guard`: request deadlines, connections per address) and the
     connection cap ``DLCC_MAX_CONNECTIONS`` (``--limit-concurrency``: 503 beyond it)."""
-    cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.api:create_app", "--host", host, "--port", str(port)]
+    cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.main:create_app", "--host", host, "--port", str(port)]
     cmd += ["--http", "app.api.connection_guard:GuardedH11Protocol", "--timeout-graceful-shutdown", "10"]
     cmd += ["--limit-concurrency", str(max_connections or _settings().max_connections)]
     return cmd + ([] if access_log else ["--no-access-log"])
@@ -242,9 +242,8 @@ def worker(
     concurrency: Annotated[int, typer.Option(min=1, help="Jobs run at the same time.")] = 1,
 ) -> None:
     """Consume the queue: each job runs in a supervised child process."""
-    from worker.consumer import run_worker
-
-    run_worker(_settings(), concurrency)
+    # The consumer is its own program, as `dlcc serve` starts it: app imports nothing from worker.
+    os.execv(sys.executable, [sys.executable, "-m", "worker", "--concurrency", str(concurrency)])
 
 
 def db_upgrade(revision: Annotated[str, typer.Argument(help="Target revision.")] = "head") -> None:
@@ -292,8 +291,3 @@ def register(app: typer.Typer) -> None:
     db.command("upgrade", epilog="Example: DLCC_DATABASE_URL=postgresql+psycopg://u@h/db dlcc db upgrade")(db_upgrade)
     app.add_typer(db, name="db")
 
-
-if __name__ == "__main__":
-    _app = typer.Typer(add_completion=False, no_args_is_help=True)
-    register(_app)
-    _app()

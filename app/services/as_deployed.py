@@ -1,7 +1,7 @@
 """How a job was verified, and its robust capacity, in words and rows (reads result documents only).
 
 Shared by the pages (:mod:`app.web.explain`, the templates) and the ``dlcc solve`` summary table
-(:mod:`app.solve_cli`), so this module imports nothing from FastAPI or the database.
+(:mod:`app.cli.solve`), so this module imports nothing from FastAPI or the database.
 
 - :func:`verified_how`: "verified as deployed at 1 kHz (zero-order hold)" from the result's
   ``verification.rate_hz`` (Hz), ``hold`` (``"zoh"`` or ``"continuous"``) and ``delay`` (ticks);

@@ -1,12 +1,12 @@
 """FastAPI dependencies: settings, store, queue, bearer-token auth, and page auth.
 
-Two rules serve every caller: :func:`app.api.security.token_matches` (the one comparison with
+Two rules serve every caller: :func:`app.http.security.token_matches` (the one comparison with
 ``DLCC_API_TOKEN``, constant time; the public development default never matches) and
 :func:`same_origin` (a browser's ``Origin``, when it sends one, must be an allowed host). API
 writes need ``Authorization: Bearer <token>`` (:data:`WriteAuth`; checked first, before the body
-is read, by :class:`app.api.write_gate.WriteGate`); reads are open unless
+is read, by :class:`app.http.write_gate.WriteGate`); reads are open unless
 ``DLCC_PROTECT_READS`` (:data:`ReadAuth`). A client address past its 401 budget
-(:class:`app.api.security.AuthFailures`) is answered 429 with ``Retry-After``. Our own pages use
+(:class:`app.http.security.AuthFailures`) is answered 429 with ``Retry-After``. Our own pages use
 :class:`PageAuth` (per-session CSRF token), which never lets the browser hold the server's token.
 """
 
@@ -20,7 +20,8 @@ from urllib.parse import urlsplit
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from app.api.security import (
+from app.db.repo import JobStore
+from app.http.security import (
     CSRF_FIELD,
     CSRF_HEADER,
     THROTTLED_DELAY_S,
@@ -29,10 +30,9 @@ from app.api.security import (
     csrf_ok,
     token_matches,
 )
-from app.api.write_gate import refusal_detail
-from app.db.repo import JobStore
+from app.http.write_gate import refusal_detail
+from app.services.queue import JobQueue
 from app.settings import Settings
-from worker.queue import JobQueue
 
 _bearer = HTTPBearer(auto_error=False, description="DLCC_API_TOKEN")
 
@@ -125,7 +125,7 @@ async def read_access(
 
 class PageAuth:
     """Writes from our own pages: refused (403) unless same-origin and carrying the page's
-    per-session CSRF token (:func:`app.api.security.csrf_ok`); the token is the server's own in
+    per-session CSRF token (:func:`app.http.security.csrf_ok`); the token is the server's own in
     development mode (it never reaches the browser), else the one the page's user typed.
 
     - ``script=True`` (the job page's ``fetch`` calls): the request must also carry

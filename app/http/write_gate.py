@@ -1,7 +1,7 @@
 """Writes to the JSON API are authenticated before their body is read.
 
 FastAPI reads and decodes a route's JSON body before it resolves the route's dependencies, so a
-token check written as a dependency (:data:`app.api.deps.WriteAuth`) runs only after the whole
+token check written as a dependency (:data:`app.http.deps.WriteAuth`) runs only after the whole
 body was received and parsed on the event loop: tokenless clients posting large bodies could
 stall every other request. :class:`WriteGate` is an ASGI middleware in front of the routes: a
 ``POST``/``PUT``/``PATCH``/``DELETE`` under ``/api/v1/`` without the server's bearer token is
@@ -12,7 +12,7 @@ dependency stays (it documents the security scheme in the OpenAPI and guards a r
 elsewhere).
 
 The pages' writes (``/submit``, ``/jobs/{id}/deploy``) are outside ``/api/v1/``: they carry a
-CSRF token in the form or a header and are checked by :class:`app.api.deps.PageAuth`.
+CSRF token in the form or a header and are checked by :class:`app.http.deps.PageAuth`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import asyncio
 
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from app.api.security import THROTTLED_DELAY_S, AuthFailures, send_json, token_matches
-from app.api.views import API_PREFIX
+from app.http.security import THROTTLED_DELAY_S, AuthFailures, send_json, token_matches
+from app.http.views import API_PREFIX
 from app.settings import Settings
 
 WRITE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})

@@ -11,12 +11,12 @@ from importlib.metadata import version as package_version
 
 import typer
 
-from app.export_cli import register as register_export
-from app.gateway.cli import register as register_gateway
-from app.robots_cli import register as register_robots
-from app.service_cli import register as register_service
-from app.solve_cli import register as register_solve
-from app.study_cli import register as register_study
+from app.cli.export import register as register_export
+from app.cli.gateway import register as register_gateway
+from app.cli.robots import register as register_robots
+from app.cli.service import register as register_service
+from app.cli.solve import register as register_solve
+from app.cli.study import register as register_study
 
 app = typer.Typer(
     add_completion=False,
@@ -60,6 +60,3 @@ register_export(app)
 def main() -> None:
     app()
 
-
-if __name__ == "__main__":
-    main()

@@ -16,45 +16,10 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from app.services.numbers import out_of_range
-from app.services.validation import check
+from app.cli.inputs import InputError, document_errors, load_json, read_urdf_file
+from app.services.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
 from app.solver.gains import GainTable
 from app.solver.progress import Progress as SolverProgress
-from app.web.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
-
-
-def _load(path: Path) -> Any:
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise _InputError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise _InputError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
-    except RecursionError:
-        raise _InputError(f"{path}: JSON nested too deeply") from None
-    except ValueError:  # an integer literal over sys.get_int_max_str_digits() digits
-        raise _InputError(f"{path}: an integer longer than {sys.get_int_max_str_digits()} digits") from None
-
-
-def document_errors(doc: Any) -> list[tuple[str, str]]:
-    """Every problem with ``doc`` as ``(field, reason)``: numbers of no physical size first
-    (:func:`app.services.numbers.out_of_range`), then the service's checks without its request
-    limits (:func:`app.services.validation.check`: schema and single-field errors together, then
-    the model). A check that crashes is reported as a problem of the document, never as a
-    traceback."""
-    big = out_of_range(doc)
-    if big:
-        return big
-    try:
-        return check(doc, None).problems
-    except (OverflowError, ValueError, ArithmeticError, RecursionError) as exc:
-        return [("(document)", f"could not be checked: {type(exc).__name__}")]
-
-
-class _InputError(Exception):
-    pass
 
 
 def _fmt(v: Any, unit: str = "", digits: int = 4) -> str:
@@ -142,54 +107,25 @@ def write_outputs(result: dict[str, Any], out: Path) -> list[Path]:
     return files
 
 
-MAX_URDF_CHARS = 1_000_000  # as robot.urdf accepts
-
-
-def read_urdf_file(doc: Any, folder: Path, urdf: Path | None = None) -> Any:
-    """``doc`` with a urdf robot's ``urdf_file`` (relative to ``folder``, the job document's) or the
-    ``--urdf`` file read into ``robot.urdf`` (``--urdf`` wins). Raises :class:`_InputError`."""
-    robot = doc.get("robot") if isinstance(doc, dict) else None
-    if not isinstance(robot, dict) or (urdf is None and "urdf_file" not in robot):
-        return doc
-    if robot.get("type") != "urdf":
-        raise _InputError("--urdf / robot.urdf_file: only a robot of type urdf reads a URDF file")
-    field = "--urdf" if urdf is not None else "robot.urdf_file"
-    value = robot.get("urdf_file")
-    if urdf is None and not isinstance(value, str):
-        raise _InputError("robot.urdf_file: expected a file path (a string)")
-    path = urdf if urdf is not None else folder / str(value)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise _InputError(f"{field}: cannot read {path} ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise _InputError(f"{field}: {path} is not UTF-8 text (a URDF is XML)") from None
-    if len(text) > MAX_URDF_CHARS:
-        raise _InputError(f"{field}: {path} has {len(text)} characters; at most {MAX_URDF_CHARS} are accepted")
-    robot = {k: v for k, v in robot.items() if k != "urdf_file"}
-    robot["urdf"] = text
-    return {**doc, "robot": robot}
-
-
 def apply_overrides(doc: Any, assignments: list[str]) -> Any:
     """``doc`` with each ``PATH=VALUE`` of ``--set`` applied in order (the study axis path syntax;
-    VALUE read as JSON when it parses, else as a string). Raises :class:`_InputError`."""
+    VALUE read as JSON when it parses, else as a string). Raises :class:`InputError`."""
     from app.services.studies import override
 
     for item in assignments:
         path, sep, text = item.partition("=")
         if not sep or not path.strip():
-            raise _InputError(f"--set {item}: expected PATH=VALUE, e.g. --set trajectory.duration=1.2")
+            raise InputError(f"--set {item}: expected PATH=VALUE, e.g. --set trajectory.duration=1.2")
         try:
             value = json.loads(text)
         except ValueError:
             value = text
         if not isinstance(doc, dict):
-            raise _InputError("--set: the job document must be a JSON object")
+            raise InputError("--set: the job document must be a JSON object")
         try:
             doc = override(doc, path.strip(), value)
         except ValueError as exc:
-            raise _InputError(f"--set {path.strip()}: {exc}") from None
+            raise InputError(f"--set {path.strip()}: {exc}") from None
     return doc
 
 
@@ -219,8 +155,8 @@ def register(app: typer.Typer) -> None:
         """Compute the DLCC of a job document, design and verify its controller."""
         err = Console(stderr=True)
         try:
-            doc = apply_overrides(read_urdf_file(_load(file), file.parent, urdf), assignments)
-        except _InputError as exc:
+            doc = apply_overrides(read_urdf_file(load_json(file), file.parent, urdf), assignments)
+        except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise typer.Exit(2) from None
         errors = document_errors(doc)

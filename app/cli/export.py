@@ -30,11 +30,11 @@ def _fail(message: str) -> typer.Exit:
 
 
 def _result_of(path: Path) -> dict[str, Any]:
-    from app.solve_cli import _InputError, _load, document_errors
+    from app.cli.inputs import InputError, document_errors, load_json
 
     try:
-        doc = _load(path)
-    except _InputError as exc:
+        doc = load_json(path)
+    except InputError as exc:
         raise _fail(str(exc)) from None
     if not isinstance(doc, dict):
         raise _fail(f"{path}: not a result or job document (a JSON object)")

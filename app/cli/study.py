@@ -115,16 +115,16 @@ def diagram_lines(paths: list[str], points: list[StudyPointView]) -> list[str]:
 def _read(file: Path, base: bool = False) -> Any:
     """The JSON of ``file``; its job document's ``robot.urdf_file`` read in (the document itself, or
     a study's ``base``), relative to ``file``."""
-    from app.solve_cli import _InputError, _load, read_urdf_file
+    from app.cli.inputs import InputError, load_json, read_urdf_file
 
     try:
-        doc = _load(file)
+        doc = load_json(file)
         if not base:
             return read_urdf_file(doc, file.parent)
         if isinstance(doc, dict) and isinstance(doc.get("base"), dict):
             doc = {**doc, "base": read_urdf_file(doc["base"], file.parent)}
         return doc
-    except _InputError as exc:
+    except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise typer.Exit(2) from None
 

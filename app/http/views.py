@@ -92,7 +92,7 @@ def job_view(job: Job) -> JobView:
 
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
-    from app.api.errors import ErrorBody, ValidationErrorBody
+    from app.http.errors import ErrorBody, ValidationErrorBody
 
     text = {
         400: "The body could not be decoded (not UTF-8 JSON).",

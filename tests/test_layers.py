@@ -1,0 +1,84 @@
+"""The import layers (issue 29, item 2): ``lint-imports`` keeps the contracts in ``pyproject.toml``
+(schemas < solver < services < api, web, worker < cli; the app never imports the worker; the
+``dlcc`` commands are siblings), every package of ``app`` has a layer, and, independently of the
+contracts, the graph of packages (``app.*`` and ``worker``) has no cycle."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import grimp
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]
+LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
+
+
+def _lint_imports(root: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    return subprocess.run(
+        [str(LINT_IMPORTS), "--no-cache", "--no-logo"], cwd=root, env=env, capture_output=True, text=True, timeout=120
+    )
+
+
+def _layer_modules() -> set[str]:
+    (layers,) = [c["layers"] for c in CONFIG["contracts"] if c["type"] == "layers"]
+    return {name.strip() for layer in layers for name in layer.replace(":", "|").split("|")}
+
+
+def test_the_import_contracts_are_kept() -> None:
+    r = _lint_imports(REPO)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"Contracts: {len(CONFIG['contracts'])} kept, 0 broken." in r.stdout, r.stdout
+
+
+def test_an_upward_import_breaks_the_layers(tmp_path: Path) -> None:
+    """The contracts are not vacuous: the services floor importing a page module is reported."""
+    for package in ("app", "worker"):
+        shutil.copytree(REPO / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__", "static"))
+    shutil.copy(REPO / "pyproject.toml", tmp_path)
+    with (tmp_path / "app" / "services" / "jobs.py").open("a") as fh:
+        fh.write("\nfrom app.web import forms  # noqa: E402\n")
+    r = _lint_imports(tmp_path)
+    assert r.returncode == 1
+    assert "BROKEN" in r.stdout and "app.services.jobs -> app.web.forms" in r.stdout, r.stdout
+
+
+def test_every_package_of_the_app_has_a_layer() -> None:
+    children = {
+        f"app.{p.stem}"
+        for p in (REPO / "app").iterdir()
+        if (p.suffix == ".py" and p.stem != "__init__") or (p / "__init__.py").is_file()
+    }
+    assert children <= _layer_modules(), children - _layer_modules()
+    assert "worker" in _layer_modules()
+
+
+def _package(module: str) -> str:
+    """``app.services.jobs`` -> ``app.services``; every module of the worker -> ``worker``."""
+    return "worker" if module.split(".")[0] == "worker" else ".".join(module.split(".")[:2])
+
+
+def test_the_packages_import_each_other_without_a_cycle() -> None:
+    graph = grimp.build_graph("app", "worker")
+    edges = {
+        (_package(m), _package(i))
+        for m in graph.modules
+        for i in graph.find_modules_directly_imported_by(m)
+        if _package(m) != _package(i)
+    }
+    assert ("worker", "app.services") in edges  # the graph was read
+    # Kahn's algorithm: peel off packages that no remaining package imports; a cycle is what is left
+    left = {p for edge in edges for p in edge}
+    while True:
+        imported = {i for m, i in edges if m in left and i in left}
+        free = left - imported
+        if not free:
+            break
+        left -= free
+    assert not left, sorted((m, i) for m, i in edges if m in left and i in left)
