@@ -2,7 +2,7 @@
 
 - :mod:`app.web.routes`: the HTML pages (``/``, ``/jobs/{id}``, ``/compare``), the server-side
   form submission (``POST /submit``) and the plot endpoint
-  ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``; included by ``app.api.create_app``
+  ``GET /api/v1/jobs/{id}/plots/{name}.png|svg``; included by ``app.main.create_app``
   (``router``, ``plots_router``, ``compare_router`` and ``static_files()`` at ``/static``).
 - :mod:`app.web.plot_overlay`: several jobs on one chart per plot (the compare page).
 - :mod:`app.web.forms`: guided form <-> job document, with errors keyed by form field.

@@ -85,7 +85,7 @@ JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{1
 
 
 def static_files() -> StaticFiles:
-    """The pages' scripts, styles and icon (mounted at ``/static`` by :func:`app.api.create_app`)."""
+    """The pages' scripts, styles and icon (mounted at ``/static`` by :func:`app.main.create_app`)."""
     return StaticFiles(directory=str(HERE / "static"))
 
 
