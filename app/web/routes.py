@@ -287,6 +287,9 @@ def compare(
             jobs.append(_job_context(job))
     shared = [n for n in plots.PLOTS if any(n in j["plot_names"] for j in jobs)]
     overlaid = [n for n in shared if n in plot_overlay.OVERLAYS]
+    labels = plot_overlay.labels([c["job"].name or "" for c in jobs], [c["job"].id for c in jobs])
+    drawn = [(label, c) for label, c in zip(labels, jobs, strict=True) if "angles" in c["plot_names"]]
+    joints = max((plots.dof(c["result"] or {}) for _label, c in drawn), default=2)
     return page(
         request,
         "compare.html",
@@ -294,6 +297,7 @@ def compare(
             "jobs": jobs,
             "missing": missing,
             "overlay_names": overlaid,
+            "overlay_size": {n: plot_overlay.pixel_size(n, [label for label, _c in drawn], joints) for n in overlaid},
             "plot_names": [n for n in shared if n not in overlaid],
             "overlay_ids": ",".join(c["job"].id for c in jobs),
         },
@@ -352,7 +356,7 @@ def get_overlay_plot(
 
     if all(j.status in TERMINAL_STATUSES for j in found):
         key = hashlib.sha256("\n".join([name, fmt, *(j.id for j in found)]).encode()).hexdigest()[:32]
-        path = settings.data_dir / "plots" / "compare" / f"{plots.VERSION}-{key}.{fmt}"
+        path = settings.data_dir / "plots" / "compare" / f"{plots.VERSION}-{plot_overlay.VERSION}-{key}.{fmt}"
         return FileResponse(
             cached_file(path, draw, heavy),
             media_type=plots.FORMATS[fmt],

@@ -167,12 +167,58 @@ def test_overlay_draws_every_job_on_one_chart_with_its_label(name: str) -> None:
     assert all(label in words for label in names), words
     png = plot_overlay.render_overlay(jobs, name, "png")
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == plots.pixel_size(name)
+    size = (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
+    assert size == plot_overlay.pixel_size(name, names)  # what the compare page's img tag states
 
 
 def test_overlay_labels_tell_repeated_names_apart() -> None:
     ids = ["aaaaaaaa-1", "bbbbbbbb-2", "cccccccc-3"]
     assert plot_overlay.labels(["seed", "seed", ""], ids) == ["seed (aaaaaaaa)", "seed (bbbbbbbb)", "cccccccc"]
+    long = ["seed arm, harmonic path, continuous-time controller " + end for end in ("A", "B")]
+    got = plot_overlay.labels(long, ids[:2])  # the same once cut: told apart by their ids
+    assert got == ["seed arm, harmonic path… (aaaaaaaa)", "seed arm, harmonic path… (bbbbbbbb)"]
+
+
+@pytest.mark.parametrize(
+    ("name", "label"),
+    [
+        ("seed arm, harmonic (quick)", "seed arm, harmonic (quick)"),
+        ("seed arm, polynomial path, a rather long job name", "seed arm, polynomial path, a rather…"),
+        ("sweep of the seed arm's tolerance [tolerance=0.1]", "sweep of the seed a… [tolerance=0.1]"),
+        (
+            "tolerance and duration sweep of the seed arm [tolerance=0.1, trajectory.duration=1.2]",
+            "…[tolerance=0.1, duration=1.2]",
+        ),
+    ],
+)
+def test_long_job_names_are_cut_with_an_ellipsis_keeping_a_study_points_values(name: str, label: str) -> None:
+    assert plot_overlay.short_label(name) == label
+    assert len(label) <= plot_overlay.LABEL_CHARS
+
+
+@pytest.mark.parametrize("chars", [4, 20, 36, -36])  # -36: 36 of the widest letter, W
+@pytest.mark.parametrize("jobs", [1, 3, 6])
+@pytest.mark.parametrize("name", ["path", "angles"])
+def test_the_overlay_legend_fits_below_the_panels_in_the_columns_chosen(name: str, jobs: int, chars: int) -> None:
+    """The one legend as matplotlib lays it out (the renderer's measure of its text) lies inside
+    the figure and below every axes with its labels; three jobs share one row (of the 11 in wide
+    joint plots even at LABEL_CHARS characters each)."""
+    labels = [f"{k} {'Wide names 0.1 ' * 3}"[:chars] if chars > 0 else f"{k}" + "W" * -chars for k in range(jobs)]
+    result = _result()
+    fig = plot_overlay.overlay_figure([(label, result) for label in labels], name)
+    renderer = fig.canvas.get_renderer()
+    (legend,) = fig.legends
+    assert not any(ax.get_legend() for ax in fig.axes)  # one legend per figure
+    box = legend.get_window_extent(renderer)
+    assert 0 <= box.x0 and box.x1 <= fig.bbox.x1 and 0 <= box.y0, (box, fig.bbox)
+    for ax in fig.axes:  # the axes' tight box: its data area, tick labels and axis labels
+        assert box.y1 <= ax.get_tightbbox(renderer).y0, (box, ax.get_tightbbox(renderer))
+    entries = jobs + (name == "path")
+    rows = -(-entries // legend._ncols)
+    if entries <= 3 and 0 < chars and (chars <= 20 or name == "angles"):
+        assert rows == 1, (legend._ncols, entries)
+    assert legend._ncols == -(-entries // rows)  # rows balanced: none holds two fewer than another
+    assert [t.get_text() for t in legend.get_texts()] == labels + (["base"] if name == "path" else [])
 
 
 def test_velocity_plot_title_says_angular_velocities() -> None:

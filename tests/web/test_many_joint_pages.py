@@ -22,32 +22,13 @@ import pytest
 from app.db.repo import JobStore
 from tests.api.harness import Service
 from tests.web.conftest import ConsoleLog, screenshot
+from tests.web.svg_layout import LAYOUT_JS
 
 pytestmark = [pytest.mark.browser, pytest.mark.full]  # about 2 min: 21 plots rendered and laid out
 
 DATA = Path(__file__).parent / "fixtures"
 ARMS = {2: "seed-harmonic-continuous", 6: "ur5-harmonic", 7: "panda-harmonic"}
 
-LAYOUT_JS = """() => {
-  const box = e => { const r = e.getBoundingClientRect(); return {x0: r.left, y0: r.top, x1: r.right, y1: r.bottom}; };
-  const hit = (a, b) => Math.min(a.x1, b.x1) - Math.max(a.x0, b.x0) > 0.5
-    && Math.min(a.y1, b.y1) - Math.max(a.y0, b.y0) > 0.5;
-  const words = g => (g.innerHTML.match(/<!-- (.*?) -->/) || [null, g.id])[1];
-  const texts = [...document.querySelectorAll('g[id^="text_"]')]
-    .map(g => ({g, b: box(g), w: words(g)})).filter(t => t.b.x1 - t.b.x0 > 0 && t.b.y1 - t.b.y0 > 0);
-  const overlaps = [];
-  for (let i = 0; i < texts.length; i++)
-    for (let j = i + 1; j < texts.length; j++)
-      if (!texts[i].g.contains(texts[j].g) && !texts[j].g.contains(texts[i].g) && hit(texts[i].b, texts[j].b))
-        overlaps.push([texts[i].w, texts[j].w]);
-  for (const lg of document.querySelectorAll('g[id^="legend_"]')) {
-    const frame = lg.querySelector('g[id^="patch_"]') || lg;
-    for (const t of texts) if (!lg.contains(t.g) && hit(box(frame), t.b)) overlaps.push(['legend', t.w]);
-  }
-  const axes = [...document.querySelectorAll('g[id^="axes_"]')];
-  const empty = axes.filter(a => !a.querySelector('[clip-path]')).map(a => a.id);
-  return {overlaps, empty, axes: axes.length, legends: document.querySelectorAll('g[id^="legend_"]').length};
-}"""
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,9 @@ every table fit the viewport, no header cell or cell of a checked column is clip
 no wider than its box) and no two header texts overlap (their text boxes as chromium lays them
 out). The values shown are the API's (solve time, names). On the compare page every job's column is
 on screen for 2, 3 and 4 jobs, and the per-job plots are drawn at least 300 px wide and link to
-their full-size image, whose pixel width the PNG itself states."""
+their full-size image, whose pixel width the PNG itself states. The overlay charts of three
+long-named jobs keep one legend each, below the panels, in their SVGs as chromium lays them out
+(:mod:`tests.web.svg_layout`)."""
 
 from __future__ import annotations
 
@@ -16,14 +18,17 @@ from typing import Any
 import httpx
 import pytest
 
+from app.web import plot_overlay
 from tests.api.harness import AUTH, Service, quick_job, small_job
 from tests.web.conftest import ConsoleLog, screenshot
+from tests.web.svg_layout import LAYOUT_JS as SVG_LAYOUT_JS
 
 pytestmark = pytest.mark.browser
 
 WIDTHS = (1000, 1400, 1920)
 STUDY_NAME = "tolerance and duration sweep of the seed arm, open-loop controller, for the list's width"
 MIN_THUMB_PX = 300
+OVERLAID = ("path", "angles", "velocities", "error", "torques")
 
 # Layout of the elements matched by each selector: box (viewport px), whether the content is wider
 # than the box, and the boxes of the text on screen inside it (a Range over each text node).
@@ -193,3 +198,49 @@ def test_the_compare_page_shows_every_column_and_readable_plots_at_1000_to_1920_
     assert png.status_code == 200 and png.headers["content-type"] == "image/png"
     assert _png_width(png.content) == thumbs[0][2] > MIN_THUMB_PX
     assert log.errors == [], log.errors
+
+
+def test_the_overlay_charts_of_three_long_named_jobs_keep_their_one_legend_below_the_data(
+    browser_page: tuple[Any, ConsoleLog], jobs: dict[str, Any]
+) -> None:
+    """The compare page's overlays of the polynomial job and the study's two points (names of 80
+    and 130 characters, the points' differing only in their values): each chart's img is the
+    size the page states, and in each chart's SVG as chromium lays it out there is one legend,
+    inside the figure, covering no axes' data area and no text, no two texts overlap, and the
+    legend names each job in at most LABEL_CHARS characters, a study point by its values."""
+    page, log = browser_page
+    points = sorted((j for j in jobs["all"].values() if j["name"].startswith(STUDY_NAME)), key=lambda j: j["name"])
+    chosen = [jobs["compared"][1], *(p["id"] for p in points)]
+    names = [jobs["all"][i]["name"] for i in chosen]
+    assert min(len(n) for n in names) > plot_overlay.LABEL_CHARS * 2, names
+    query = "ids=" + ",".join(chosen)
+    for width in (1000, 1400):
+        page.set_viewport_size({"width": width, "height": 900})
+        page.goto(f"/compare?{query}")
+        page.wait_for_function("[...document.querySelectorAll('#overlays img')].every(i => i.complete)")
+        imgs = page.eval_on_selector_all(
+            "#overlays figure img",
+            "els => els.map(i => [i.closest('figure').id, i.naturalWidth, i.naturalHeight,"
+            " +i.getAttribute('width'), +i.getAttribute('height'), i.getBoundingClientRect().right])",
+        )
+        assert [i[0] for i in imgs] == [f"overlay-{n}" for n in OVERLAID], imgs
+        for fig_id, natural_w, natural_h, w, h, right in imgs:
+            assert (natural_w, natural_h) == (w, h) and natural_w > 0, (width, fig_id)  # no reflow on load
+            assert right <= width, (width, fig_id, right)
+        caption = page.text_content("#overlay-angles figcaption") or ""
+        assert all(n in caption for n in names), caption  # the page names each job whole
+    screenshot(page, "compare-overlays-long-names", (1000, 1400))
+    assert log.errors == [], log.errors
+
+    want = plot_overlay.labels(names, chosen)
+    assert all(len(w) <= plot_overlay.LABEL_CHARS and w.count("…") == 1 for w in want), want
+    assert want[1:] == ["…[tolerance=0.1, duration=1.2]", "…[tolerance=0.15, duration=1.2]"], want
+    for name in OVERLAID:
+        page.goto(f"/api/v1/compare/plots/{name}.svg?{query}")
+        layout = page.evaluate(SVG_LAYOUT_JS)
+        assert layout["legends"] == 1, (name, layout["legends"])
+        assert layout["overlaps"] == [], (name, layout["overlaps"])
+        assert layout["legend_on_axes"] == [], (name, layout["legend_on_axes"])
+        assert layout["legend_outside"] == [], name
+        assert layout["empty"] == [], (name, layout["empty"])
+        assert layout["legend_texts"] == [want + (["base"] if name == "path" else [])], (name, layout)
