@@ -36,7 +36,7 @@ _LEGEND_PT = float(_RC["legend.fontsize"])
 # columns, the frame's padding and its gap to the figure's edge; one row of text and its spacing.
 _HANDLE_EM, _COLUMN_GAP_EM, _FRAME_EM, _ROW_EM = 2.0 + 0.8, 2.0, 2 * (0.4 + 0.5), 1.0 + 0.5
 _KEY_PREFIX = re.compile(r"(?<=[\[ ])[\w.]+\.(?=\w+=)")
-_CHAR_EM = 0.6  # DejaVu Sans's widest lower-case-and-digit average is about 0.6 em: an upper bound
+_CHAR_EM = 0.6  # above DejaVu Sans's mean width over the letters, digits and spaces of names (~0.55 em)
 
 
 def _series(result: dict[str, Any]) -> dict[str, Any] | None:
@@ -110,7 +110,7 @@ def _legend(fig: Figure, name: str, drawn: list[tuple[int, str]]) -> None:
     if name == "path":
         handles.append(Line2D([], [], color="k", marker="s", ms=9, ls="none"))
         names.append("base")
-    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    renderer = fig.canvas.get_renderer()
     for ncols in range(legend_columns(names, fig.get_figwidth()), 0, -1):
         legend = fig.legend(handles, names, loc="outside lower center", ncols=ncols)
         if ncols == 1 or legend.get_window_extent(renderer).width <= fig.bbox.width:

@@ -287,6 +287,7 @@ def compare(
             jobs.append(_job_context(job))
     shared = [n for n in plots.PLOTS if any(n in j["plot_names"] for j in jobs)]
     overlaid = [n for n in shared if n in plot_overlay.OVERLAYS]
+    # the labels and joints get_overlay_plot draws with: the img tags state each PNG's size
     labels = plot_overlay.labels([c["job"].name or "" for c in jobs], [c["job"].id for c in jobs])
     drawn = [(label, c) for label, c in zip(labels, jobs, strict=True) if "angles" in c["plot_names"]]
     joints = max((plots.dof(c["result"] or {}) for _label, c in drawn), default=2)
