@@ -13,10 +13,15 @@ still finishes while
   solved at 20 kHz (a ~7 MB table; issue 28, item 2: rendered once, then streamed from disk).
 
 Real processes on loopback (an API and one worker on a temporary SQLite directory), bounded
-loops (``--seconds``). The normal job is submitted as the attack starts (so it is not queued
-behind the attack's 12-joint solves); the attack's jobs are cancelled at the end.
+loops (``--seconds`` per phase). By default (``--only each``) one service goes through five
+phases: a baseline without attack (the machine's own latency), each kind alone, then all kinds at
+once; each phase submits a normal job as it starts (so it is not queued behind the attack's
+12-joint solves) and cancels the attack's jobs at its end. Each phase prints ``/health``'s p99
+and the CPU that processes outside the bench took meanwhile (the target assumes an otherwise
+idle machine); the exit status is 1 when an attacked phase's p99 is 50 ms or more or a normal job
+did not succeed.
 
-    python bench/service_attack.py [--seconds 30] [--waypoints N] [--only all|checks|bodies|downloads]
+    python bench/service_attack.py [--seconds 30] [--waypoints N] [--only each|all|none|checks|bodies|downloads]
 """
 
 from __future__ import annotations
@@ -24,13 +29,16 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import re
+import sys
 import threading
 import time
 from collections import Counter
 
 import httpx
-from _service import AUTH, fmt_ms, median, percentile, quick_job, temp_service
+import psutil
+from _service import AUTH, Service, fmt_ms, median, percentile, quick_job, temp_service
 
 from bench._attack_docs import slow_document
 
@@ -128,9 +136,148 @@ def slowest_passing(most: int = 400) -> int:
     raise SystemExit("no slow document passes the service's checks")
 
 
+KINDS = ("checks", "bodies", "downloads")
+TARGET_P99_S = 0.050
+
+
+def attackers(
+    kind: str, base: str, doc: dict, big_body: bytes, big_job: str, end: float, out: Phase
+) -> list[threading.Thread]:
+    """The attacking clients of ``kind`` (one of :data:`KINDS`), not started."""
+    if kind == "checks":
+        return [
+            threading.Thread(target=form_attacker, args=(base, json.dumps(doc), end, out.codes)) for _ in range(4)
+        ] + [
+            threading.Thread(target=api_attacker, args=(base, doc, end, out.codes, out.attack_ids, out.took))
+            for _ in range(4)
+        ]
+    if kind == "bodies":
+        return [threading.Thread(target=body_attacker, args=(base, big_body, end, out.codes)) for _ in range(8)]
+    return [threading.Thread(target=download_attacker, args=(base, big_job, end, out.codes)) for _ in range(8)]
+
+
+class Phase:
+    """One run of some kinds of attack at once: what the clients got and what ``/health`` took."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.codes: Counter[str] = Counter()
+        self.failures: Counter[str] = Counter()
+        self.latencies: list[float] = []
+        self.attack_ids: list[str] = []
+        self.took: list[float] = []
+        self.normal_status = "not run"
+        self.normal_s = float("nan")
+        self.others_cpu = float("nan")  # cores' worth of CPU taken by processes outside the service and bench
+
+    @property
+    def p99(self) -> float:
+        return percentile(self.latencies, 99)
+
+    @property
+    def ok(self) -> bool:
+        return self.p99 < TARGET_P99_S and self.normal_status == "succeeded" and not self.failures
+
+
+class OthersCpu(threading.Thread):
+    """Samples every process's CPU time each :data:`INTERVAL_S` s and sums what the processes
+    outside this bench took (not its own, its children's, nor the background compiles the worker
+    detached, which name the service's data directory): cores' worth, read by :meth:`cores`."""
+
+    INTERVAL_S = 0.5
+
+    def __init__(self, data_dir: str) -> None:
+        super().__init__(daemon=True)
+        self.data_dir = data_dir
+        self.others = 0.0
+        self._seen: dict[int, float] = {}
+        self._stop_at = threading.Event()
+        self._t0 = time.monotonic()
+        self._sample()
+
+    def _sample(self) -> None:
+        mine = {os.getpid(), *(c.pid for c in psutil.Process().children(recursive=True))}
+        seen: dict[int, float] = {}
+        for proc in psutil.process_iter(["pid", "cmdline", "cpu_times"]):
+            times = proc.info["cpu_times"]
+            if times is None:
+                continue
+            seen[proc.pid] = used = times.user + times.system
+            ours = proc.pid in mine or self.data_dir in " ".join(proc.info["cmdline"] or [])
+            if not ours and proc.pid in self._seen:
+                self.others += max(used - self._seen[proc.pid], 0.0)
+        self._seen = seen
+
+    def run(self) -> None:
+        while not self._stop_at.wait(self.INTERVAL_S):
+            self._sample()
+
+    def cores(self) -> float:
+        self._stop_at.set()
+        self.join()
+        return self.others / (time.monotonic() - self._t0)
+
+
+def end_compiles(data_dir: str) -> None:
+    """End the background compiles the worker left (they name the bench's temporary data directory,
+    of no use once it is gone): they would load the machine for the next run."""
+    for proc in psutil.process_iter(["cmdline"]):
+        try:
+            if data_dir in " ".join(proc.info["cmdline"] or []):
+                proc.kill()
+        except psutil.Error:
+            pass
+
+
+def run_phase(
+    svc: Service, api: httpx.Client, kinds: tuple[str, ...], seconds: float, doc: dict, big_body: bytes, big_job: str
+) -> Phase:
+    """``kinds`` of attack at once for ``seconds`` while ``/health`` is probed and a normal job is
+    solved; the attack's jobs are cancelled at the end."""
+    out = Phase("+".join(kinds) or "none (baseline)")
+    others = OthersCpu(str(svc.data_dir))
+    others.start()
+    end = time.monotonic() + seconds
+    normal = svc.submit(api, quick_job(f"normal job under attack ({out.name})"))
+    t_normal = time.perf_counter()
+    threads = [t for kind in kinds for t in attackers(kind, svc.base, doc, big_body, big_job, end, out)]
+    results: multiprocessing.Queue = multiprocessing.Queue()
+    probe = multiprocessing.get_context("fork").Process(target=prober, args=(svc.base, end, results))
+    probe.start()
+    for t in threads:
+        t.start()
+    done = svc.wait_status(api, normal["id"], {"succeeded", "failed", "infeasible"}, timeout=seconds + 120)
+    out.normal_status, out.normal_s = done["status"], time.perf_counter() - t_normal
+    for t in threads:
+        t.join()
+    got, lost = results.get(timeout=60)
+    out.latencies.extend(got)
+    out.failures.update(lost)
+    probe.join(timeout=10)
+    out.others_cpu = others.cores()
+    for job_id in out.attack_ids:
+        api.post(f"/jobs/{job_id}/cancel", headers=AUTH)
+    return out
+
+
+def report(phase: Phase, seconds: float) -> None:
+    lat = phase.latencies
+    print(f"[{phase.name}] for {seconds:g} s: " + ", ".join(f"{k}: {v}" for k, v in sorted(phase.codes.items())))
+    print(
+        f"  /health: {len(lat)} probes, median {fmt_ms(median(lat))}, p99 {fmt_ms(phase.p99)}, "
+        f"max {fmt_ms(max(lat, default=float('nan')))}, non-200: {dict(phase.failures)}"
+    )
+    if phase.took:
+        print(f"  accepted attack documents: {len(phase.took)}, each answered in median {median(phase.took):.1f} s")
+    print(
+        f"  normal job: {phase.normal_status} in {phase.normal_s:.1f} s; other processes on the machine "
+        f"took {phase.others_cpu:.2f} cores meanwhile"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--seconds", type=float, default=30.0, help="length of each phase (s)")
     ap.add_argument("--waypoints", type=int, default=None, help="default: the most that pass (slowest_passing)")
     ap.add_argument(
         "--auth-failures-per-minute",
@@ -140,72 +287,43 @@ def main() -> None:
     )
     ap.add_argument(
         "--only",
-        choices=("all", "checks", "bodies", "downloads"),
-        default="all",
-        help="one kind of attack: the slow documents (checks), the big tokenless bodies, the big downloads",
+        choices=("each", "all", "none", *KINDS),
+        default="each",
+        help="each (default): a baseline without attack, every kind alone, then all at once; or one "
+        "phase: all kinds at once, none (the baseline), or one kind: the slow documents (checks), the "
+        "big tokenless bodies, the big downloads",
     )
     args = ap.parse_args()
     waypoints = args.waypoints or slowest_passing()
     doc = slow_document(waypoints=waypoints, name="attack")
     print(f"attack document: 12 joints, {waypoints} tool waypoints")
+    if args.only == "each":
+        plan: list[tuple[str, ...]] = [(), *((k,) for k in KINDS), KINDS]
+    else:
+        plan = [{"all": KINDS, "none": ()}.get(args.only, (args.only,))]
     svc = temp_service(auth_failures_per_minute=args.auth_failures_per_minute)
     svc.start_api()
     svc.start_worker(concurrency=1)
-    codes: Counter[str] = Counter()
-    failures: Counter[str] = Counter()
-    latencies: list[float] = []
-    attack_ids: list[str] = []
-    took: list[float] = []
+    phases: list[Phase] = []
     try:
         with svc.client() as api:
             big_job = big_table_job(svc, api)
             big_body = json.dumps(doc).encode()
             big_body += b" " * max(0, BIG_BODY_BYTES - len(big_body))
-            end = time.monotonic() + args.seconds
-            normal = svc.submit(api, quick_job("normal job under attack"))
-            t_normal = time.perf_counter()
-            threads: list[threading.Thread] = []
-            if args.only in ("all", "checks"):
-                threads += [
-                    threading.Thread(target=form_attacker, args=(svc.base, json.dumps(doc), end, codes))
-                    for _ in range(4)
-                ]
-                threads += [
-                    threading.Thread(target=api_attacker, args=(svc.base, doc, end, codes, attack_ids, took))
-                    for _ in range(4)
-                ]
-            for _ in range(8):
-                if args.only in ("all", "bodies"):
-                    threads.append(threading.Thread(target=body_attacker, args=(svc.base, big_body, end, codes)))
-                if args.only in ("all", "downloads"):
-                    threads.append(threading.Thread(target=download_attacker, args=(svc.base, big_job, end, codes)))
-            results: multiprocessing.Queue = multiprocessing.Queue()
-            probe = multiprocessing.get_context("fork").Process(target=prober, args=(svc.base, end, results))
-            probe.start()
-            for t in threads:
-                t.start()
-            done = svc.wait_status(api, normal["id"], {"succeeded", "failed", "infeasible"}, timeout=args.seconds + 120)
-            normal_s = time.perf_counter() - t_normal
-            for t in threads:
-                t.join()
-            got, lost = results.get(timeout=60)
-            latencies.extend(got)
-            failures.update(lost)
-            probe.join(timeout=10)
-            for job_id in attack_ids:
-                api.post(f"/jobs/{job_id}/cancel", headers=AUTH)
-        print(f"attack for {args.seconds:g} s: " + ", ".join(f"{k}: {v}" for k, v in sorted(codes.items())))
-        print(
-            f"/health: {len(latencies)} probes, median {fmt_ms(median(latencies))}, "
-            f"p99 {fmt_ms(percentile(latencies, 99))}, max {fmt_ms(max(latencies))}, non-200: {dict(failures)}"
-        )
-        if took:
-            print(f"accepted attack documents: {len(took)}, each answered in median {median(took):.1f} s (full check)")
-        print(f"normal job: {done['status']} in {normal_s:.1f} s, solved while the attack ran")
-        ok = percentile(latencies, 99) < 0.050 and done["status"] == "succeeded" and not failures
-        print("PASS" if ok else "FAIL", "(target: /health p99 < 50 ms, the normal job succeeds)")
+            for kinds in plan:
+                phases.append(run_phase(svc, api, kinds, args.seconds, doc, big_body, big_job))
+                report(phases[-1], args.seconds)
     finally:
         svc.stop()
+        end_compiles(str(svc.data_dir))
+    print(f"/health p99 (target < {TARGET_P99_S * 1000:g} ms under attack; the normal job succeeds):")
+    for phase in phases:
+        verdict = "baseline" if phase.name.startswith("none") else ("pass" if phase.ok else "FAIL")
+        print(f"  {phase.name:<24} {fmt_ms(phase.p99):>10}  normal job {phase.normal_status:<10} {verdict}")
+    attacked = [p for p in phases if not p.name.startswith("none")]
+    ok = all(p.ok for p in attacked) and all(p.normal_status == "succeeded" for p in phases)
+    print("PASS" if ok else "FAIL")
+    sys.exit(0 if ok else 1)
 
 
 if __name__ == "__main__":

@@ -16,9 +16,13 @@ compile finishing in the background never changes a test's iterates). A function
 compiler flags, so a changed robot or model is a new file and a stale one is never loaded. A
 missing library is compiled in a detached background process (``cc -O1``; written to a
 temporary name and renamed, so concurrent workers never load half a file) while this job runs on
-the SX function; ``DLCC_FUNCTION_CACHE_WAIT=1`` compiles before returning instead (benchmarks,
-tests). Any failure (no compiler, a read-only directory) falls back to the SX function: the
-numbers are the same to rounding, only slower.
+the SX function, at the lowest CPU priority (``nice -n 19``: it only speeds up later jobs, and
+must not take the CPU from the API or the solves). It gets a process group of its own (a signal to
+the job's group does not end it) but stays in the caller's session: where the kernel groups CPU
+shares by session (``sched_autogroup``), a session of its own would weigh as much as the whole
+service, whatever its niceness; ``DLCC_FUNCTION_CACHE_WAIT=1`` compiles before
+returning instead (benchmarks, tests). Any failure (no compiler, a read-only directory) falls
+back to the SX function: the numbers are the same to rounding, only slower.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ CACHE_ENV = "DLCC_FUNCTION_CACHE"
 WAIT_ENV = "DLCC_FUNCTION_CACHE_WAIT"
 FLAGS = ("-O1", "-shared", "-fPIC")
 COMPILE_SECONDS = 600.0  # a blocking compile waits at most this long
+BACKGROUND_NICE = 19
 
 
 OFF_VALUES = frozenset({"", "off", "0", "false", "no", "none"})  # DLCC_FUNCTION_CACHE values that disable it
@@ -107,11 +112,12 @@ def _compile(F: ca.Function, so: Path, compiler: str, wait: bool) -> bool:
         if wait:
             subprocess.run(["sh", "-c", cmd], check=False, timeout=COMPILE_SECONDS, capture_output=True)
         else:
+            nice = shutil.which("nice")
             subprocess.Popen(
-                ["sh", "-c", cmd],
+                [nice, "-n", str(BACKGROUND_NICE), "sh", "-c", cmd] if nice else ["sh", "-c", cmd],
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
-                start_new_session=True,
+                process_group=0,
             )
         return True
     except (OSError, RuntimeError, subprocess.SubprocessError):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -60,3 +63,28 @@ def test_background_compile_leaves_this_job_on_the_sx_function(tmp_path, monkeyp
     monkeypatch.delenv(WAIT_ENV, raising=False)
     F = _function(5.0)
     assert compiled(F) is F  # not compiled yet: this job does not wait for the compiler
+
+
+@pytest.mark.skipif(shutil.which("nice") is None or not Path("/proc/self/stat").exists(), reason="no nice(1) or /proc")
+def test_background_compile_runs_at_the_lowest_cpu_priority_in_the_callers_session(tmp_path, monkeypatch) -> None:
+    """The compiler only speeds up later jobs: it must not take the CPU from the API or the solves
+    (the attack benchmark: four compiles of a 12-joint arm, each in a session of its own, took over
+    a core from the service whatever their niceness). It gets a process group of its own."""
+    bin_dir, seen = tmp_path / "bin", tmp_path / "seen"
+    bin_dir.mkdir()
+    fake_cc = bin_dir / "cc"  # records its niceness (nice(1)'s reading) and /proc's pgrp and session
+    record = f'echo $(nice) $(cut -d" " -f5,6 /proc/$$/stat) > "{seen}.tmp" && mv "{seen}.tmp" "{seen}"'
+    fake_cc.write_text(f"#!/bin/sh\n{record}\n")
+    fake_cc.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}:{os.environ['PATH']}")
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.delenv(WAIT_ENV, raising=False)
+    F = _function(6.0)
+    assert compiled(F) is F
+    deadline = time.monotonic() + 20
+    while not seen.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    niceness, group, session = (int(v) for v in seen.read_text().split())
+    assert niceness == 19
+    assert session == os.getsid(0)
+    assert group not in (os.getpgid(0), session)
