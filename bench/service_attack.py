@@ -1,5 +1,5 @@
-"""The service under attack (issue 13, "Done when"): ``/health`` p99 < 50 ms and a normal job
-still finishes while
+"""The service under attack (issues 13 and 28, "Done when"): ``/health`` p99 < 50 ms and a normal
+job still finishes while
 
 - 4 clients send the slowest document that passes the limits (a 12-joint URDF arm with as many
   tool-space waypoints as the IK cap accepts, found by :func:`slowest_passing`: the most
@@ -10,7 +10,7 @@ still finishes while
 - 8 clients post 786 kB bodies to ``POST /api/v1/jobs`` without a token (issue 28, item 1: a
   write is refused from its headers, before its body is read), from 127.0.0.3, and
 - 8 clients download, over and over, the gain table (CSV and JSON) and an overlay plot of a job
-  solved at 20 kHz (a ~7 MB table; issue 28, item 2: rendered once, then streamed from disk).
+  solved at 20 kHz (a ~4 MB table; issue 28, item 2: rendered once, then streamed from disk).
 
 Real processes on loopback (an API and one worker on a temporary SQLite directory), bounded
 loops (``--seconds`` per phase). By default (``--only each``) one service goes through five
@@ -182,7 +182,7 @@ class Phase:
 class OthersCpu(threading.Thread):
     """Samples every process's CPU time each :data:`INTERVAL_S` s and sums what the processes
     outside this bench took (not its own, its children's, nor the background compiles the worker
-    detached, which name the service's data directory): cores' worth, read by :meth:`cores`."""
+    left running, which name the service's data directory): cores' worth, read by :meth:`cores`."""
 
     INTERVAL_S = 0.5
 
@@ -276,7 +276,9 @@ def report(phase: Phase, seconds: float) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description="The service under attack: /health p99 under each kind of attack and all at once (< 50 ms)"
+    )
     ap.add_argument("--seconds", type=float, default=30.0, help="length of each phase (s)")
     ap.add_argument("--waypoints", type=int, default=None, help="default: the most that pass (slowest_passing)")
     ap.add_argument(
