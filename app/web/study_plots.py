@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import textwrap
 import threading
 from collections import OrderedDict
 from typing import Any
@@ -46,9 +47,18 @@ class NoPlot(Exception):
     """The study's axes are not numeric: there is nothing to draw."""
 
 
+TITLE_WIDTH = 75  # characters per title line that fit the 8-inch figure at the default font size
+
+
 def _title(view: StudyView, what: str) -> str:
-    """A title with the study's name as plain text (a ``$`` would start matplotlib's mathtext)."""
-    return f"{view.name or 'study'}: {what}".replace("$", r"\$")
+    """A title with the study's name as plain text (a ``$`` would start matplotlib's mathtext), in
+    at most two lines that fit the figure: a long name is cut at a word with an ellipsis (the page
+    shows it in full), what the plot shows is always kept whole."""
+    name = view.name or "study"
+    room = 2 * TITLE_WIDTH - len(what) - 2
+    if len(name) > room:
+        name = textwrap.shorten(name, width=max(room, 12), placeholder=" …")
+    return textwrap.fill(f"{name}: {what}", width=TITLE_WIDTH).replace("$", r"\$")
 
 
 def kind(view: StudyView, base: dict[str, Any]) -> str | None:

@@ -73,6 +73,31 @@ def test_a_load_diagram_names_its_offset_axis_and_marks_what_binds() -> None:
     assert not any("tracking" in t for t in labels)  # only each point's main limit
 
 
+def test_a_long_study_name_keeps_the_title_inside_the_figure() -> None:
+    """A study named after a long job (the UR5 gripper box's load diagram) gets a title of at most
+    two lines whose drawn extent lies inside the figure, and what the plot shows stays whole."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    name = ("load diagram: UR5 with a gripper box (0.2 x 0.15 x 0.1 m, centre of mass 0.1 m along the "
+            "flange axis), joint friction (stated estimate), 8 N m flange moment rating, joint-space "
+            "harmonic path, 1.5 s")  # fmt: skip
+    view = _view(["payload.com.2"], [[0.05 * i] for i in range(6)], name=name)
+    for short in (name, "ld"):
+        view.name = short
+        fig = Figure(figsize=(8.0, 4.8), dpi=100)
+        canvas = FigureCanvasAgg(fig)
+        study_plots._curve(fig, view, {})
+        fig.tight_layout()
+        canvas.draw()
+        title = fig.axes[0].title
+        box = title.get_window_extent(canvas.get_renderer())
+        assert box.x0 >= 0 and box.x1 <= fig.bbox.width and box.y1 <= fig.bbox.height, (short[:10], box)
+        assert title.get_text().count("\n") <= 1
+        assert title.get_text().replace("\n", " ").endswith("capacity vs payload centre of mass along tool z")
+    assert "…" in study_plots._title(view.model_copy(update={"name": name}), "capacity")
+
+
 def test_an_unchanged_study_is_drawn_once() -> None:
     """Issue 28, item 12: polling clients get the drawing of the same table state back (the same
     bytes object, no new render); a point that ends makes a new drawing."""
