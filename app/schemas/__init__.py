@@ -3,12 +3,16 @@
 * :mod:`app.schemas.job`: the job document (input of ``POST /api/v1/jobs`` and ``dlcc solve``),
   with the payload body in :mod:`app.schemas.payload` and the shared field types in
   :mod:`app.schemas.fields`;
-* :mod:`app.schemas.result`: the result document (``GET /api/v1/jobs/{id}/result``);
+* :mod:`app.schemas.result`: the result document (``GET /api/v1/jobs/{id}/result``), with its
+  parts: the verification figures (:mod:`app.schemas.verification`), the gain table
+  (:mod:`app.schemas.gains`, also ``GET /api/v1/jobs/{id}/gains``), the time series
+  (:mod:`app.schemas.series`) and the robust report (:mod:`app.schemas.robust`);
 * :mod:`app.schemas.gateway`: requests and responses of the arm-gateway endpoints.
 
 Everything is re-exported here, so ``from app.schemas import JobDocument`` is the import to use.
 """
 
+from app.schemas.gains import GainTableDocument, GainTableUnits, SampledLoop
 from app.schemas.gateway import (
     DEFAULT_BAUDRATE,
     DeploymentList,
@@ -77,7 +81,12 @@ from app.schemas.result import (
     RobustnessCase,
     Stage,
     Verification,
+    is_verified,
+    read_summary,
 )
+from app.schemas.robust import CornerBound, ErrorSeries, RobustReport, RobustScenario
+from app.schemas.series import ArmFrames, Series
+from app.schemas.verification import UtilisationRow
 
 __all__ = [
     "ActuatorSpec",
@@ -130,6 +139,18 @@ __all__ = [
     "RobustnessCase",
     "Stage",
     "Verification",
+    "is_verified",
+    "read_summary",
+    "UtilisationRow",
+    "GainTableDocument",
+    "GainTableUnits",
+    "SampledLoop",
+    "Series",
+    "ArmFrames",
+    "RobustReport",
+    "RobustScenario",
+    "CornerBound",
+    "ErrorSeries",
     "DEFAULT_BAUDRATE",
     "DeployRequest",
     "DeploymentList",

@@ -17,3 +17,9 @@ class Strict(BaseModel):
     """Unknown keys are refused (a misspelt field is an error, never silently ignored)."""
 
     model_config = ConfigDict(extra="forbid")
+
+
+class Open(BaseModel):
+    """Typed fields plus whatever else the solver reports (kept on the wire, never dropped)."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True)

@@ -14,7 +14,30 @@ from __future__ import annotations
 import enum
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field, ValidationError
+
+from app.schemas.fields import Open
+from app.schemas.gains import GainTableDocument
+from app.schemas.robust import RobustReport
+from app.schemas.series import Series
+from app.schemas.verification import Attempt, NominalVerification, RobustnessCase, Verification
+
+__all__ = [
+    "Attempt",
+    "BindingInterval",
+    "BindingPoint",
+    "Bounds",
+    "Infeasibility",
+    "JobStatus",
+    "NominalVerification",
+    "ResultDocument",
+    "ResultStatus",
+    "RobustnessCase",
+    "Stage",
+    "Verification",
+    "is_verified",
+    "read_summary",
+]
 
 
 class ResultStatus(enum.StrEnum):
@@ -41,47 +64,12 @@ class JobStatus(enum.StrEnum):
     cancelled = "cancelled"
 
 
-class _Open(BaseModel):
-    """Typed fields plus whatever else the solver reports (kept on the wire, never dropped)."""
-
-    model_config = ConfigDict(extra="allow", populate_by_name=True)
-
-
-class Bounds(_Open):
+class Bounds(Open):
     open_loop_dlcc_kg: float | None = Field(None, description="Open-loop optimal DLCC (kg): bounds every controller.")
     static_dlcc_kg: float | None = Field(None, description="Static-holding bound along the path (kg).")
 
 
-class Verification(_Open):
-    """Figures of one independent simulation of the exported gain table."""
-
-    max_tracking_error: float | None = Field(
-        None, description="Worst |q - q_d| over time and joints (rad); point-to-point: at t_f."
-    )
-    max_tracking_error_time: float | None = Field(None, description="When the worst error occurs (s).")
-    leaves_tolerance_at: float | None = Field(None, description="First time the error exceeds the tolerance (s).")
-    max_torque_violation: float | None = Field(None, description="Worst torque excess outside the envelope (N m).")
-    max_torque_violation_joint: int | None = Field(None, description="1-based joint of the worst violation.")
-    max_torque_violation_time: float | None = Field(None, description="When the worst violation occurs (s).")
-    passed: bool = Field(False, description="Inside the tolerance and the envelope (within torque_limit).")
-    tracking_error_per_joint: list[float] | None = None
-    torque_violation_per_joint: list[float] | None = None
-    tolerance: float | None = Field(None, description="Tracking tolerance checked against (rad).")
-    torque_limit: float | None = Field(None, description="Allowed envelope violation (N m).")
-    message: str | None = None
-
-
-class RobustnessCase(Verification):
-    case: str = Field(description="Which perturbed plant, e.g. 'payload +5%'.")
-
-
-class NominalVerification(Verification):
-    rtol: float | None = None
-    method: str | None = None
-    robustness: list[RobustnessCase] = Field(default_factory=list)
-
-
-class BindingInterval(_Open):
+class BindingInterval(Open):
     """A constraint active at the open-loop capacity over a time interval."""
 
     constraint: str
@@ -90,7 +78,7 @@ class BindingInterval(_Open):
     to: float = Field(description="End of the interval (s).")
 
 
-class BindingPoint(_Open):
+class BindingPoint(Open):
     """Where a torque limit is exceeded most in the envelope-free minimum-effort solve."""
 
     constraint: str
@@ -101,12 +89,12 @@ class BindingPoint(_Open):
     excess: float
 
 
-class Infeasibility(_Open):
+class Infeasibility(Open):
     reason: str
     binding: list[BindingPoint] = Field(default_factory=list)
 
 
-class Stage(_Open):
+class Stage(Open):
     """One IPOPT solve of the pipeline."""
 
     stage: str
@@ -118,22 +106,7 @@ class Stage(_Open):
     reason: str | None = Field(None, description="Why a stage that did not succeed stopped (e.g. its iteration cap).")
 
 
-class Attempt(_Open):
-    """One design attempt of the verified family (margins, payloads, its verification)."""
-
-    attempt: int
-    torque_margin: float
-    tolerance_margin: float
-    torque_margins: list[float]
-    tolerance_margins: list[float]
-    payload_backoff: float | None = None
-    margin_payload_kg: float | None = None
-    design_payload_kg: float | None = None
-    status: str
-    verification: NominalVerification | None = None
-
-
-class ResultDocument(_Open):
+class ResultDocument(Open):
     """The result of one job; see the README's "The result document" for every field."""
 
     format: str = "dlcc-result/1"
@@ -154,7 +127,7 @@ class ResultDocument(_Open):
     robust_bound_kg: float | None = Field(
         None, description="With uncertainty: min over the corner plants of their open-loop bound / (1 + p) (kg)."
     )
-    robust: dict[str, Any] | None = Field(
+    robust: RobustReport | None = Field(
         None, description="With uncertainty: the set, corner bounds, per-scenario figures, the design margins."
     )
     solve_seconds: float | None = None
@@ -168,13 +141,14 @@ class ResultDocument(_Open):
     stages: list[Stage] = Field(default_factory=list)
     attempts: list[Attempt] | None = None
     spec: dict[str, Any] = Field(default_factory=dict, description="The job document with defaults filled in.")
-    series: dict[str, Any] | None = Field(None, description="Time series of the verification simulation.")
-    gains: dict[str, Any] | None = Field(None, description="The gain table document (format dlcc-gain-table/1).")
+    series: Series | None = Field(None, description="Time series of the verification simulation.")
+    gains: GainTableDocument | None = Field(None, description="The gain table document (format dlcc-gain-table/1).")
     versions: dict[str, str] = Field(default_factory=dict)
 
     @property
     def verified(self) -> bool:
-        """Whether the job's controller passed its independent verification: the only rule."""
+        """Whether the job's controller passed its independent verification: the only rule
+        (:func:`is_verified` applies it to a stored document)."""
         return self.status == ResultStatus.succeeded and self.verification is not None and self.verification.passed
 
     def to_json(self) -> dict[str, Any]:
@@ -184,3 +158,23 @@ class ResultDocument(_Open):
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ResultDocument:
         return cls.model_validate(data)
+
+
+LARGE_PARTS = ("series", "gains")  # megabytes each; what a summary leaves out
+
+
+def read_summary(result: dict[str, Any] | None) -> ResultDocument | None:
+    """A stored result document (or its summary, without :data:`LARGE_PARTS`) typed, without its
+    large parts; None when there is none or it is not a well-formed ``dlcc-result/1``."""
+    if not isinstance(result, dict):
+        return None
+    try:
+        return ResultDocument.from_json({k: v for k, v in result.items() if k not in LARGE_PARTS})
+    except ValidationError:
+        return None
+
+
+def is_verified(result: ResultDocument | dict[str, Any] | None) -> bool:
+    """:attr:`ResultDocument.verified` of a typed or stored document; False for a malformed one."""
+    doc = result if isinstance(result, ResultDocument) else read_summary(result)
+    return doc is not None and doc.verified

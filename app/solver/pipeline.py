@@ -33,6 +33,7 @@ from app.schemas import (
     OpenLoopController,
 )
 from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus, RobustnessCase
+from app.schemas.robust import RobustReport
 from app.solver import cache, load_limits, report
 from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.controllers import galerkin_table, open_loop_table
@@ -275,7 +276,8 @@ def _robust(
     max_mass = run.spec.payload.mass if fixed else run.spec.payload.max_mass
     bound_kg, corner_bounds = robust_bound_kg(problem, run, u, bound, max_mass, hold_seconds(controller))
     robust = {"uncertainty": run.spec.uncertainty.model_dump(), "corner_bounds": corner_bounds, "scenarios": []}
-    nominal.robust_bound_kg, nominal.nominal_dlcc_kg, nominal.robust = bound_kg, nominal.dlcc_kg, robust
+    nominal.robust_bound_kg, nominal.nominal_dlcc_kg = bound_kg, nominal.dlcc_kg
+    nominal.robust = RobustReport.model_validate(robust)
     if not isinstance(controller, HjbTrackingController):
         nominal.notes.append("uncertainty: only the hjb-tracking family is designed for the set; robust bound only")
         return nominal
@@ -286,8 +288,9 @@ def _robust(
     records = report.attempts(report.slim_robust_records(loop.records))
     if final is None or not final.passed:
         robust.update(report.robust_summary(final.checks if final else None, loop.sensitivity, records))
+        nominal.robust = RobustReport.model_validate(robust)
         nominal.notes.append("no robust design attempt verified on every scenario; the nominal controller is kept")
-        cases = run.robustness(problem, nominal.gains or {})
+        cases = run.robustness(problem, nominal.gains.document() if nominal.gains else {})
         nominal.verification.robustness = [RobustnessCase.model_validate(c) for c in cases]
         nominal.verify_seconds = run.verify_seconds
         return nominal
@@ -296,7 +299,7 @@ def _robust(
     out.attempts = records
     out.solve_seconds = final.solve_seconds
     robust.update(report.robust_summary(final.checks, loop.sensitivity, None))
-    out.robust, out.robust_bound_kg = robust, bound_kg
+    out.robust, out.robust_bound_kg = RobustReport.model_validate(robust), bound_kg
     out.nominal_dlcc_kg, out.robust_dlcc_kg = nominal.dlcc_kg, out.dlcc_kg
     return out
 

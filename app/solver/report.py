@@ -15,6 +15,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from app.schemas.gains import GainTableDocument
 from app.schemas.result import (
     Attempt,
     BindingInterval,
@@ -25,6 +26,7 @@ from app.schemas.result import (
     ResultDocument,
     ResultStatus,
 )
+from app.schemas.series import Series
 from app.solver.gains import GainTable
 from app.solver.nlp import NlpResult
 from app.solver.problem import Problem
@@ -79,8 +81,8 @@ def controller_document(
     out.design_payload_kg = payload
     out.verification = NominalVerification.model_validate(checks)
     out.verify_seconds = run.verify_seconds
-    out.gains = gains
-    out.series = series(problem, run.last_simulation, table)
+    out.gains = GainTableDocument.model_validate(gains)
+    out.series = Series.model_validate(series(problem, run.last_simulation, table))
     return out
 
 
