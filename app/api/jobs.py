@@ -20,7 +20,7 @@ from app.http import urdf_upload
 from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.http.examples import JOB_EXAMPLES
 from app.http.views import API_PREFIX, JobList, JobView, job_view, responses
-from app.schemas import JobDocument, JobStatus, ResultDocument
+from app.schemas import GainTableDocument, JobDocument, JobStatus, ResultDocument
 from app.services import controller_download, downloads, jobs
 from app.services.errors import Conflict
 
@@ -153,11 +153,11 @@ def _chunks(text: str) -> Iterator[bytes]:
 @router.get(
     "/{job_id}/gains",
     dependencies=[ReadAuth],
-    response_model=dict[str, Any],
+    response_model=GainTableDocument,
     responses={
         **responses(401, 404, 409, 422, 503),
         200: {
-            "description": "The gain table (JSON), or CSV with `?format=csv`.",
+            "description": "The gain table (JSON, `dlcc-gain-table/1`), or CSV with `?format=csv`.",
             "content": {"application/json": {}, "text/csv": {"schema": {"type": "string"}}},
         },
     },

@@ -17,7 +17,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from app.cli.inputs import InputError, document_errors, load_json, read_urdf_file
-from app.services.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
+from app.schemas.result import ResultDocument
+from app.services.as_deployed import capacities, check_how, spectral_words, verified_how
 from app.solver.gains import GainTable
 from app.solver.progress import Progress as SolverProgress
 
@@ -30,56 +31,54 @@ def _fmt(v: Any, unit: str = "", digits: int = 4) -> str:
     return f"{v}{(' ' + unit) if unit else ''}"
 
 
-def summary_table(r: dict[str, Any]) -> Table:
-    t = Table(title=r.get("name") or "DLCC result", show_header=False)
+def summary_table(result: ResultDocument | dict[str, Any]) -> Table:
+    """The figures of a result document (typed, or as ``solve_job`` returns it), one row each."""
+    r = result if isinstance(result, ResultDocument) else ResultDocument.from_json(result)
+    t = Table(title=r.name or "DLCC result", show_header=False)
     t.add_column("quantity", style="bold")
     t.add_column("value")
-    b = r.get("bounds") or {}
-    v = r.get("verification") or {}
-    t.add_row("status", r["status"])
-    t.add_row("controller", r["controller"])
-    t.add_row("DLCC (verified)", _fmt(r.get("dlcc_kg"), "kg"))
-    t.add_row("open-loop bound", _fmt(b.get("open_loop_dlcc_kg"), "kg"))
-    t.add_row("static-holding bound", _fmt(b.get("static_dlcc_kg"), "kg"))
-    if r.get("ratio_to_open_loop") is not None:
-        t.add_row("verified / open-loop", f"{100 * r['ratio_to_open_loop']:.2f} %")
-    if r.get("nlp_dlcc_kg") is not None and r["controller"] == "hjb-galerkin":
-        t.add_row("Algorithm 1 NLP payload", _fmt(r["nlp_dlcc_kg"], "kg"))
-    if v:
-        t.add_row("verification", "passed" if v.get("passed") else "FAILED")
-        t.add_row(
-            "worst tracking error",
-            _fmt(v.get("max_tracking_error"), "rad") + f" (tolerance {v.get('tolerance')})",
-        )
-        t.add_row("worst torque violation", _fmt(v.get("max_torque_violation"), "N m"))
-        for c in v.get("robustness", []):
+    v = r.verification
+    t.add_row("status", r.status.value)
+    t.add_row("controller", r.controller)
+    t.add_row("DLCC (verified)", _fmt(r.dlcc_kg, "kg"))
+    t.add_row("open-loop bound", _fmt(r.bounds.open_loop_dlcc_kg, "kg"))
+    t.add_row("static-holding bound", _fmt(r.bounds.static_dlcc_kg, "kg"))
+    if r.ratio_to_open_loop is not None:
+        t.add_row("verified / open-loop", f"{100 * r.ratio_to_open_loop:.2f} %")
+    if r.nlp_dlcc_kg is not None and r.controller == "hjb-galerkin":
+        t.add_row("Algorithm 1 NLP payload", _fmt(r.nlp_dlcc_kg, "kg"))
+    if v is not None:
+        t.add_row("verification", "passed" if v.passed else "FAILED")
+        t.add_row("worst tracking error", _fmt(v.max_tracking_error, "rad") + f" (tolerance {v.tolerance})")
+        t.add_row("worst torque violation", _fmt(v.max_torque_violation, "N m"))
+        for c in v.robustness:
             t.add_row(
-                f"  {c['case']}",
-                f"error {_fmt(c.get('max_tracking_error'), 'rad')},"
-                f" violation {_fmt(c.get('max_torque_violation'), 'N m')}",
+                f"  {c.case}",
+                f"error {_fmt(c.max_tracking_error, 'rad')}, violation {_fmt(c.max_torque_violation, 'N m')}",
             )
     _deployed_rows(t, r)
     _robust_rows(t, r)
-    t.add_row("solve time", _fmt(r.get("solve_seconds"), "s", 3))
-    t.add_row("verify time", _fmt(r.get("verify_seconds"), "s", 3))
-    t.add_row("message", r.get("message", ""))
+    t.add_row("solve time", _fmt(r.solve_seconds, "s", 3))
+    t.add_row("verify time", _fmt(r.verify_seconds, "s", 3))
+    t.add_row("message", r.message)
     return t
 
 
-def _deployed_rows(t: Table, r: dict[str, Any]) -> None:
+def _deployed_rows(t: Table, r: ResultDocument) -> None:
     """How the controller was verified (as deployed or continuous) and its sampled loop's spectral radius."""
-    v = r.get("verification") or {}
-    how = verified_how(v) if v.get("passed") else check_how(v)
+    v = r.verification
+    how = verified_how(v) if r.verified else check_how(v)
     if how:
-        t.add_row("verified how" if v.get("passed") else "checked how", how)
+        t.add_row("verified how" if r.verified else "checked how", how)
     rho = spectral_words(v)
     if rho:
         t.add_row("sampled loop", rho)
 
 
-def _robust_rows(t: Table, r: dict[str, Any]) -> None:
+def _robust_rows(t: Table, r: ResultDocument) -> None:
     """Nominal and robust capacity side by side, then one line per plant of the uncertainty set."""
-    cap = capacities(r)
+    cap = capacities(r.model_dump(mode="json", include={"robust", "robust_dlcc_kg", "robust_bound_kg",
+                                                        "nominal_dlcc_kg"}))  # fmt: skip
     if cap is None:
         return
     t.add_row("nominal capacity", _fmt(cap["nominal_kg"], "kg"))
@@ -87,12 +86,12 @@ def _robust_rows(t: Table, r: dict[str, Any]) -> None:
     t.add_row("robust bound", _fmt(cap["robust_bound_kg"], "kg"))
     if cap["ratio"] is not None:
         t.add_row("robust / robust bound", f"{100 * cap['ratio']:.2f} %")
-    for c in scenario_rows(r):
+    for c in r.robust.scenarios if r.robust else []:
         t.add_row(
-            f"  {c['case']}",
-            f"error {_fmt(c.get('max_tracking_error'), 'rad')},"
-            f" violation {_fmt(c.get('max_torque_violation'), 'N m')},"
-            f" {'passed' if c.get('passed') else 'FAILED'}",
+            f"  {c.case}",
+            f"error {_fmt(c.max_tracking_error, 'rad')},"
+            f" violation {_fmt(c.max_torque_violation, 'N m')},"
+            f" {'passed' if c.passed else 'FAILED'}",
         )
 
 

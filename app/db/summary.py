@@ -13,9 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import ValidationError
-
-from app.schemas.result import ResultDocument
+from app.schemas.result import read_summary
 
 LARGE_PARTS = ("series", "gains")  # result keys kept out of result_summary
 
@@ -77,10 +75,8 @@ def summarize(result: dict[str, Any]) -> dict[str, Any]:
 def _verified(result: dict[str, Any]) -> bool | None:
     if not isinstance(result.get("verification"), dict):
         return None
-    try:
-        return ResultDocument.from_json(result_summary(result)).verified
-    except ValidationError:
-        return None
+    doc = read_summary(result)
+    return None if doc is None else doc.verified
 
 
 def _num(v: Any) -> float | None:

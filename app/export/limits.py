@@ -51,10 +51,9 @@ def unverified_reason(result: dict[str, Any]) -> str | None:
     v = doc.verification
     if v is None:
         return "the controller was not verified"
-    figures = result.get("verification") or {}
-    parts = [f"worst tracking error {figures.get('max_tracking_error')} rad (tolerance {figures.get('tolerance')})",
-             f"torque violation {figures.get('max_torque_violation')} N m",
-             f"spectral radius {figures.get('max_spectral_radius')}"]  # fmt: skip
+    parts = [f"worst tracking error {v.max_tracking_error} rad (tolerance {v.tolerance})",
+             f"torque violation {v.max_torque_violation} N m",
+             f"spectral radius {v.max_spectral_radius}"]  # fmt: skip
     return "the controller did not pass verification: " + ", ".join(parts) + (f"; {v.message}" if v.message else "")
 
 

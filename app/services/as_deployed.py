@@ -17,6 +17,22 @@ from __future__ import annotations
 
 from typing import Any
 
+from pydantic import ValidationError
+
+from app.schemas.verification import Verification
+
+Figures = Verification | dict[str, Any] | None  # typed, or as stored (the templates pass stored dicts)
+
+
+def figures_of(ver: Figures) -> Verification | None:
+    """``ver`` typed; None when absent or not well-formed verification figures."""
+    if ver is None or isinstance(ver, Verification):
+        return ver
+    try:
+        return Verification.model_validate(ver)
+    except ValidationError:
+        return None
+
 
 def rate_words(rate_hz: Any) -> str:
     """A controller rate for reading: ``1 kHz``, ``2.5 kHz``, ``500 Hz``."""
@@ -26,20 +42,21 @@ def rate_words(rate_hz: Any) -> str:
     return f"{rate:g} Hz"
 
 
-def check_how(ver: dict[str, Any] | None) -> str | None:
+def check_how(ver: Figures) -> str | None:
     """How the controller was run in verification, e.g. ``as deployed at 1 kHz (zero-order hold)``;
     None for a result that does not say (written before verification was done as deployed)."""
-    ver = ver or {}
-    hold = ver.get("hold")
-    if hold == "continuous":
-        return "continuous-time check (diagnostic)"
-    if hold != "zoh" or ver.get("rate_hz") is None:
+    fig = figures_of(ver)
+    if fig is None:
         return None
-    extra = ", +1 tick delay" if int(ver.get("delay") or 0) == 1 else ""
-    return f"as deployed at {rate_words(ver['rate_hz'])} (zero-order hold{extra})"
+    if fig.hold == "continuous":
+        return "continuous-time check (diagnostic)"
+    if fig.hold != "zoh" or fig.rate_hz is None:
+        return None
+    extra = ", +1 tick delay" if (fig.delay or 0) == 1 else ""
+    return f"as deployed at {rate_words(fig.rate_hz)} (zero-order hold{extra})"
 
 
-def verified_how(ver: dict[str, Any] | None) -> str | None:
+def verified_how(ver: Figures) -> str | None:
     """``verified as deployed at 1 kHz (zero-order hold)`` (or ``... +1 tick delay``), or
     ``verified by a continuous-time check (diagnostic)``; None when the result does not say how."""
     how = check_how(ver)
@@ -57,12 +74,12 @@ def controller_how(doc: dict[str, Any] | None) -> str | None:
     )
 
 
-def spectral_words(ver: dict[str, Any] | None) -> str | None:
+def spectral_words(ver: Figures) -> str | None:
     """``max spectral radius of the sampled loop: 0.997 (< 1: stable)``; None when not reported."""
-    rho = (ver or {}).get("max_spectral_radius")
+    fig = figures_of(ver)
+    rho = None if fig is None else fig.max_spectral_radius
     if rho is None:
         return None
-    rho = float(rho)
     verdict = "< 1: stable" if rho < 1.0 else ">= 1: not stable as sampled"
     return f"max spectral radius of the sampled loop: {rho:.3f} ({verdict})"
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
+from app.schemas.result import ResultDocument, read_summary
 from app.services.as_deployed import check_how, spectral_words, verified_how
 from app.services.errors import public_error
 
@@ -75,18 +76,37 @@ def binding_words(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
-def _deployed_details(r: dict[str, Any]) -> list[str]:
+def _deployed_details(doc: ResultDocument) -> list[str]:
     """The sampled loop's spectral radius and, with an uncertainty set, the robust capacity."""
-    ver = r.get("verification") or {}
+    ver = doc.verification
     out = [f"{w[0].upper()}{w[1:]}." for w in [spectral_words(ver)] if w]
-    if r.get("robust_dlcc_kg") is not None:
-        bound = r.get("robust_bound_kg")
-        share = f" ({100 * float(r['robust_dlcc_kg']) / float(bound):.1f}% of its bound {kg(bound)})" if bound else ""
+    if doc.robust_dlcc_kg is not None:
+        bound = doc.robust_bound_kg
+        share = f" ({100 * doc.robust_dlcc_kg / bound:.1f}% of its bound {kg(bound)})" if bound else ""
         out.append(
-            f"Robust capacity {kg(r['robust_dlcc_kg'])}{share}: verified {check_how(ver) or ''} on every plant of "
-            f"the uncertainty set; nominal capacity {kg(r.get('nominal_dlcc_kg'))}."
+            f"Robust capacity {kg(doc.robust_dlcc_kg)}{share}: verified {check_how(ver) or ''} on every plant of "
+            f"the uncertainty set; nominal capacity {kg(doc.nominal_dlcc_kg)}."
         )
     return out
+
+
+def _verified_words(doc: ResultDocument) -> dict[str, Any]:
+    """The headline of a controller that passed (:attr:`ResultDocument.verified`)."""
+    ver = doc.verification
+    assert ver is not None  # verified implies figures
+    how = verified_how(ver)
+    title = f"{how[0].upper() + how[1:] if how else 'Verified'}: DLCC {kg(doc.dlcc_kg)}"
+    details = [
+        f"The {doc.controller} controller carries {kg(doc.dlcc_kg)} and stays within the "
+        f"tolerance ({num(ver.max_tracking_error, 'rad')} worst error against "
+        f"{num(ver.tolerance, 'rad')}) and the torque envelope (worst violation "
+        f"{num(ver.max_torque_violation, 'N m', 3)}) in an independent simulation" + (f", {how}." if how else ".")
+    ]
+    details += _deployed_details(doc)
+    bound, ratio = doc.bounds.open_loop_dlcc_kg, doc.ratio_to_open_loop
+    if bound is not None and ratio is not None:
+        details.append(f"The open-loop bound is {kg(bound)}: closing the loop costs {100 * (1 - ratio):.2g}% of it.")
+    return {"tone": "ok", "title": title, "details": details}
 
 
 def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -> dict[str, Any]:
@@ -100,29 +120,13 @@ def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -
     if job_status not in TERMINAL:
         return {"tone": "info", "title": f"Job {job_status}", "details": []}
     if status == "succeeded":
-        ver = r.get("verification") or {}
-        bound = (r.get("bounds") or {}).get("open_loop_dlcc_kg")
-        if r.get("dlcc_kg") is not None and ver.get("passed"):
-            ratio = r.get("ratio_to_open_loop")
-            how = verified_how(ver)
-            title = f"{how[0].upper() + how[1:] if how else 'Verified'}: DLCC {kg(r['dlcc_kg'])}"
-            details = [
-                f"The {r.get('controller', '')} controller carries {kg(r['dlcc_kg'])} and stays within the "
-                f"tolerance ({num(ver.get('max_tracking_error'), 'rad')} worst error against "
-                f"{num(ver.get('tolerance'), 'rad')}) and the torque envelope (worst violation "
-                f"{num(ver.get('max_torque_violation'), 'N m', 3)}) in an independent simulation"
-                + (f", {how}." if how else ".")
-            ]
-            details += _deployed_details(r)
-            if bound is not None and ratio is not None:
-                details.append(
-                    f"The open-loop bound is {kg(bound)}: closing the loop costs {100 * (1 - ratio):.2g}% of it."
-                )
-            return {"tone": "ok", "title": title, "details": details}
+        doc = read_summary(r)
+        if doc is not None and doc.verified:
+            return _verified_words(doc)
         return {
             "tone": "warn",
             "title": "Solved, but the controller does not pass verification (no DLCC claimed)",
-            "details": [r.get("message", ""), *[f"Checked {w}." for w in [check_how(ver)] if w]],
+            "details": [r.get("message", ""), *[f"Checked {w}." for w in [check_how(doc and doc.verification)] if w]],
         }
     if status == "infeasible":
         inf = r.get("infeasibility") or {}

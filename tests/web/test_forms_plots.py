@@ -92,6 +92,7 @@ def _result(n_time: int = 41) -> dict[str, Any]:
     return {
         "status": "succeeded",
         "controller": "hjb-tracking",
+        "payload_mode": "maximize",
         "dlcc_kg": 1.5,
         "ratio_to_open_loop": 0.95,
         "bounds": {"open_loop_dlcc_kg": 1.58, "static_dlcc_kg": 1.0},
