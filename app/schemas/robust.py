@@ -10,8 +10,6 @@ A bound-only report (other families) has ``uncertainty``, ``corner_bounds`` and 
 
 from __future__ import annotations
 
-from typing import Any
-
 from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer
 
 from app.schemas.job import UncertaintySpec
@@ -80,8 +78,9 @@ class RobustReport(_Closed):
         None, description="Design attempts, when no attempt verified on every scenario."
     )
 
+    # no return annotation: pydantic would take it as the schema of the serialised report
     @model_serializer(mode="wrap")
-    def serialize(self, handler: SerializerFunctionWrapHandler) -> Any:
+    def serialize(self, handler: SerializerFunctionWrapHandler):  # type: ignore[no-untyped-def]
         """The design's fields only when the report has them (a bound-only report omits them)."""
         out = handler(self)
         for name in _DESIGN_FIELDS:
