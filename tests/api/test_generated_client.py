@@ -86,6 +86,7 @@ def test_generated_client_submits_a_job_and_reads_the_typed_result(
     submit = _api(generated, "api.jobs.submit_job")
     get_job = _api(generated, "api.jobs.get_job")
     get_result = _api(generated, "api.jobs.get_result")
+    get_gains = _api(generated, "api.jobs.get_gains")
     client = generated.AuthenticatedClient(base_url=service.base, token=TOKEN, timeout=90.0)
 
     document = quick_job("generated client")
@@ -106,6 +107,22 @@ def test_generated_client_submits_a_job_and_reads_the_typed_result(
     assert result.dlcc_kg == raw["dlcc_kg"]
     assert result.bounds.open_loop_dlcc_kg == raw["bounds"]["open_loop_dlcc_kg"]
     assert result.verification.max_tracking_error == raw["verification"]["max_tracking_error"]
+    verification = result.verification
+    assert isinstance(verification, models.NominalVerification) and isinstance(verification.max_tracking_error, float)
+    assert verification.passed is True and verification.max_tracking_error <= raw["verification"]["tolerance"]
+    assert verification.rate_hz == 1000.0 and verification.hold == "zoh"
+    assert all(isinstance(row, models.UtilisationRow) for row in verification.utilisation)
+    assert isinstance(result.series, models.Series) and result.series.q == raw["series"]["q"]
+
+    # the gain table, typed, from the result and from /gains
+    assert isinstance(result.gains, models.GainTableDocument)
+    assert result.gains.coefficients == raw["gains"]["coefficients"]
+    gains = get_gains.sync(view.id, client=client)
+    assert isinstance(gains, models.GainTableDocument), gains
+    assert gains.coefficients == raw["gains"]["coefficients"] and len(gains.coefficients) == len(gains.time)
+    assert all(len(row) == len(gains.basis) for row in gains.coefficients)
+    assert gains.dof == 2 and gains.payload_kg == raw["dlcc_kg"]
+    assert isinstance(gains.sampled, models.SampledLoop) and gains.sampled.rate_hz == 1000.0
     job = get_job.sync(view.id, client=client)
     assert isinstance(job, models.JobView) and job.dlcc_kg == raw["dlcc_kg"]
 
@@ -135,3 +152,9 @@ def test_generated_client_submits_a_study(generated: ModuleType, spec: dict[str,
     with service.client() as plain:
         raw = plain.get(f"/studies/{study.id}", headers=AUTH).json()
     assert raw["total"] == 2 and len(raw["points"]) == 2
+    table = _api(generated, "api.studies.get_table").sync(study.id, client=client)
+    assert isinstance(table, models.StudyView), table
+    assert [p.index for p in table.points] == [0, 1]
+    assert all(isinstance(p, models.StudyPointView) for p in table.points)
+    assert [p.values["trajectory.duration"] for p in table.points] == [0.8, 1.0]
+    assert [p.job_id for p in table.points] == [p["job_id"] for p in raw["points"]]
