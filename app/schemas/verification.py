@@ -10,7 +10,9 @@ over the scenarios, a run that stopped early says until when it simulated.
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from app.schemas.fields import Open
 
@@ -87,3 +89,17 @@ class Attempt(Open):
     design_payload_kg: float | None = None
     status: str
     verification: NominalVerification | None = None
+
+
+Figures = Verification | dict[str, Any] | None  # typed, or as stored (pages and templates hold stored dicts)
+
+
+def figures_of(ver: Figures) -> NominalVerification | None:
+    """``ver`` typed (as the result's verification, with its robustness cases); None when absent
+    or not well-formed verification figures."""
+    if ver is None or isinstance(ver, NominalVerification):
+        return ver
+    try:
+        return NominalVerification.model_validate(ver if isinstance(ver, dict) else ver.model_dump(by_alias=True))
+    except ValidationError:
+        return None

@@ -17,21 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import ValidationError
-
-from app.schemas.verification import Verification
-
-Figures = Verification | dict[str, Any] | None  # typed, or as stored (the templates pass stored dicts)
-
-
-def figures_of(ver: Figures) -> Verification | None:
-    """``ver`` typed; None when absent or not well-formed verification figures."""
-    if ver is None or isinstance(ver, Verification):
-        return ver
-    try:
-        return Verification.model_validate(ver)
-    except ValidationError:
-        return None
+from app.schemas.result import is_verified
+from app.schemas.verification import Figures, figures_of
 
 
 def rate_words(rate_hz: Any) -> str:
@@ -110,6 +97,7 @@ def scenario_rows(result: dict[str, Any] | None) -> list[dict[str, Any]]:
 
 # The helpers the templates call (registered by :mod:`app.web.routes`).
 TEMPLATE_GLOBALS = {
+    "is_verified": is_verified,
     "verified_how": verified_how,
     "check_how": check_how,
     "controller_how": controller_how,

@@ -24,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from app.db.summary import result_parts
+from app.schemas.verification import Verification, figures_of
 from app.services.file_cache import HeavyReads, cached_file
 from app.web.plot_tube import draw_tube, tube_data
 from app.web.tracking_error import TrackingError, is_point_to_point, tracking_error
@@ -104,7 +105,8 @@ def _joint_legends(fig: Figure, axes: list[Any], loc: str = "best") -> None:
 
 def dof(result: dict[str, Any]) -> int:
     """The joint count of a result (its summary is enough): from the verification, else 2."""
-    per_joint = (result.get("verification") or {}).get("tracking_error_per_joint")
+    ver = figures_of(result.get("verification"))
+    per_joint = ver.tracking_error_per_joint if ver else None
     if per_joint:
         return len(per_joint)
     q = (result.get("series") or {}).get("q")
@@ -112,8 +114,8 @@ def dof(result: dict[str, Any]) -> int:
 
 
 def _tolerance(result: dict[str, Any]) -> float | None:
-    ver = result.get("verification") or {}
-    tol = ver.get("tolerance")
+    ver = figures_of(result.get("verification"))
+    tol = ver.tolerance if ver else None
     if tol is None:
         tol = (result.get("spec") or {}).get("tolerance")
     return float(tol) if tol is not None else None
@@ -407,16 +409,16 @@ def _draw_coefficient_norms(
 
 
 def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
-    ver = result.get("verification")
-    if not ver or ver.get("max_tracking_error") is None:
+    ver = figures_of(result.get("verification"))
+    if ver is None or ver.max_tracking_error is None:
         raise PlotUnavailable("this job has no verification figures")
-    if not ver.get("robustness"):
+    if not ver.robustness:
         raise PlotUnavailable("perturbed-plant runs were not requested for this job")
-    cases = [{"case": "nominal", **ver}, *(ver.get("robustness") or [])]
-    names = [c["case"] for c in cases]
-    err = [float(c.get("max_tracking_error") or 0.0) for c in cases]
-    viol = [float(c.get("max_torque_violation") or 0.0) for c in cases]
-    colors = ["C2" if c.get("passed") else "C3" for c in cases]
+    cases: list[Verification] = [ver, *ver.robustness]
+    names = ["nominal", *(c.case for c in ver.robustness)]
+    err = [c.max_tracking_error or 0.0 for c in cases]
+    viol = [c.max_torque_violation or 0.0 for c in cases]
+    colors = ["C2" if c.passed else "C3" for c in cases]
     ax1, ax2 = fig.subplots(1, 2)
     y = np.arange(len(cases))
     ax1.barh(y, err, color=colors)
@@ -429,9 +431,9 @@ def _draw_robustness(fig: Figure, result: dict[str, Any]) -> None:
     ax1.set_xlabel("worst tracking error (rad)")
     ax1.set_title("tracking error")
     ax2.barh(y, viol, color=colors)
-    limit = ver.get("torque_limit")
+    limit = ver.torque_limit
     if limit is not None:
-        ax2.axvline(float(limit), color="k", ls="--", lw=1.5, label=f"allowed {float(limit):.3g} N m")
+        ax2.axvline(limit, color="k", ls="--", lw=1.5, label=f"allowed {limit:.3g} N m")
         ax2.legend(loc="lower right")
     ax2.set_yticks(y, [""] * len(cases))
     ax2.invert_yaxis()
@@ -559,6 +561,13 @@ def pixel_size(name: str, joints: int = 2) -> tuple[int, int]:
     return round(w * DPI), round(h * DPI)
 
 
+def has_robustness_runs(verification: dict[str, Any] | None) -> bool:
+    """Whether a result's verification has figures and perturbed-plant runs (what the robustness
+    chart compares: without any it would be one nominal bar)."""
+    ver = figures_of(verification)
+    return ver is not None and ver.max_tracking_error is not None and bool(ver.robustness)
+
+
 def available(result: dict[str, Any] | None, parts: dict[str, Any] | None = None) -> list[str]:
     """Names of the plots this result can draw, in page order. With ``parts`` (the row's
     ``result_parts``), ``result`` may be the result summary: nothing large is read."""
@@ -569,9 +578,7 @@ def available(result: dict[str, Any] | None, parts: dict[str, Any] | None = None
     have = {
         "series": int(series.get("samples") or 0) > 0,
         "gains": bool((parts.get("gains") or {}).get("coefficients")),
-        # the robustness chart compares perturbed plants: without any it would be one nominal bar
-        "verification": (result.get("verification") or {}).get("max_tracking_error") is not None
-        and bool((result.get("verification") or {}).get("robustness")),
+        "verification": has_robustness_runs(result.get("verification")),
         "spatial": bool(series.get("spatial")),
         "robust": bool((result.get("robust") or {}).get("scenarios")),
     }

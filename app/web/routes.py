@@ -40,6 +40,7 @@ from app.http import urdf_upload
 from app.http.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.http.security import page_csrf, set_session_cookie
 from app.http.views import API_PREFIX, form_body, job_view, page_responses, responses
+from app.schemas.verification import figures_of
 from app.services import as_deployed, jobs
 from app.services import deploy as deploy_service
 from app.services.errors import Conflict, NotFound
@@ -101,7 +102,7 @@ def _job_context(job: Job) -> dict[str, Any]:
     if result and series.get("samples") and series.get("planar") and gains.get("link_lengths"):
         anim = {"src": f"/jobs/{job.id}/animation.json", "samples": int(series["samples"])}
     binding = explain.binding_words((result or {}).get("binding") or []) if result else []
-    ver = (result or {}).get("verification") or {}
+    ver = figures_of((result or {}).get("verification"))
     return {
         "job": view,
         "doc": job.document or {},
@@ -110,7 +111,7 @@ def _job_context(job: Job) -> dict[str, Any]:
         "verdict": explain.verdict(str(job.status), result, job.error),
         "plot_names": plots.available(result, parts),
         "plot_size": lambda name, n=plots.dof(result or {}): plots.pixel_size(name, n),
-        "no_robustness": ver.get("max_tracking_error") is not None and not ver.get("robustness"),
+        "no_robustness": ver is not None and ver.max_tracking_error is not None and not ver.robustness,
         "animation": anim,
         "binding": binding,
         "terminal": str(job.status) in explain.TERMINAL,
