@@ -18,7 +18,7 @@ from rich.table import Table
 
 from app.cli.inputs import InputError, document_errors, load_json, read_urdf_file
 from app.schemas.result import ResultDocument
-from app.services.as_deployed import capacities, check_how, spectral_words, verified_how
+from app.services.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
 from app.solver.gains import GainTable
 from app.solver.progress import Progress as SolverProgress
 
@@ -77,8 +77,7 @@ def _deployed_rows(t: Table, r: ResultDocument) -> None:
 
 def _robust_rows(t: Table, r: ResultDocument) -> None:
     """Nominal and robust capacity side by side, then one line per plant of the uncertainty set."""
-    cap = capacities(r.model_dump(mode="json", include={"robust", "robust_dlcc_kg", "robust_bound_kg",
-                                                        "nominal_dlcc_kg"}))  # fmt: skip
+    cap = capacities(r)
     if cap is None:
         return
     t.add_row("nominal capacity", _fmt(cap["nominal_kg"], "kg"))
@@ -86,7 +85,7 @@ def _robust_rows(t: Table, r: ResultDocument) -> None:
     t.add_row("robust bound", _fmt(cap["robust_bound_kg"], "kg"))
     if cap["ratio"] is not None:
         t.add_row("robust / robust bound", f"{100 * cap['ratio']:.2f} %")
-    for c in r.robust.scenarios if r.robust else []:
+    for c in scenario_rows(r):
         t.add_row(
             f"  {c.case}",
             f"error {_fmt(c.max_tracking_error, 'rad')},"

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.schemas.result import is_verified
+from app.schemas.result import ResultDocument, is_verified, read_summary
+from app.schemas.robust import RobustScenario
 from app.schemas.verification import Figures, figures_of
 
 
@@ -71,28 +72,26 @@ def spectral_words(ver: Figures) -> str | None:
     return f"max spectral radius of the sampled loop: {rho:.3f} ({verdict})"
 
 
-def capacities(result: dict[str, Any] | None) -> dict[str, float | None] | None:
+def capacities(result: ResultDocument | dict[str, Any] | None) -> dict[str, float | None] | None:
     """``{"nominal_kg", "robust_kg", "robust_bound_kg", "ratio"}`` (kg, kg, kg, robust / bound) of a
-    job run with an ``uncertainty`` set; None for a job without one."""
-    r = result or {}
-    if r.get("robust") is None and r.get("robust_dlcc_kg") is None:
+    job run with an ``uncertainty`` set; None for a job without one (or a malformed document)."""
+    r = result if isinstance(result, ResultDocument) else read_summary(result)
+    if r is None or (r.robust is None and r.robust_dlcc_kg is None):
         return None
-    robust, bound = r.get("robust_dlcc_kg"), r.get("robust_bound_kg")
-    ratio = float(robust) / float(bound) if robust is not None and bound else None
+    robust, bound = r.robust_dlcc_kg, r.robust_bound_kg
     return {
-        "nominal_kg": r.get("nominal_dlcc_kg"),
+        "nominal_kg": r.nominal_dlcc_kg,
         "robust_kg": robust,
         "robust_bound_kg": bound,
-        "ratio": ratio,
+        "ratio": robust / bound if robust is not None and bound else None,
     }
 
 
-def scenario_rows(result: dict[str, Any] | None) -> list[dict[str, Any]]:
+def scenario_rows(result: ResultDocument | dict[str, Any] | None) -> list[RobustScenario]:
     """The plants of the uncertainty set as verified: ``case``, ``payload_kg`` (real payload, kg),
     ``max_tracking_error`` (rad), ``max_torque_violation`` (N m), ``max_spectral_radius``, ``passed``."""
-    robust = (result or {}).get("robust") or {}
-    keys = ("case", "payload_kg", "max_tracking_error", "max_torque_violation", "max_spectral_radius", "passed")
-    return [{k: s.get(k) for k in keys} for s in robust.get("scenarios") or []]
+    r = result if isinstance(result, ResultDocument) else read_summary(result)
+    return list(r.robust.scenarios) if r is not None and r.robust is not None else []
 
 
 # The helpers the templates call (registered by :mod:`app.web.routes`).
