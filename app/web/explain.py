@@ -123,10 +123,11 @@ def verdict(job_status: str, result: dict[str, Any] | None, error: str | None) -
         doc = read_summary(r)
         if doc is not None and doc.verified:
             return _verified_words(doc)
+        how = check_how(doc.verification if doc is not None else None)
         return {
             "tone": "warn",
             "title": "Solved, but the controller does not pass verification (no DLCC claimed)",
-            "details": [r.get("message", ""), *[f"Checked {w}." for w in [check_how(doc and doc.verification)] if w]],
+            "details": [r.get("message", ""), *([f"Checked {how}."] if how else [])],
         }
     if status == "infeasible":
         inf = r.get("infeasibility") or {}

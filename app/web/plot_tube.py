@@ -11,10 +11,16 @@ linearly interpolated onto the nominal time grid.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from matplotlib.figure import Figure
+from pydantic import BaseModel, ValidationError
+
+from app.schemas.robust import RobustReport
+from app.schemas.series import Series
+
+M = TypeVar("M", bound=BaseModel)
 
 
 @dataclass(frozen=True)
@@ -30,28 +36,32 @@ class Tube:
     cases: list[str]
 
 
-def nominal_error(series: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(time, max_k |q_k - q_d,k|)`` of the nominal run (s, rad), or None without the series."""
-    t, q, q_d = series.get("time"), series.get("q"), series.get("q_d")
-    if not t or not q or not q_d:
+def nominal_error(series: Series) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(time, max_k |q_k - q_d,k|)`` of the nominal run (s, rad), or None without samples."""
+    if not series.time or not series.q or not series.q_d:
         return None
-    e = np.abs(np.asarray(q, dtype=float) - np.asarray(q_d, dtype=float))
-    return np.asarray(t, dtype=float), e.max(axis=1)
+    e = np.abs(np.asarray(series.q, dtype=float) - np.asarray(series.q_d, dtype=float))
+    return np.asarray(series.time, dtype=float), e.max(axis=1)
+
+
+def _typed(model: type[M], data: Any) -> M | None:
+    try:
+        return model.model_validate(data) if data else None
+    except ValidationError:
+        return None
 
 
 def tube_data(result: dict[str, Any]) -> Tube | None:
     """The tube of a robust result; None when it has no scenarios or no nominal series."""
-    nominal = nominal_error(result.get("series") or {})
-    scenarios = [s for s in ((result.get("robust") or {}).get("scenarios") or []) if s.get("error_series")]
-    scenarios = [s for s in scenarios if s["error_series"].get("time")]
+    series, robust = _typed(Series, result.get("series")), _typed(RobustReport, result.get("robust"))
+    nominal = nominal_error(series) if series is not None else None
+    scenarios = [s for s in robust.scenarios if s.error_series and s.error_series.time] if robust else []
     if nominal is None or not scenarios:
         return None
     t, e_nom = nominal
-    rows = np.array(
-        [np.interp(t, s["error_series"]["time"], s["error_series"]["error"]) for s in scenarios], dtype=float
-    )
+    rows = np.array([np.interp(t, s.error_series.time, s.error_series.error) for s in scenarios if s.error_series])
     every = np.vstack([e_nom[None, :], rows])
-    return Tube(t, e_nom, every.min(axis=0), every.max(axis=0), rows, [str(s.get("case", "")) for s in scenarios])
+    return Tube(t, e_nom, every.min(axis=0), every.max(axis=0), rows, [s.case for s in scenarios])
 
 
 def draw_tube(fig: Figure, tube: Tube, tolerance: float | None) -> None:
