@@ -1,4 +1,4 @@
-"""Field types and the strict base model shared by the job document's schemas."""
+"""Field types and the base models shared by the schemas: strict (the job document) and open (the result)."""
 
 from __future__ import annotations
 
