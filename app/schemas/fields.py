@@ -1,4 +1,4 @@
-"""Field types and the strict base model shared by the job document's schemas."""
+"""Field types and the base models shared by the schemas: strict (the job document) and open (the result)."""
 
 from __future__ import annotations
 
@@ -17,3 +17,9 @@ class Strict(BaseModel):
     """Unknown keys are refused (a misspelt field is an error, never silently ignored)."""
 
     model_config = ConfigDict(extra="forbid")
+
+
+class Open(BaseModel):
+    """Typed fields plus whatever else the solver reports (kept on the wire, never dropped)."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True)

@@ -17,6 +17,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.schemas.result import ResultDocument, is_verified, read_summary
+from app.schemas.robust import RobustScenario
+from app.schemas.verification import Figures, figures_of
+
 
 def rate_words(rate_hz: Any) -> str:
     """A controller rate for reading: ``1 kHz``, ``2.5 kHz``, ``500 Hz``."""
@@ -26,20 +30,21 @@ def rate_words(rate_hz: Any) -> str:
     return f"{rate:g} Hz"
 
 
-def check_how(ver: dict[str, Any] | None) -> str | None:
+def check_how(ver: Figures) -> str | None:
     """How the controller was run in verification, e.g. ``as deployed at 1 kHz (zero-order hold)``;
     None for a result that does not say (written before verification was done as deployed)."""
-    ver = ver or {}
-    hold = ver.get("hold")
-    if hold == "continuous":
-        return "continuous-time check (diagnostic)"
-    if hold != "zoh" or ver.get("rate_hz") is None:
+    fig = figures_of(ver)
+    if fig is None:
         return None
-    extra = ", +1 tick delay" if int(ver.get("delay") or 0) == 1 else ""
-    return f"as deployed at {rate_words(ver['rate_hz'])} (zero-order hold{extra})"
+    if fig.hold == "continuous":
+        return "continuous-time check (diagnostic)"
+    if fig.hold != "zoh" or fig.rate_hz is None:
+        return None
+    extra = ", +1 tick delay" if (fig.delay or 0) == 1 else ""
+    return f"as deployed at {rate_words(fig.rate_hz)} (zero-order hold{extra})"
 
 
-def verified_how(ver: dict[str, Any] | None) -> str | None:
+def verified_how(ver: Figures) -> str | None:
     """``verified as deployed at 1 kHz (zero-order hold)`` (or ``... +1 tick delay``), or
     ``verified by a continuous-time check (diagnostic)``; None when the result does not say how."""
     how = check_how(ver)
@@ -57,42 +62,41 @@ def controller_how(doc: dict[str, Any] | None) -> str | None:
     )
 
 
-def spectral_words(ver: dict[str, Any] | None) -> str | None:
+def spectral_words(ver: Figures) -> str | None:
     """``max spectral radius of the sampled loop: 0.997 (< 1: stable)``; None when not reported."""
-    rho = (ver or {}).get("max_spectral_radius")
+    fig = figures_of(ver)
+    rho = None if fig is None else fig.max_spectral_radius
     if rho is None:
         return None
-    rho = float(rho)
     verdict = "< 1: stable" if rho < 1.0 else ">= 1: not stable as sampled"
     return f"max spectral radius of the sampled loop: {rho:.3f} ({verdict})"
 
 
-def capacities(result: dict[str, Any] | None) -> dict[str, float | None] | None:
+def capacities(result: ResultDocument | dict[str, Any] | None) -> dict[str, float | None] | None:
     """``{"nominal_kg", "robust_kg", "robust_bound_kg", "ratio"}`` (kg, kg, kg, robust / bound) of a
-    job run with an ``uncertainty`` set; None for a job without one."""
-    r = result or {}
-    if r.get("robust") is None and r.get("robust_dlcc_kg") is None:
+    job run with an ``uncertainty`` set; None for a job without one (or a malformed document)."""
+    r = result if isinstance(result, ResultDocument) else read_summary(result)
+    if r is None or (r.robust is None and r.robust_dlcc_kg is None):
         return None
-    robust, bound = r.get("robust_dlcc_kg"), r.get("robust_bound_kg")
-    ratio = float(robust) / float(bound) if robust is not None and bound else None
+    robust, bound = r.robust_dlcc_kg, r.robust_bound_kg
     return {
-        "nominal_kg": r.get("nominal_dlcc_kg"),
+        "nominal_kg": r.nominal_dlcc_kg,
         "robust_kg": robust,
         "robust_bound_kg": bound,
-        "ratio": ratio,
+        "ratio": robust / bound if robust is not None and bound else None,
     }
 
 
-def scenario_rows(result: dict[str, Any] | None) -> list[dict[str, Any]]:
+def scenario_rows(result: ResultDocument | dict[str, Any] | None) -> list[RobustScenario]:
     """The plants of the uncertainty set as verified: ``case``, ``payload_kg`` (real payload, kg),
     ``max_tracking_error`` (rad), ``max_torque_violation`` (N m), ``max_spectral_radius``, ``passed``."""
-    robust = (result or {}).get("robust") or {}
-    keys = ("case", "payload_kg", "max_tracking_error", "max_torque_violation", "max_spectral_radius", "passed")
-    return [{k: s.get(k) for k in keys} for s in robust.get("scenarios") or []]
+    r = result if isinstance(result, ResultDocument) else read_summary(result)
+    return list(r.robust.scenarios) if r is not None and r.robust is not None else []
 
 
 # The helpers the templates call (registered by :mod:`app.web.routes`).
 TEMPLATE_GLOBALS = {
+    "is_verified": is_verified,
     "verified_how": verified_how,
     "check_how": check_how,
     "controller_how": controller_how,
