@@ -47,7 +47,7 @@ Submit a job document (`POST /api/v1/jobs`), watch `GET /api/v1/jobs/{id}`, then
 
 
 def _import_solver() -> None:
-    import app.solver.models  # noqa: F401
+    import app.solver.robots.models  # noqa: F401
 
 
 def operation_id(route: APIRoute) -> str:

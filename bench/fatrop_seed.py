@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.solver.models import PRESETS, actuators_from_spec, arm_from_spec  # noqa: E402
+from app.solver.robots.models import PRESETS, actuators_from_spec, arm_from_spec  # noqa: E402
 
 N, T, EPS, W = 40, 1.0, 0.15, 1.0
 

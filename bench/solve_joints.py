@@ -16,7 +16,7 @@ and each solve divided by the median ``solve_seconds`` of three warm solves of
 cold, solve pays imports and first builds and is printed but not used). Targets (issue 12):
 ratio >= 0.95 for 6 and 7 DOF, >= 0.90 for the 3-joint arm; solve / seed <= 15 (6 DOF), <= 25 (7 DOF); verify <= solve.
 
-The compiled-function cache (:mod:`app.solver.compiled`, as the workers use it) is on, under
+The compiled-function cache (:mod:`app.solver.nlp.compiled`, as the workers use it) is on, under
 ``data/functions`` unless ``DLCC_FUNCTION_CACHE`` names another directory; each job's functions
 are compiled before its solve is timed (``compile`` column: seconds, 0 when already cached).
 ``cpu`` is the process CPU time of the job (solve and verification), a steadier figure than wall
@@ -38,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.solver.compiled import CACHE_ENV, WAIT_ENV  # noqa: E402
+from app.solver.nlp.compiled import CACHE_ENV, WAIT_ENV  # noqa: E402
 from app.solver.pipeline import solve_job  # noqa: E402
 
 LINK = {"length": 1.0, "com": 0.5, "mass": 2.0, "inertia": 0.166}
@@ -93,9 +93,9 @@ TARGETS = {"puma560": (0.95, 15), "ur5": (0.95, 15), "panda": (0.95, 25), "plana
 
 def prime(doc: dict) -> float:
     """Compile (or find cached) the job's NLP functions; seconds."""
+    from app.solver.nlp.transcription import Transcription
     from app.solver.pipeline import hold_seconds
-    from app.solver.problem import build_problem, validate_job
-    from app.solver.transcription import Transcription
+    from app.solver.problem.build import build_problem, validate_job
 
     t0 = time.perf_counter()
     spec = validate_job(doc)

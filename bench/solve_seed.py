@@ -34,8 +34,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.solver.models import PRESETS, actuators_from_spec, arm_from_spec  # noqa: E402
 from app.solver.pipeline import solve_job  # noqa: E402
+from app.solver.robots.models import PRESETS, actuators_from_spec, arm_from_spec  # noqa: E402
 
 SEED = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
 

@@ -22,7 +22,7 @@ from sqlalchemy.engine import make_url
 
 REQUIRE_SERVICES = os.environ.get("DLCC_REQUIRE_SERVICES", "") not in ("", "0", "false", "no")
 
-# Compiled NLP functions (app.solver.compiled) are off unless the environment names a cache: a
+# Compiled NLP functions (app.solver.nlp.compiled) are off unless the environment names a cache: a
 # library compiled in the background and picked up by a later build would change the iterates
 # between two runs that a test compares. tests/solver/test_compiled.py sets its own.
 os.environ.setdefault("DLCC_FUNCTION_CACHE", "off")

@@ -87,7 +87,7 @@ def _lower_priority() -> None:
 
 def _function_cache() -> None:
     """Compiled NLP derivative functions are shared by every worker under the data dir
-    (:mod:`app.solver.compiled`), unless the environment names another cache."""
+    (:mod:`app.solver.nlp.compiled`), unless the environment names another cache."""
     from app.settings import get_settings
 
     os.environ.setdefault("DLCC_FUNCTION_CACHE", str(get_settings().data_dir.resolve() / "functions"))

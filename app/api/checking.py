@@ -104,8 +104,8 @@ def _warm(started: Any = None) -> None:
     global _started
     _started = started
     os.nice(CHECK_NICE)
-    import app.solver.problem  # noqa: F401
-    import app.solver.urdf  # noqa: F401
+    import app.solver.problem.build  # noqa: F401
+    import app.solver.robots.urdf  # noqa: F401
 
 
 class TooHeavy(Exception):

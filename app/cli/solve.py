@@ -18,7 +18,7 @@ from rich.table import Table
 
 from app.cli.inputs import InputError, document_errors, load_json, read_urdf_file
 from app.services.as_deployed import capacities, check_how, scenario_rows, spectral_words, verified_how
-from app.solver.gains import GainTable
+from app.solver.gains.table import GainTable
 from app.solver.progress import Progress as SolverProgress
 
 

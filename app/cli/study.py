@@ -3,7 +3,7 @@
 FILE is the body of ``POST /api/v1/studies`` (``{"name", "base", "axes"}``). The points are
 expanded and checked exactly as the API does (:func:`app.services.studies.expand`), then solved
 by a pool of ``--workers`` processes; each process keeps its solver state between points
-(:mod:`app.solver.cache`), so consecutive points on one process skip the builds they share.
+(:mod:`app.solver.nlp.cache`), so consecutive points on one process skip the builds they share.
 
 ``dlcc load-diagram JOB.json --along OFFSETS [--across OFFSETS]``: the study of a load diagram
 (:func:`app.services.studies.load_diagram`: the payload's centre of mass swept along the tool

@@ -5,7 +5,7 @@ Both carry the same fields (docs/firmware.md, "Array exports"): ``time`` (T,) s,
 (the desired path; ``x_ref``'s angles when the table has none), ``basis`` (m, 2n) exponents,
 ``R`` and ``R_inverse`` (n, n), and the scalars ``dof``, ``sign``, ``rate_hz``, ``delay`` (ticks),
 ``payload_kg``, ``tolerance`` (rad, NaN: none) and the strings ``coordinates``, ``tracking``,
-``controller``, ``law``. The law is the one of :mod:`app.solver.gains`.
+``controller``, ``law``. The law is the one of :mod:`app.solver.gains.table`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.solver.gains import GainTable
+from app.solver.gains.table import GainTable
 
 LAW = (
     "u = u_ff(t) + sign * 1/2 * R^-1 * D(q)^-1 * [sum_j c_j(t) dphi_j/dz]_velocity,"

@@ -3,12 +3,12 @@
 :func:`c_library` turns a gain-table document into the files of ``dlcc export --c DIR``:
 
 * ``dlcc_controller.h``: the API and the table's constants (units and signs in comments);
-* ``dlcc_controller.c``: the law of :class:`app.solver.gains.GainTable` at one controller tick
+* ``dlcc_controller.c``: the law of :class:`app.solver.gains.table.GainTable` at one controller tick
   (the table's row of that tick, as :meth:`app.gateway.law.SlotController.tick_torque`), generic
   over the table's basis, with ``D(q)`` generated from the model (:mod:`app.export.mass_code`),
   ``D(q)^-1 v`` by a Cholesky solve, the computation delay and the torque envelope;
 * ``dlcc_table.c``: the rows as ``const`` arrays; ``float`` when every value is float32-exact
-  (the solver exports its rows rounded so, :func:`app.solver.gains.as_stored`), so the float32
+  (the solver exports its rows rounded so, :func:`app.solver.gains.table.as_stored`), so the float32
   build reads the very numbers the double build and the verification used;
 * ``example_main.c`` and a ``Makefile``: a desktop replay that prints torques.
 
@@ -25,8 +25,8 @@ import numpy as np
 from app.export.limits import Limits, check_size
 from app.export.mass_code import mass_code, mass_function
 from app.export.slot import crc32, encode_slot
-from app.solver.actuators import ENVELOPE_ALLOWANCE
-from app.solver.gains import GainTable
+from app.solver.gains.table import GainTable
+from app.solver.robots.actuators import ENVELOPE_ALLOWANCE
 
 FILES = ("dlcc_controller.h", "dlcc_controller.c", "dlcc_table.c", "example_main.c", "Makefile")
 

@@ -1,6 +1,6 @@
 """The robot's mass matrix D(q) as straight-line C, generated from the model's own CasADi graph.
 
-The arm model the NLP uses (:func:`app.solver.models.arm_from_spec` on the gain table's robot
+The arm model the NLP uses (:func:`app.solver.robots.models.arm_from_spec` on the gain table's robot
 document) gives ``D(q, m_p)`` as a CasADi SX function; with the payload fixed at the table's
 rating, its instruction list (the algorithm CasADi's own code generator walks) is emitted one C
 statement per instruction into a fixed work array: no malloc, no recursion, and only ``sin``,
@@ -16,7 +16,7 @@ from typing import Any
 
 import casadi as ca
 
-from app.solver.models import arm_from_spec
+from app.solver.robots.models import arm_from_spec
 
 _BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _UNARY = {

@@ -89,6 +89,6 @@ class NativeLaw:
         return D.reshape(self.n, self.n).astype(np.float64)
 
     def loop_law(self, rate_hz: float) -> Callable[[float, np.ndarray], np.ndarray]:
-        """``(t_k, x) -> u`` for :func:`app.solver.sampled.simulate_zoh`: ``dlcc_law`` at tick
+        """``(t_k, x) -> u`` for :func:`app.solver.verify.sampled.simulate_zoh`: ``dlcc_law`` at tick
         ``round(t_k * rate_hz)`` (the delay stays the simulation's)."""
         return lambda t, x: self.law(int(round(t * rate_hz)), x)[0]

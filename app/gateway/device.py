@@ -2,7 +2,7 @@
 
 :class:`GatewayDevice` answers decoded Protocol 2.0 packets (:meth:`GatewayDevice.handle`) with
 status bytes; :mod:`app.gateway.virtual` attaches it to a pseudo-terminal. On ARM the device
-builds the simulated arm from the slot's robot model (:func:`app.solver.plants.independent_plant`
+builds the simulated arm from the slot's robot model (:func:`app.solver.verify.plants.independent_plant`
 on the slot's planar links or its URDF blob, the same physics the solver's verification
 integrates); on RUN the stored controller runs on it the way firmware runs it
 (:mod:`app.gateway.run`): once per tick from the slot's own float32 rows (through the slot's compiled
@@ -30,7 +30,7 @@ from app.gateway.envelope import envelope, envelope_allowance, envelope_violatio
 from app.gateway.law import SlotController, inverse
 from app.gateway.native import native_enabled, native_law
 from app.gateway.run import SUBSTEPS, RunResult, SampledRun, Tick
-from app.solver.plants import Plant, independent_plant
+from app.solver.verify.plants import Plant, independent_plant
 
 __all__ = [
     "GatewayDevice",

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.export.slot import Slot
-from app.solver.actuators import ENVELOPE_ALLOWANCE
+from app.solver.robots.actuators import ENVELOPE_ALLOWANCE
 
 
 def envelope(slot: Slot, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,6 +1,6 @@
 """The controller run of the device model: the slot's law sampled at its tick, the torque held.
 
-The rule is the solver's (:mod:`app.solver.sampled`), so that for the same table the device's
+The rule is the solver's (:mod:`app.solver.verify.sampled`), so that for the same table the device's
 figures equal the verification's:
 
 * controller ticks ``t_k = t0 + k * sample_period`` (the table's rows), ``k = 0 .. T-2``; the run
@@ -35,8 +35,8 @@ from app.export.native import NativeLaw
 from app.export.slot import Slot
 from app.gateway.envelope import envelope_violation
 from app.gateway.law import SlotController
-from app.solver.plants import Plant
-from app.solver.sampled import SUBSTEPS, rk4_hold  # the solver's hold rule: RK4 steps per tick, integrator
+from app.solver.verify.plants import Plant
+from app.solver.verify.sampled import SUBSTEPS, rk4_hold  # the solver's hold rule: RK4 steps per tick, integrator
 
 __all__ = ["SUBSTEPS", "RunResult", "SampledRun", "Tick", "rk4_hold"]
 DIVERGED_STATE = 1e6  # rad or rad/s: the simulated arm is declared diverged beyond this

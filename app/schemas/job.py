@@ -3,7 +3,7 @@
 
 Field names are the public contract. Validation here only checks shape, types and ranges;
 checks that need the model (joint counts against the robot, reachability of tool targets,
-expression syntax) are done by :func:`app.solver.problem.build_problem`, which raises
+expression syntax) are done by :func:`app.solver.problem.build.build_problem`, which raises
 :class:`app.solver.errors.SpecError` naming the field. :func:`validate_job` runs both, so
 callers get every error as ``(field path, reason)`` pairs.
 """

@@ -2,7 +2,7 @@
 
 Each limit is ``None`` (no limit: nothing is added to the NLP and the capacity is unchanged), one
 positive number for every joint, or one positive number per joint (the count is checked against
-the robot's joints by :func:`app.solver.problem.build_problem`, naming the field). Units: rad/s^2,
+the robot's joints by :func:`app.solver.problem.build.build_problem`, naming the field). Units: rad/s^2,
 rad/s^3 and N m/s at the joint (after the gear: the drive's current slew times its torque
 constant and gear ratio). Velocity and position limits stay where they were: ``robot.joint_limits``
 (planar) and the URDF's ``<limit>`` (URDF and library robots). See docs/motion-limits.md.

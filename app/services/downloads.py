@@ -34,10 +34,10 @@ def gains_path(data_dir: Path, job_id: str, fmt: Format) -> Path:
 
 def render_gains(table: dict[str, Any], fmt: Format) -> bytes:
     """The download's bytes: compact JSON (as ``JSONResponse`` writes it) or the table's CSV
-    (:meth:`app.solver.gains.GainTable.to_csv`)."""
+    (:meth:`app.solver.gains.table.GainTable.to_csv`)."""
     if fmt == "json":
         return json.dumps(table, ensure_ascii=False, allow_nan=False, indent=None, separators=(",", ":")).encode()
-    from app.solver.gains import GainTable
+    from app.solver.gains.table import GainTable
 
     return GainTable.from_document(table).to_csv().encode()
 

@@ -3,7 +3,7 @@ with the schema's errors (a ``^`` in a formula is named in the same answer as a 
 not after it is fixed).
 
 Today: every formula of an ``expression`` trajectory is parsed on its own
-(:func:`app.solver.expressions.parse_expression`: syntax tree only, never evaluated), one
+(:func:`app.solver.problem.expressions.parse_expression`: syntax tree only, never evaluated), one
 problem per bad formula. Each check reads the raw JSON object defensively: a field of the wrong
 type is the schema's to report, not ours.
 """
@@ -34,7 +34,7 @@ def _formula_problems(trajectory: dict[str, Any]) -> list[tuple[str, str]]:
         return []
     import casadi as ca
 
-    from app.solver.expressions import parse_expression
+    from app.solver.problem.expressions import parse_expression
 
     t = ca.SX.sym("t")
     params = _parameters(trajectory)

@@ -1,5 +1,5 @@
 """The robot library as the API lists it (``GET /api/v1/robots``): every arm of
-:mod:`app.solver.library` with its joints (limits in rad, rad/s, N m) and default tool link.
+:mod:`app.solver.robots.library` with its joints (limits in rad, rad/s, N m) and default tool link.
 
 When the optional extra is missing the listing is empty and says how to install it.
 """
@@ -40,8 +40,8 @@ class RobotList(BaseModel):
 @lru_cache(maxsize=1)
 def robot_list() -> RobotList:
     """Every library arm (cached: the URDFs of an installed wheel do not change)."""
-    from app.solver.library import ARMS, library_urdf
-    from app.solver.urdf_parse import parse_chain
+    from app.solver.robots.library import ARMS, library_urdf
+    from app.solver.robots.urdf_parse import parse_chain
 
     robots = []
     try:

@@ -2,7 +2,7 @@
 (:func:`app.services.numbers.out_of_range`), the schema (:class:`JobDocument`), then the solver's
 service's request limits (cheap estimates of the work and memory a job implies: gain-table rows,
 NLP variables, result size, IK work, planned solves), then the solver's model checks by building
-the problem once (:func:`app.solver.problem.build_problem`: joint counts, expression syntax,
+the problem once (:func:`app.solver.problem.build.build_problem`: joint counts, expression syntax,
 reachability, joint limits).
 
 Every problem comes back as ``(dotted field path, reason)``; nothing here raises.
@@ -78,7 +78,7 @@ def check(document: Any, settings: Settings | None) -> CheckedDocument:
     if problems:
         return CheckedDocument(job, problems)
     # Imported on the first check, not at API start-up: the solver modules load CasADi.
-    from app.solver.problem import build_problem
+    from app.solver.problem.build import build_problem
 
     try:
         build_problem(job)
@@ -150,7 +150,7 @@ def _robot_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]
     if isinstance(robot, PresetRobotSpec) and PRESET_LINKS > most:
         return [("robot.name", f"preset arms have {PRESET_LINKS} links; this service accepts at most {most}")]
     if isinstance(robot, UrdfRobotSpec):
-        from app.solver.urdf_parse import count_links
+        from app.solver.robots.urdf_parse import count_links
 
         try:
             links = count_links(robot.urdf)
@@ -248,7 +248,7 @@ def _table_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]
 
 
 def _ik_work(job: JobDocument) -> int:
-    from app.solver.spatial_ik import ik_work
+    from app.solver.robots.spatial_ik import ik_work
 
     traj = job.trajectory
     if not isinstance(job.robot, UrdfRobotSpec):

@@ -6,7 +6,7 @@ Stages, for every job:
    bound for every controller; also the static-holding bound (no NLP).
 2. the chosen family:
 
-   * ``hjb-tracking`` (default): the design loop of :mod:`app.solver.tracking` (margins,
+   * ``hjb-tracking`` (default): the design loop of :mod:`app.solver.design.tracking` (margins,
      payload back-off, minimum-effort design, Riccati coefficients, verification, up to
      ``max_attempts`` times); the first attempt that verifies is the result.
    * ``open-loop``: the bound's own torque history as a pure feedforward table.
@@ -33,21 +33,23 @@ from app.schemas import (
     OpenLoopController,
 )
 from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus, RobustnessCase
-from app.solver import cache, load_limits, report
-from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
-from app.solver.controllers import galerkin_table, open_loop_table
+from app.solver import report
+from app.solver.design.controllers import galerkin_table, open_loop_table
+from app.solver.design.tracking import TrackingDesign
 from app.solver.errors import TIME_LIMIT_STATUSES, Cancelled, StageTimeLimit
-from app.solver.gains import GainTable
-from app.solver.motion_limits import binding_rows
-from app.solver.nlp import NlpResult, StageSettings
-from app.solver.problem import Problem, build_problem, job_errors, validate_job
+from app.solver.gains.basis import monomial_name, quadratic_basis, reaches_torque
+from app.solver.gains.table import GainTable
+from app.solver.nlp import cache
+from app.solver.nlp.stage import NlpResult, StageSettings
+from app.solver.nlp.transcription import Transcription
+from app.solver.problem import load_limits
+from app.solver.problem.build import Problem, build_problem, job_errors, validate_job
+from app.solver.problem.motion_limits import binding_rows
+from app.solver.problem.static_bound import static_dlcc
 from app.solver.progress import ProgressCallback
-from app.solver.robust import Uncertainty, uncertainty_of
-from app.solver.robust_design import RobustDesign, robust_bound_kg
+from app.solver.robust.robust import Uncertainty, uncertainty_of
+from app.solver.robust.robust_design import RobustDesign, robust_bound_kg
 from app.solver.run import Run
-from app.solver.static_bound import static_dlcc
-from app.solver.tracking import TrackingDesign
-from app.solver.transcription import Transcription
 
 __all__ = ["solve", "solve_job", "validate_job", "job_errors"]
 

@@ -25,12 +25,12 @@ from app.schemas.result import (
     ResultDocument,
     ResultStatus,
 )
-from app.solver.gains import GainTable
-from app.solver.nlp import NlpResult
-from app.solver.problem import Problem
+from app.solver.gains.table import GainTable
+from app.solver.nlp.stage import NlpResult
+from app.solver.problem.build import Problem
+from app.solver.problem.static_bound import static_dlcc
 from app.solver.run import Run
-from app.solver.static_bound import static_dlcc
-from app.solver.verification import Simulation
+from app.solver.verify.verification import Simulation
 
 FORMAT = "dlcc-result/1"
 MAX_BINDING_INTERVALS = 20
@@ -85,7 +85,7 @@ def controller_document(
 
 
 def attempts(records: list[dict[str, Any]]) -> list[Attempt]:
-    """The design attempts (records built by :mod:`app.solver.tracking`) as typed entries."""
+    """The design attempts (records built by :mod:`app.solver.design.tracking`) as typed entries."""
     return [Attempt.model_validate(r) for r in records]
 
 

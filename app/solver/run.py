@@ -18,13 +18,13 @@ import numpy as np
 
 from app.schemas import JobDocument
 from app.schemas.result import Stage
-from app.solver.gains import GainTable
-from app.solver.load_limits import load_limits_of
-from app.solver.nlp import NlpResult, StageSettings
-from app.solver.problem import Problem
+from app.solver.gains.table import GainTable
+from app.solver.nlp.stage import NlpResult, StageSettings
+from app.solver.nlp.transcription import Transcription
+from app.solver.problem.build import Problem
+from app.solver.problem.load_limits import load_limits_of
 from app.solver.progress import Progress, ProgressCallback
-from app.solver.transcription import Transcription
-from app.solver.verification import Simulation, robustness, verify_table
+from app.solver.verify.verification import Simulation, robustness, verify_table
 
 # IPOPT iterations after which a stage's progress is 1 - 1/e of its share
 IPOPT_PROGRESS_ITERATIONS = 40.0

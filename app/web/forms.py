@@ -131,7 +131,7 @@ def values_from_document(doc: Mapping[str, Any]) -> dict[str, str]:
     """Form values that reproduce ``doc`` (as far as the guided form can express it)."""
     v: dict[str, str] = {"mode": "guided", "name": str(doc.get("name", ""))}
     robot = doc.get("robot") or {}
-    from app.solver.models import PRESETS
+    from app.solver.robots.models import PRESETS
 
     spatial = robot.get("type") == "library"
     if spatial:
@@ -339,7 +339,7 @@ def document_from_guided(form: Mapping[str, str]) -> FormResult:
     elif library_form.is_library(choice):
         doc["robot"], n = library_form.robot(choice)
     elif choice in ROBOT_CHOICES:
-        from app.solver.models import PRESETS
+        from app.solver.robots.models import PRESETS
 
         doc["robot"] = {"type": "preset", "name": choice}
         n = len(PRESETS[choice]["robot"]["links"])

@@ -1,4 +1,4 @@
-"""The guided form's library robots (:mod:`app.solver.library`): choices ``library:<name>``, the
+"""The guided form's library robots (:mod:`app.solver.robots.library`): choices ``library:<name>``, the
 robot entry they stand for, and the paths the guided form offers them (a tool-space move or
 waypoints; other paths: paste JSON). Actuators are left out: the solver derives them."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.solver.library import ARMS
+from app.solver.robots.library import ARMS
 
 PREFIX = "library:"
 CHOICES = {f"{PREFIX}{a.name}": f"{a.title} ({len(a.joints)} joints, example-robot-data)" for a in ARMS.values()}

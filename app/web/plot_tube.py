@@ -2,7 +2,7 @@
 :mod:`app.web.plots`).
 
 The tracking error of a run is its worst joint's ``max_k |q_k(t) - q_d,k(t)|`` (rad), the quantity
-each scenario's ``error_series`` carries (:mod:`app.solver.robust`). The tube at time t (s) spans
+each scenario's ``error_series`` carries (:mod:`app.solver.robust.robust`). The tube at time t (s) spans
 the smallest to the largest error over the plants of the set: the nominal plant (the centre of
 the set, the result's ``series``) and every scenario (corners and samples), each scenario's series
 linearly interpolated onto the nominal time grid.

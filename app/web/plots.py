@@ -1,7 +1,7 @@
 """Plots of a result document (matplotlib, Agg), the figures of the paper and a few more.
 
 Every plot is drawn from the stored result document only (``series``, ``gains``,
-``verification``); the arm is drawn with :meth:`app.solver.robots.PlanarArm.link_points`.
+``verification``); the arm is drawn with :meth:`app.solver.robots.arms.PlanarArm.link_points`.
 :func:`cached_plot` renders a plot once and keeps it under ``<data_dir>/plots/<job id>/``
 (results never change once written, so the cache needs no invalidation beyond :data:`VERSION`).
 """
@@ -126,14 +126,14 @@ def _arm(result: dict[str, Any]) -> Any | None:
     if robot is None:
         spec_robot = (result.get("spec") or {}).get("robot") or {}
         if spec_robot.get("type") == "preset":
-            from app.solver.models import PRESETS
+            from app.solver.robots.models import PRESETS
 
             robot = PRESETS.get(spec_robot.get("name", ""), {}).get("robot")
         elif spec_robot.get("type") == "planar":
             robot = spec_robot
     if robot is None or robot.get("type", "planar") != "planar":
         return None
-    from app.solver.models import arm_from_spec
+    from app.solver.robots.models import arm_from_spec
 
     return arm_from_spec(robot)
 

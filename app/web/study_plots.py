@@ -180,7 +180,7 @@ def _draw_arm(ax: Any, base: dict[str, Any]) -> None:
     arm = _arm({"spec": base})
     if arm is None or arm.dof != 2 or "start" not in traj:
         return
-    from app.solver.trajectories import ik_2r
+    from app.solver.problem.trajectories import ik_2r
 
     q = ik_2r(arm, tuple(traj["start"]), traj.get("elbow", "positive"), "trajectory.start")
     pts = arm.link_points(q)

@@ -21,8 +21,8 @@ from fastapi.testclient import TestClient
 
 from app.export.native import NativeLaw, build, compiler
 from app.main import create_app
-from app.solver.gains import GainTable
-from app.solver.sampled import controller_law
+from app.solver.gains.table import GainTable
+from app.solver.verify.sampled import controller_law
 from tests.api.harness import AUTH
 from tests.api.security_app import settings_for
 

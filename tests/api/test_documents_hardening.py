@@ -152,7 +152,7 @@ def test_a_urdf_path_plot_builds_no_model_in_the_api_process(tmp_path: Path, sol
     code = (
         "import json, sys; from app.web import plots; r = json.load(open(sys.argv[1]));"
         "png = plots.render(r, 'path', 'png');"
-        "print(len(png), 'app.solver.urdf' in sys.modules, 'casadi' in sys.modules)"
+        "print(len(png), 'app.solver.robots.urdf' in sys.modules, 'casadi' in sys.modules)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code, str(tmp_path / "result.json")],

@@ -14,7 +14,7 @@ from app.solver.errors import SpecError
 from tests.api.harness import AUTH, Service
 
 try:
-    from app.solver.library import ARMS, robots_dir
+    from app.solver.robots.library import ARMS, robots_dir
 
     ROBOTS = robots_dir()
 except SpecError:  # pragma: no cover - the extra is part of dev

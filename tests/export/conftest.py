@@ -13,10 +13,10 @@ import pytest
 from app.export.c_library import CLibrary, c_library
 from app.export.native import NativeLaw, build, compiler
 from app.schemas.job import JobDocument
-from app.solver.gains import GainTable
-from app.solver.problem import Problem, build_problem
-from app.solver.sampled import SUBSTEPS, Simulation, controller_law
-from app.solver.verification import verify_table
+from app.solver.gains.table import GainTable
+from app.solver.problem.build import Problem, build_problem
+from app.solver.verify.sampled import SUBSTEPS, Simulation, controller_law
+from app.solver.verify.verification import verify_table
 
 
 @dataclass

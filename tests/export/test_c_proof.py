@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.solver.plants import independent_plant
+from app.solver.verify.plants import independent_plant
 from tests.export.conftest import Exported, export
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -103,9 +103,9 @@ def test_verification_with_the_c_law_in_the_loop(case: Exported) -> None:
 
 def test_step_adds_the_delay_the_envelope_and_the_end_of_the_table(case: Exported) -> None:
     """dlcc_step against the verification's rules: delay (the table's), the envelope
-    (app.solver.actuators.envelope, the verification's) and the end row held."""
-    from app.solver.actuators import envelope
-    from app.solver.models import actuators_from_spec
+    (app.solver.robots.actuators.envelope, the verification's) and the end row held."""
+    from app.solver.robots.actuators import envelope
+    from app.solver.robots.models import actuators_from_spec
 
     g, lib = case.gains, case.double
     n, rows = g["dof"], len(g["time"])

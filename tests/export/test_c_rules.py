@@ -1,6 +1,6 @@
 """dlcc_step's own rules against the verification's: a computation delay of one tick (the
 torque the as-deployed simulation applies on each hold) and the envelope clamp (the solver's
-speed-dependent envelope, ``app.solver.actuators.envelope``). The stored robust seed result is
+speed-dependent envelope, ``app.solver.robots.actuators.envelope``). The stored robust seed result is
 the table (no solve)."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from app.export.native import NativeLaw, build
-from app.solver.actuators import ENVELOPE_ALLOWANCE, envelope
-from app.solver.models import actuators_from_spec
-from app.solver.sampled import SUBSTEPS
+from app.solver.robots.actuators import ENVELOPE_ALLOWANCE, envelope
+from app.solver.robots.models import actuators_from_spec
+from app.solver.verify.sampled import SUBSTEPS
 from tests.export.conftest import Exported, export
 
 FIXTURE = Path(__file__).resolve().parents[1] / "web" / "fixtures" / "seed-harmonic-robust.result.json"

@@ -14,7 +14,7 @@ import subprocess
 from pathlib import Path
 
 from app.export.c_library import c_library
-from app.solver.gains import as_stored
+from app.solver.gains.table import as_stored
 from tests.conftest import require
 
 FIXTURE = Path(__file__).resolve().parents[1] / "web" / "fixtures" / "seed-harmonic-robust.result.json"

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from app.gateway.virtual import VirtualGateway
-from app.solver.basis import quadratic_basis
-from app.solver.gains import GainTable
-from app.solver.models import arm_from_spec
-from app.solver.trajectories import Reference
+from app.solver.gains.basis import quadratic_basis
+from app.solver.gains.table import GainTable
+from app.solver.problem.trajectories import Reference
+from app.solver.robots.models import arm_from_spec
 
 ROBOT = {
     "type": "planar",

@@ -3,14 +3,14 @@
 The seed harmonic example (2R planar arm, path tracking) and the PUMA 560 (URDF arm, point to
 point) are solved on a coarse mesh; the table is uploaded to the virtual gateway over a real
 pseudo-terminal, its CRC-32 read back, armed and run. The oracle is the solver's own
-verification (``app.solver.verification.verify_table``: the independent plant, the table run as
+verification (``app.solver.verify.verification.verify_table``: the independent plant, the table run as
 deployed, sampled with the torque held):
 
 * run on the table the device holds (its float32 rows, ``slot_to_document``) with the desired
   motion the table states (start ``x_ref(t0)``, ``q_d`` rows interpolated linearly, the goal its
   last ``q_d`` row), the device's figures must equal the verification's within 1e-6 relative;
 * against the job's own figures: the solver exports its rows already rounded to the float32
-  values the slot stores (``app.solver.gains.as_stored``), so the job verified the table the
+  values the slot stores (``app.solver.gains.table.as_stored``), so the job verified the table the
   device holds and the device's figures equal the job's within 1e-6 relative too (the slot's
   float32 scalars, payload rating and link parameters, are all that differs);
 * the device flags the envelope exactly when the verification's violation exceeds the solver's
@@ -30,9 +30,9 @@ from app.gateway import control_table as ct
 from app.gateway.client import GatewayClient
 from app.gateway.envelope import envelope_allowance
 from app.gateway.virtual import VirtualGateway
-from app.solver.actuators import envelope_limit
-from app.solver.models import actuators_from_spec
-from app.solver.verification import verify_table
+from app.solver.robots.actuators import envelope_limit
+from app.solver.robots.models import actuators_from_spec
+from app.solver.verify.verification import verify_table
 from tests.gateway.conftest import table_reference
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"

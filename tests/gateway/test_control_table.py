@@ -9,9 +9,9 @@ import pytest
 
 from app.gateway import control_table as ct
 from app.gateway.device import GatewayDevice, SlotController, envelope_violation, inverse
-from app.solver.actuators import violation
-from app.solver.gains import GainTable
-from app.solver.models import actuators_from_spec, arm_from_spec
+from app.solver.gains.table import GainTable
+from app.solver.robots.actuators import violation
+from app.solver.robots.models import actuators_from_spec, arm_from_spec
 from tests.gateway.conftest import make_gain_table
 
 

@@ -14,8 +14,8 @@ import pytest
 from app.export.native import compiler
 from app.gateway import control_table as ct
 from app.gateway.device import GatewayDevice
-from app.solver.basis import quadratic_basis
-from app.solver.plants import independent_plant
+from app.solver.gains.basis import quadratic_basis
+from app.solver.verify.plants import independent_plant
 from tests.gateway.conftest import make_gain_table
 
 CASES = {"2R, no delay": {}, "2R, delay 1": {"delay": 1}, "PUMA 560": {"urdf": True}}

@@ -19,11 +19,11 @@ from app.gateway import control_table as ct
 from app.gateway.device import GatewayDevice
 from app.gateway.envelope import envelope_allowance
 from app.gateway.run import SampledRun
-from app.solver.basis import quadratic_basis
-from app.solver.gains import GainTable
-from app.solver.models import arm_from_spec
-from app.solver.plants import PinocchioPlant, independent_plant
-from app.solver.verification import verify_table
+from app.solver.gains.basis import quadratic_basis
+from app.solver.gains.table import GainTable
+from app.solver.robots.models import arm_from_spec
+from app.solver.verify.plants import PinocchioPlant, independent_plant
+from app.solver.verify.verification import verify_table
 from tests.gateway.conftest import make_gain_table, table_reference
 
 PUMA = json.loads((Path(__file__).resolve().parents[2] / "examples" / "puma560.json").read_text())

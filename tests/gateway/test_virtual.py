@@ -24,8 +24,8 @@ from app.gateway.client import (
 )
 from app.gateway.operations import deploy, probe
 from app.gateway.virtual import VirtualGateway
-from app.solver.gains import GainTable
-from app.solver.models import arm_from_spec
+from app.solver.gains.table import GainTable
+from app.solver.robots.models import arm_from_spec
 
 
 def test_dynamixel_sdk_pings_and_reads(gateway: VirtualGateway) -> None:

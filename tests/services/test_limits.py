@@ -136,7 +136,7 @@ def test_ik_work_is_capped_before_any_ik_runs(limits: Settings) -> None:
 
 
 def test_the_default_ik_cap_refuses_the_33_second_case_and_keeps_a_six_joint_path() -> None:
-    from app.solver.spatial_ik import ik_work
+    from app.solver.robots.spatial_ik import ik_work
 
     assert ik_work(12, 40) > Settings().max_ik_work  # 12 joints, 40 tool waypoints: 33 s to check
     assert ik_work(6, 20) <= Settings().max_ik_work

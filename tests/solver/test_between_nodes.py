@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import StageSettings, Transcription
+from app.solver.nlp.transcription import StageSettings, Transcription
+from app.solver.problem.build import build_problem, validate_job
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -59,7 +59,7 @@ def test_infeasible_margins_are_halved_back_towards_the_last_solvable_ones() -> 
 
 
 def test_between_node_points_split_every_gap_evenly() -> None:
-    from app.solver.collocation import Collocation
+    from app.solver.problem.collocation import Collocation
 
     col = Collocation(3, "radau")
     tau = col.tau

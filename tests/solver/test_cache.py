@@ -8,7 +8,7 @@ import copy
 import json
 from pathlib import Path
 
-from app.solver import cache
+from app.solver.nlp import cache
 from app.solver.pipeline import solve
 from tests.api.harness import quick_job
 

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from app.solver.compiled import CACHE_ENV, WAIT_ENV, cache_dir, compiled, library_path
+from app.solver.nlp.compiled import CACHE_ENV, WAIT_ENV, cache_dir, compiled, library_path
 
 
 def _function(scale: float) -> ca.Function:

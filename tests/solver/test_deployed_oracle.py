@@ -137,10 +137,10 @@ def harmonic() -> dict:
 
 def test_solver_rk4_steps_are_converged(harmonic: dict) -> None:
     """The solver's 4 RK4 steps per tick against 16: the same ZOH run to 1e-8 rad."""
-    from app.solver.actuators import Actuator
-    from app.solver.gains import GainTable
-    from app.solver.plants import independent_plant
-    from app.solver.sampled import simulate_zoh
+    from app.solver.gains.table import GainTable
+    from app.solver.robots.actuators import Actuator
+    from app.solver.verify.plants import independent_plant
+    from app.solver.verify.sampled import simulate_zoh
 
     table = GainTable.from_document(harmonic["gains"])
     plant = independent_plant(table.robot)

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.collocation import Collocation
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import StageSettings, Transcription
+from app.solver.nlp.transcription import StageSettings, Transcription
+from app.solver.problem.build import build_problem, validate_job
+from app.solver.problem.collocation import Collocation
 
 ROOT = Path(__file__).resolve().parents[2]
 

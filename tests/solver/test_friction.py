@@ -17,10 +17,10 @@ from pydantic import ValidationError
 
 from app.schemas import JobDocument, format_validation_errors
 from app.schemas.job import DEFAULT_COULOMB_WIDTH
-from app.solver.models import arm_from_spec
 from app.solver.pipeline import solve_job
-from app.solver.plants import ClosedForm2R, PinocchioPlant, independent_plant
-from app.solver.problem import build_problem
+from app.solver.problem.build import build_problem
+from app.solver.robots.models import arm_from_spec
+from app.solver.verify.plants import ClosedForm2R, PinocchioPlant, independent_plant
 from tests.api.harness import small_job
 from tests.solver.pin_oracle import flat, pin_q
 
@@ -76,7 +76,7 @@ def test_friction_defaults_leave_the_model_unchanged() -> None:
 
 def _pin_planar(links: list[dict], gravity: float, payload: float) -> pin.Model:
     """A planar arm built in pinocchio here (RZ joints along x, gravity along -y, the payload a
-    point at the far end of the last link), independent of :mod:`app.solver.plants`."""
+    point at the far end of the last link), independent of :mod:`app.solver.verify.plants`."""
     model = pin.Model()
     parent, offset = 0, 0.0
     for k, lk in enumerate(links):
@@ -150,7 +150,7 @@ def test_two_link_urdf_against_pinocchio_plus_friction(backend: str) -> None:
 def test_closed_form_rk4_hold_matches_the_generic_step_with_coulomb() -> None:
     """The closed-form plant's float RK4 (the per-tick path) carries the same friction as its
     numpy forward dynamics: the generic RK4 on ``forward_dynamics`` ends in the same states."""
-    from app.solver.sampled import rk4_hold
+    from app.solver.verify.sampled import rk4_hold
 
     plant = independent_plant(small_job()["robot"], actuators=TWO_ACTUATORS)
     x = np.array([0.2, -0.4, 0.01, -0.02])
@@ -231,8 +231,8 @@ def test_a_job_with_friction_verifies_as_deployed() -> None:
     assert all(a["viscous"] == 0.5 and a["coulomb"] == 0.5 for a in acts)
     # the as-deployed run needs the friction the table carries: its feedforward pays for it, so
     # a frictionless plant would be pushed ahead of the path by about the friction torque
-    from app.solver.problem import build_problem as problem_of
-    from app.solver.verification import verify_table
+    from app.solver.problem.build import build_problem as problem_of
+    from app.solver.verify.verification import verify_table
 
     reference = problem_of(JobDocument.model_validate(doc)).reference
     gains = copy.deepcopy(r["gains"])

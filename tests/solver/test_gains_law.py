@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.solver.basis import quadratic_basis
-from app.solver.gains import GainTable
-from app.solver.plants import _planar_pinocchio, independent_plant, solve_mass
+from app.solver.gains.basis import quadratic_basis
+from app.solver.gains.table import GainTable
+from app.solver.verify.plants import _planar_pinocchio, independent_plant, solve_mass
 
 ROBOT = {
     "type": "planar",

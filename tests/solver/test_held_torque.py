@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.controllers import tick_means
-from app.solver.held_envelope import hold_offsets
-from app.solver.hold_refinement import REFINE_EXCESS
-from app.solver.plants import independent_plant
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import StageSettings, Transcription
+from app.solver.design.controllers import tick_means
+from app.solver.nlp.held_envelope import hold_offsets
+from app.solver.nlp.hold_refinement import REFINE_EXCESS
+from app.solver.nlp.transcription import StageSettings, Transcription
+from app.solver.problem.build import build_problem, validate_job
+from app.solver.verify.plants import independent_plant
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -128,7 +128,7 @@ def test_scaled_feedforward_is_the_tick_mean_of_the_scaled_plants_torque_and_kee
     # everywhere, so no tick is pulled in) against the independent plant built with those
     # masses; the feedback stays the model's.
     from app.schemas import HjbTrackingController
-    from app.solver.controllers import tracking_table
+    from app.solver.design.controllers import tracking_table
 
     p, _, r = bound
     n, spec = p.dof, HjbTrackingController()

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from app.schemas import JobDocument, LibraryRobotSpec
-from app.solver import library
 from app.solver.errors import SpecError
-from app.solver.models import arm_from_spec, library_robot, resolve_robot
+from app.solver.robots import library
+from app.solver.robots.models import arm_from_spec, library_robot, resolve_robot
 from tests.solver.pin_oracle import flat, pin_q, rel
 
 pin = pytest.importorskip("pinocchio")

@@ -27,12 +27,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from app.solver import cache
-from app.solver.load_limits import planar_wrench, planar_wrench_numeric
-from app.solver.models import arm_from_spec
+from app.solver.nlp import cache
+from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import solve_job
-from app.solver.problem import build_problem, job_errors, validate_job
-from app.solver.transcription import Transcription
+from app.solver.problem.build import build_problem, job_errors, validate_job
+from app.solver.problem.load_limits import planar_wrench, planar_wrench_numeric
+from app.solver.robots.models import arm_from_spec
 from tests.api.harness import AUTH, small_job
 from tests.api.security_app import app_client
 
@@ -313,7 +313,7 @@ BODY_3D = {"com": [0.03, -0.02, 0.08], "inertia": [0.004, 0.006, 0.003, 0.0005, 
 def test_spatial_flange_wrench_equals_pinocchio() -> None:
     """UR5 with a payload body: the NLP's wrench (root axes) and the verification's (pinocchio
     kinematics, magnitudes) against the extra-joint oracle (the body on a joint at the tool point)."""
-    from app.solver.load_limits import spatial_wrench, spatial_wrench_numeric
+    from app.solver.problem.load_limits import spatial_wrench, spatial_wrench_numeric
 
     robot = json.loads((REPO / "examples" / "ur5.json").read_text())["robot"]
     robot = {**robot, "payload_offset": [0.0, 0.0, 0.05], "payload_body": BODY_3D}

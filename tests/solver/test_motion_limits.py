@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.actuators import Actuator
-from app.solver.motion_figures import measured, motion_rows
-from app.solver.motion_limits import _values, binding_rows
-from app.solver.nlp import StageSettings
+from app.solver.nlp.stage import StageSettings
+from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import solve_job
-from app.solver.plants import independent_plant
-from app.solver.problem import build_problem, job_errors, validate_job
-from app.solver.sampled import simulate_zoh
-from app.solver.transcription import Transcription
+from app.solver.problem.build import build_problem, job_errors, validate_job
+from app.solver.problem.motion_limits import _values, binding_rows
+from app.solver.robots.actuators import Actuator
+from app.solver.verify.motion_figures import measured, motion_rows
+from app.solver.verify.plants import independent_plant
+from app.solver.verify.sampled import simulate_zoh
 from tests.solver.test_sampled import H, J, one_link, table_1r
 
 REPO = Path(__file__).resolve().parents[2]

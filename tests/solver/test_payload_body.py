@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from app.schemas import BoxShape, CylinderShape, JobDocument, SphereShape
-from app.solver.models import arm_from_spec
-from app.solver.plants import ClosedForm2R, PinocchioPlant, independent_plant
-from app.solver.problem import build_problem, job_errors
-from app.solver.robots import Link, PayloadBody, PlanarArm
-from app.solver.urdf import urdf_arm
+from app.solver.problem.build import build_problem, job_errors
+from app.solver.robots.arms import Link, PayloadBody, PlanarArm
+from app.solver.robots.models import arm_from_spec
+from app.solver.robots.urdf import urdf_arm
+from app.solver.verify.plants import ClosedForm2R, PinocchioPlant, independent_plant
 from tests.api.harness import small_job
 from tests.solver.pin_oracle import flat, pin_q, rel
 
@@ -283,7 +283,7 @@ def test_a_shape_in_the_job_document_reaches_the_model_per_kg() -> None:
 
 # ----------------------------------------------------------------------------- (f) a solved job
 def test_a_body_payload_job_solves_and_verifies_and_a_default_body_changes_nothing() -> None:
-    from app.solver import cache
+    from app.solver.nlp import cache
     from app.solver.pipeline import solve_job
 
     doc = small_job("body")

@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from app.solver.errors import Cancelled
-from app.solver.gains import GainTable
+from app.solver.gains.table import GainTable
 from app.solver.pipeline import solve_job
 from app.solver.progress import Progress
 
@@ -133,7 +133,7 @@ def _resimulate(gains: dict, x0: np.ndarray, duration: float) -> tuple[np.ndarra
     """An independent closed-loop simulation as deployed: the numpy law of GainTable evaluated
     once per controller tick and held (zero-order hold), planar dynamics assembled here from
     D, C, G (not the pipeline's plant), DOP853 between ticks, the state sampled 4 times a tick."""
-    from app.solver.models import arm_from_spec
+    from app.solver.robots.models import arm_from_spec
 
     table = GainTable.from_document(json.loads(json.dumps(gains)))
     arm = arm_from_spec(table.robot)
@@ -242,8 +242,8 @@ def test_static_bound_against_closed_form() -> None:
     doc = load("seed-expression.json")
     doc["trajectory"] = {"type": "expression", "joints": [str(q1), str(q2)], "duration": 1.0}
     from app.schemas import JobDocument
-    from app.solver.problem import build_problem
-    from app.solver.static_bound import static_dlcc
+    from app.solver.problem.build import build_problem
+    from app.solver.problem.static_bound import static_dlcc
 
     p = build_problem(JobDocument.model_validate(doc))
     g = 9.81

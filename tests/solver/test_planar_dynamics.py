@@ -17,10 +17,10 @@ import pinocchio as pin
 import pytest
 
 from app.schemas import ActuatorSpec, PresetRobotSpec
-from app.solver.actuators import Actuator, envelope, violation
-from app.solver.models import actuators_from_spec, arm_from_spec, resolve_robot
-from app.solver.problem import build_problem, validate_job
-from app.solver.robots import Link, PlanarArm
+from app.solver.problem.build import build_problem, validate_job
+from app.solver.robots.actuators import Actuator, envelope, violation
+from app.solver.robots.arms import Link, PlanarArm
+from app.solver.robots.models import actuators_from_spec, arm_from_spec, resolve_robot
 
 TOL_2R = 1e-10
 TOL_PIN = 1e-8

@@ -1,6 +1,6 @@
-"""The verification plants (app.solver.plants) against the NLP's model and against physics.
+"""The verification plants (app.solver.verify.plants) against the NLP's model and against physics.
 
-The plants share no code with app.solver.robots / app.solver.urdf (closed form, pinocchio); the
+The plants share no code with app.solver.robots.arms / app.solver.robots.urdf (closed form, pinocchio); the
 two must describe the same arm, so they agree to rounding on random states. Perturbations are
 checked against their definition (masses scaled, friction as -b qdot, payload at the tool).
 """
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from app.schemas import JobDocument
-from app.solver.models import arm_from_spec
-from app.solver.plants import ClosedForm2R, PinocchioPlant, independent_plant
-from app.solver.problem import build_problem
+from app.solver.problem.build import build_problem
+from app.solver.robots.models import arm_from_spec
+from app.solver.verify.plants import ClosedForm2R, PinocchioPlant, independent_plant
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 REL = 1e-10
@@ -118,8 +118,8 @@ def test_2r_hold_integrator_equals_pinocchio_held_torque_runs():
     """The closed-form arm integrates its own zero-order holds (floats, no numpy per step): the
     same RK4 steps on pinocchio's model of the same arm (built programmatically, integrated by the
     generic ``sampled.rk4_hold``) end in the same states to 1e-10, with friction and a payload."""
-    from app.solver.plants import _planar_pinocchio
-    from app.solver.sampled import rk4_hold
+    from app.solver.verify.plants import _planar_pinocchio
+    from app.solver.verify.sampled import rk4_hold
 
     doc = robot_doc("seed-harmonic.json")
     b = np.array([0.3, 0.1])
@@ -142,7 +142,7 @@ def test_2r_hold_integrator_equals_pinocchio_held_torque_runs():
 def test_batched_dynamics_equal_row_by_row(case):
     """``mass_matrices`` / ``forward_dynamics_many`` (one vectorised pass on the closed-form arm)
     give each row's ``mass_matrix`` / ``forward_dynamics``, bit for bit on the same formulas."""
-    from app.solver.plants import forward_dynamics_many, mass_matrices
+    from app.solver.verify.plants import forward_dynamics_many, mass_matrices
 
     _, _, plant, _ = case
     n = plant.dof
@@ -163,8 +163,8 @@ def test_linearised_plant_matches_pinocchio_aba_derivatives():
     planar chain (another library, no finite differences)."""
     import pinocchio as pin
 
-    from app.solver.plants import _planar_pinocchio
-    from app.solver.sampled import linearised_plant
+    from app.solver.verify.plants import _planar_pinocchio
+    from app.solver.verify.sampled import linearised_plant
 
     doc = robot_doc("seed-harmonic.json")
     closed = independent_plant(doc)
@@ -189,7 +189,7 @@ def test_mass_solve_equals_a_linear_solve_of_the_mass_matrix(case):
     """``solve_mass`` (the controller's ``D(q)^-1 v`` at every tick: the 2R arm's closed-form
     2x2 inverse on floats, other plants ``np.linalg.solve``) against ``np.linalg.solve`` on
     pinocchio's / the plant's mass matrix, to rounding."""
-    from app.solver.plants import solve_mass
+    from app.solver.verify.plants import solve_mass
 
     _, _, plant, _ = case
     n = plant.dof

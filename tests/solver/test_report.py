@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.actuators import Actuator
-from app.solver.nlp import NlpResult
-from app.solver.problem import build_problem, validate_job
+from app.solver.nlp.stage import NlpResult
+from app.solver.problem.build import build_problem, validate_job
 from app.solver.report import binding_intervals, failure_words, infeasibility, intervals
+from app.solver.robots.actuators import Actuator
 
 ROOT = Path(__file__).resolve().parents[2]
 

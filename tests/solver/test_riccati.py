@@ -6,8 +6,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are
 
-from app.solver.models import PRESETS, arm_from_spec
-from app.solver.riccati import coefficients_from_P, linearisation, solve_riccati, terminal_weight
+from app.solver.design.riccati import coefficients_from_P, linearisation, solve_riccati, terminal_weight
+from app.solver.robots.models import PRESETS, arm_from_spec
 
 ARM = arm_from_spec(PRESETS["seed-2r"]["robot"])
 T = np.linspace(0.0, 1.0, 1001)
@@ -70,7 +70,7 @@ def _lqr_poles(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np
 
 def test_min_torque_weight_caps_both_poles_of_a_joint() -> None:
     """The smallest weight puts the joint's fastest LQR pole (scipy CARE) exactly at the cap."""
-    from app.solver.riccati import min_torque_weight
+    from app.solver.design.riccati import min_torque_weight
 
     omega = 2 * np.pi * 1000 / 20
     for D, qp, qv in ((1e-4, 2500.0, 25.0), (0.02, 2500.0, 25.0), (3.0, 100.0, 1.0), (0.5, 1e4, 1e-3)):
@@ -85,7 +85,7 @@ def test_min_torque_weight_caps_both_poles_of_a_joint() -> None:
 
 def test_cap_poles_caps_a_coupled_arm() -> None:
     """2R arm with a light, strong second joint: the coupled loop stays below the cap."""
-    from app.solver.riccati import cap_poles, fastest_pole
+    from app.solver.design.riccati import cap_poles, fastest_pole
 
     x2, u2 = _hold([0.3, 0.5])
     A, B = (np.asarray(M) for M in linearisation(ARM)(x2[0], u2[0], 0.5))
@@ -101,7 +101,7 @@ def test_cap_poles_leaves_a_plant_pole_above_the_cap_alone() -> None:
     b / D = 3000 rad/s sits far above the 300 rad/s cap: no torque weight can lower it). The caps
     must stop just above that pole instead of raising the weight without end (a torque weight
     matrix spread past 1e15 makes scipy's CARE refuse it: 'Matrix r is numerically singular')."""
-    from app.solver.riccati import MAX_WEIGHT_SPREAD, cap_poles, fastest_pole
+    from app.solver.design.riccati import MAX_WEIGHT_SPREAD, cap_poles, fastest_pole
 
     D1, D2, b = 1.0, 0.01, 30.0  # kg m^2, kg m^2, N m s/rad
     A = np.zeros((4, 4))
@@ -122,7 +122,7 @@ def test_cap_poles_leaves_a_plant_pole_above_the_cap_alone() -> None:
 
 
 def test_frozen_riccati_is_the_algebraic_solution_at_every_sample() -> None:
-    from app.solver.riccati import frozen_riccati
+    from app.solver.design.riccati import frozen_riccati
 
     Q, R = np.diag([44.0, 44.0, 0.4, 0.4]), np.diag([1.6e-3, 1.6e-3])
     qs = [[0.3 + 0.01 * k, 0.5 - 0.02 * k] for k in range(6)]

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.models import PRESETS
 from app.solver.pipeline import solve_job
+from app.solver.robots.models import PRESETS
 from tests.solver.test_deployed_oracle import Law, paper_2r, run_deployed
 
 pytestmark = pytest.mark.full  # make test-all only: every uncertainty corner re-solved and re-simulated

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.solver.robust import (
+from app.solver.robust.robust import (
     Scenario,
     Uncertainty,
     corners,

@@ -1,4 +1,4 @@
-"""The deployed (sampled-data) loop of app.solver.sampled against closed forms.
+"""The deployed (sampled-data) loop of app.solver.verify.sampled against closed forms.
 
 * ZOH: a one-link arm in a horizontal plane is a double integrator ``J qdd = tau``; under a
   held torque sequence its motion is piecewise quadratic, written out here.
@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from app.schemas import JobDocument
-from app.solver.actuators import Actuator
-from app.solver.basis import quadratic_basis
-from app.solver.gains import GainTable
-from app.solver.plants import independent_plant
-from app.solver.problem import build_problem
-from app.solver.riccati import coefficients_from_P
-from app.solver.sampled import simulate_zoh, spectral_radii, transitions
-from app.solver.verification import verify_table
+from app.solver.design.riccati import coefficients_from_P
+from app.solver.gains.basis import quadratic_basis
+from app.solver.gains.table import GainTable
+from app.solver.problem.build import build_problem
+from app.solver.robots.actuators import Actuator
+from app.solver.verify.plants import independent_plant
+from app.solver.verify.sampled import simulate_zoh, spectral_radii, transitions
+from app.solver.verify.verification import verify_table
 
 LENGTH, COM, MASS, INERTIA = 0.5, 0.2, 1.5, 0.03
 J = INERTIA + MASS * COM**2  # kg m^2 about the joint
@@ -143,7 +143,7 @@ def test_too_stiff_gain_passes_continuous_and_fails_as_deployed() -> None:
 def test_batched_matrix_exponential_matches_scipy() -> None:
     from scipy.linalg import expm
 
-    from app.solver.sampled import expm_batched
+    from app.solver.verify.sampled import expm_batched
 
     rng = np.random.default_rng(0)
     for scale in (1e-3, 0.3, 3.0, 50.0):

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from app.solver import tracking
-from app.solver.nlp import CAPPED_STATUS, StageSettings
+from app.solver.design import tracking
+from app.solver.nlp.stage import CAPPED_STATUS, StageSettings
+from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import solve
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import Transcription
+from app.solver.problem.build import build_problem, validate_job
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

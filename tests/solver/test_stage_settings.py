@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from app.solver.nlp import StageSettings
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import Transcription
+from app.solver.nlp.stage import StageSettings
+from app.solver.nlp.transcription import Transcription
+from app.solver.problem.build import build_problem, validate_job
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -11,8 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from app.solver.problem import build_problem, validate_job
-from app.solver.transcription import Transcription
+from app.solver.nlp.transcription import Transcription
+from app.solver.problem.build import build_problem, validate_job
 
 ROOT = Path(__file__).resolve().parents[2]
 

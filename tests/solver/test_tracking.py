@@ -1,4 +1,4 @@
-"""The margin policy of the hjb-tracking design loop (:mod:`app.solver.tracking`)."""
+"""The margin policy of the hjb-tracking design loop (:mod:`app.solver.design.tracking`)."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.solver.nlp import StageSettings
+from app.solver.design.tracking import TrackingDesign, next_margins
+from app.solver.nlp.stage import StageSettings
+from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import hold_seconds
-from app.solver.problem import build_problem, validate_job
+from app.solver.problem.build import build_problem, validate_job
 from app.solver.run import Run
-from app.solver.tracking import TrackingDesign, next_margins
-from app.solver.transcription import Transcription
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -53,7 +53,7 @@ def test_margins_and_backoff_are_capped() -> None:
 def test_intermediate_attempts_double_only_the_joints_that_left() -> None:
     """A wrist that left the band by a hair (inside the envelope) doubles its own tolerance
     margin; the joints that carry the payload keep their torque margins (the panda's attempt 2)."""
-    from app.solver.tracking import doubled_margins
+    from app.solver.design.tracking import doubled_margins
 
     doc = json.loads((ROOT / "examples" / "seed-harmonic.json").read_text())
     p = build_problem(validate_job(doc))
@@ -126,8 +126,8 @@ def test_a_band_only_overshoot_reuses_the_margin_payload_and_the_design_stays_in
 def test_the_margin_stage_tolerance_moves_its_payload_far_less_than_the_payload_backoff() -> None:
     """The margin stage converges to ``MARGIN_TOL`` (its payload only sets the design payload,
     backed off by ``payload_backoff``): the same stage converged to ``nlp.TOL`` is the oracle."""
-    from app.solver.nlp import TOL
-    from app.solver.tracking import MARGIN_TOL
+    from app.solver.design.tracking import MARGIN_TOL
+    from app.solver.nlp.stage import TOL
 
     spec, p, run, tr, bound = _bound_at_20_elements("seed-polynomial.json")
     loop = TrackingDesign(p, run, tr, bound, fixed=False)

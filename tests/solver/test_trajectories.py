@@ -16,9 +16,9 @@ from app.schemas import (
     WaypointsTrajectory,
 )
 from app.solver.errors import SpecError
-from app.solver.expressions import parse_expression
-from app.solver.robots import Link, PlanarArm
-from app.solver.trajectories import build_reference, ik_2r
+from app.solver.problem.expressions import parse_expression
+from app.solver.problem.trajectories import build_reference, ik_2r
+from app.solver.robots.arms import Link, PlanarArm
 
 SEED = PlanarArm(links=(Link(1.0, 0.5, 2.0, 0.166), Link(1.0, 0.5, 2.0, 0.166)), gravity=9.81)
 UNEQUAL = PlanarArm(links=(Link(0.8, 0.3, 1.0, 0.05), Link(0.5, 0.2, 0.5, 0.02)), gravity=9.81)

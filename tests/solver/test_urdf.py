@@ -11,9 +11,9 @@ import pytest
 
 from app.schemas import JobDocument
 from app.solver.errors import SpecError
-from app.solver.models import arm_from_spec, resolve_robot
-from app.solver.spatial_ik import solve_ik
-from app.solver.urdf import urdf_arm
+from app.solver.robots.models import arm_from_spec, resolve_robot
+from app.solver.robots.spatial_ik import solve_ik
+from app.solver.robots.urdf import urdf_arm
 from tests.solver.pin_oracle import flat, pin_q, rel
 
 pin = pytest.importorskip("pinocchio")
@@ -208,7 +208,7 @@ def test_spatial_ik_position_orientation_and_branches() -> None:
 
 # ----------------------------------------------------------------------------- model checks (issue 13, item 7)
 def _errors(text: str, dynamics: str = "rnea") -> list[tuple[str, str]]:
-    from app.solver.problem import job_errors
+    from app.solver.problem.build import job_errors
 
     doc = _seed_urdf_doc()
     doc["robot"]["urdf"] = text
@@ -317,7 +317,7 @@ def test_a_mass_matrix_singular_along_the_path_not_at_its_start_is_refused_namin
     time; an elbow amplitude of 1 rad never reaches pi/2 and is accepted (D_11 >= 0.666 cos^2 1)."""
     import math
 
-    from app.solver.problem import job_errors
+    from app.solver.problem.build import job_errors
 
     text = _elbow_turned(GOOD)
     ((field, reason),) = job_errors(_harmonic_doc(text, 2.0))

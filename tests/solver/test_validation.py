@@ -1,5 +1,5 @@
 """Malformed job documents: each must be refused with an error naming the field, both by
-``app.solver.problem.job_errors`` and by ``dlcc solve FILE`` (exit code 2, one line per error of
+``app.solver.problem.build.job_errors`` and by ``dlcc solve FILE`` (exit code 2, one line per error of
 the form ``error: <field>: <reason>`` on stderr, no traceback). No NLP is ever solved here: every
 document is invalid, so the CLI stops before the pipeline."""
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from app.solver.problem import job_errors
+from app.solver.problem.build import job_errors
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"

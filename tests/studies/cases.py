@@ -70,7 +70,7 @@ def close(a: float | None, b: float | None) -> bool:
 def assert_points_match_separate_solves(points: list[dict[str, Any]], documents: dict[str, dict[str, Any]]) -> None:
     """Each point's verified capacity and bound equal those of a separate solve of its stored
     job document (the solver run in this process, from a fresh cache) within 0.5 %."""
-    from app.solver import cache
+    from app.solver.nlp import cache
     from app.solver.pipeline import solve
 
     for p in points:

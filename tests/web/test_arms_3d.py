@@ -15,7 +15,7 @@ from app.solver.errors import SpecError
 from app.web import forms, plots
 
 try:
-    from app.solver.library import robots_dir
+    from app.solver.robots.library import robots_dir
 
     robots_dir()
 except SpecError:  # pragma: no cover - the extra is part of dev
@@ -62,8 +62,8 @@ def test_guided_form_refuses_joint_paths_for_library_robots() -> None:
 
 @pytest.mark.full  # make test-all only: a library arm solved and drawn
 def test_arm_3d_projections_of_a_solved_library_job() -> None:
-    from app.solver.models import arm_from_spec
     from app.solver.pipeline import solve_job
+    from app.solver.robots.models import arm_from_spec
 
     doc = json.loads(json.dumps(forms.document_from_guided(_guided("library:z1", "point-to-point")).document))
     doc["controller"] = {"type": "open-loop"}

@@ -16,7 +16,7 @@ from tests.web.conftest import ConsoleLog, screenshot
 pytestmark = pytest.mark.browser
 
 try:
-    from app.solver.library import robots_dir
+    from app.solver.robots.library import robots_dir
 
     robots_dir()
 except SpecError:  # pragma: no cover - the extra is part of dev

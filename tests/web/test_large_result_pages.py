@@ -161,7 +161,7 @@ def test_gain_table_downloads_are_rendered_once_then_streamed(site, tmp_path_fac
     converted once per format; every later JSON or CSV download reads only the job's light
     columns (a few kB) and answers the same bytes; the overlay plot never reads the table.
     Oracles: the stored table itself and its own CSV writer."""
-    from app.solver.gains import GainTable
+    from app.solver.gains.table import GainTable
 
     client, d = site
     result = json.loads(json.dumps(d["result"]))

@@ -1,0 +1,2 @@
+"""The arms: planar chains, URDF and library robots as CasADi functions, their actuators and the
+spatial inverse kinematics."""
