@@ -39,12 +39,11 @@ from app.solver.design.tracking import TrackingDesign
 from app.solver.errors import TIME_LIMIT_STATUSES, Cancelled, StageTimeLimit
 from app.solver.gains.basis import monomial_name, quadratic_basis, reaches_torque
 from app.solver.gains.table import GainTable
-from app.solver.nlp import cache
+from app.solver.nlp import cache, load_rows
+from app.solver.nlp.motion_rows import binding_rows
 from app.solver.nlp.stage import NlpResult, StageSettings
 from app.solver.nlp.transcription import Transcription
-from app.solver.problem import load_limits
 from app.solver.problem.build import Problem, build_problem, job_errors, validate_job
-from app.solver.problem.motion_limits import binding_rows
 from app.solver.problem.static_bound import static_dlcc
 from app.solver.progress import ProgressCallback
 from app.solver.robust.robust import Uncertainty, uncertainty_of
@@ -122,7 +121,7 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
-    limits = load_limits.binding_intervals(open_loop, bound) + binding_rows(open_loop, bound)
+    limits = load_rows.binding_intervals(open_loop, bound) + binding_rows(open_loop, bound)
     out.binding = (limits + report.binding_intervals(problem, bound))[:20]
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop

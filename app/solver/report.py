@@ -26,6 +26,7 @@ from app.schemas.result import (
     ResultStatus,
 )
 from app.solver.gains.table import GainTable
+from app.solver.nlp.intervals import MAX_BINDING_INTERVALS, intervals
 from app.solver.nlp.stage import NlpResult
 from app.solver.problem.build import Problem
 from app.solver.problem.static_bound import static_dlcc
@@ -33,7 +34,6 @@ from app.solver.run import Run
 from app.solver.verify.verification import Simulation
 
 FORMAT = "dlcc-result/1"
-MAX_BINDING_INTERVALS = 20
 SERIES_POINTS = 400  # about this many samples of the verification simulation
 
 
@@ -202,23 +202,6 @@ def binding_intervals(problem: Problem, bound: NlpResult) -> list[BindingInterva
         for k in range(n):
             rows += intervals(t, deviation[:, k] >= problem.tolerance * (1 - 1e-4), "tracking tolerance", k)
     return rows[:MAX_BINDING_INTERVALS]
-
-
-def intervals(t: np.ndarray, active: np.ndarray, name: str, joint: int) -> list[BindingInterval]:
-    """Maximal runs of consecutive ``True`` in ``active`` as [t_first, t_last] intervals of the
-    0-based ``joint`` (reported 1-based)."""
-    out = []
-    i = 0
-    while i < len(t):
-        if active[i]:
-            j = i
-            while j + 1 < len(t) and active[j + 1]:
-                j += 1
-            out.append(BindingInterval(constraint=name, joint=joint + 1, from_=float(t[i]), to=float(t[j])))
-            i = j + 1
-        else:
-            i += 1
-    return out
 
 
 # ---------------------------------------------------------------------------- series

@@ -28,11 +28,12 @@ import numpy as np
 import pytest
 
 from app.solver.nlp import cache
+from app.solver.nlp.load_rows import planar_wrench
 from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import solve_job
 from app.solver.problem.build import build_problem, job_errors, validate_job
-from app.solver.problem.load_limits import planar_wrench, planar_wrench_numeric
 from app.solver.robots.models import arm_from_spec
+from app.solver.verify.utilisation import planar_wrench_numeric
 from tests.api.harness import AUTH, small_job
 from tests.api.security_app import app_client
 
@@ -313,7 +314,8 @@ BODY_3D = {"com": [0.03, -0.02, 0.08], "inertia": [0.004, 0.006, 0.003, 0.0005, 
 def test_spatial_flange_wrench_equals_pinocchio() -> None:
     """UR5 with a payload body: the NLP's wrench (root axes) and the verification's (pinocchio
     kinematics, magnitudes) against the extra-joint oracle (the body on a joint at the tool point)."""
-    from app.solver.problem.load_limits import spatial_wrench, spatial_wrench_numeric
+    from app.solver.nlp.load_rows import spatial_wrench
+    from app.solver.verify.utilisation import spatial_wrench_numeric
 
     robot = json.loads((REPO / "examples" / "ur5.json").read_text())["robot"]
     robot = {**robot, "payload_offset": [0.0, 0.0, 0.05], "payload_body": BODY_3D}

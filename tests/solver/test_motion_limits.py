@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.solver.nlp.motion_rows import _values, binding_rows
 from app.solver.nlp.stage import StageSettings
 from app.solver.nlp.transcription import Transcription
 from app.solver.pipeline import solve_job
 from app.solver.problem.build import build_problem, job_errors, validate_job
-from app.solver.problem.motion_limits import _values, binding_rows
 from app.solver.robots.actuators import Actuator
 from app.solver.verify.motion_figures import measured, motion_rows
 from app.solver.verify.plants import independent_plant

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.solver.nlp.intervals import intervals
 from app.solver.nlp.stage import NlpResult
 from app.solver.problem.build import build_problem, validate_job
-from app.solver.report import binding_intervals, failure_words, infeasibility, intervals
+from app.solver.report import binding_intervals, failure_words, infeasibility
 from app.solver.robots.actuators import Actuator
 
 ROOT = Path(__file__).resolve().parents[2]

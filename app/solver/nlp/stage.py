@@ -122,7 +122,7 @@ class StageSettings:
     ipopt_warm: bool = False
     tol: float | None = None  # IPOPT's convergence tolerance of this stage (None: TOL)
     # fraction of each motion limit kept free (a number, or by quantity: "acceleration", "jerk",
-    # "torque_rate"); 0 at the bound, the design loop's for its stages (motion_limits.motion_bounds)
+    # "torque_rate"); 0 at the bound, the design loop's for its stages (motion_rows.motion_bounds)
     motion_margin: float | dict[str, float] = 0.0
     # IPOPT iterations the stage may take over all its solves (refinement re-solves included);
     # reaching it stops the stage unsolved (CAPPED_STATUS, with a reason). None: IPOPT's max_iter

@@ -4,7 +4,7 @@ Everything a stage changes is a bound: joint limits (Omega), the tolerance band
 ``|q - q_d| <= eps (1 - margin_j)`` at the nodes and between them (paths), ``x(0) = x_0``, the final
 state, the payload interval, and the scaled torque envelope ``|(u + k qdot) / tau_s| <= 1 - margin_j``
 at the nodes, between them and, with ``hold_drift``, for the torque held over one controller tick;
-the job's motion limits (:func:`motion_limits.motion_bounds`) with ``motion_margin``.
+the job's motion limits (:func:`motion_rows.motion_bounds`) with ``motion_margin``.
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.solver.nlp.load_rows import limit_bounds
+from app.solver.nlp.motion_rows import motion_bounds
 from app.solver.nlp.stage import StageSettings
-from app.solver.problem.load_limits import limit_bounds
-from app.solver.problem.motion_limits import motion_bounds
 
 if TYPE_CHECKING:
     from app.solver.nlp.transcription import Transcription

@@ -45,6 +45,8 @@ from app.solver.gains.basis import quadratic_basis, reaches_torque, symbolic_mon
 from app.solver.nlp.allocation import allocation_failed
 from app.solver.nlp.held_envelope import element_point_maps, held_envelope_groups
 from app.solver.nlp.hold_refinement import map_duals, solve_refined
+from app.solver.nlp.load_rows import limit_groups
+from app.solver.nlp.motion_rows import motion_limit_groups
 from app.solver.nlp.stage import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.nlp.stage_bounds import stage_bounds
 from app.solver.nlp.structured import (
@@ -58,8 +60,6 @@ from app.solver.nlp.structured import (
     stack_inputs,
 )
 from app.solver.problem.build import Problem
-from app.solver.problem.load_limits import limit_groups
-from app.solver.problem.motion_limits import motion_limit_groups
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3

@@ -1,52 +1,21 @@
-"""Joint acceleration, jerk and torque-rate limits (``motion_limits``, docs/motion-limits.md) in the NLP.
+"""Joint acceleration, jerk and torque-rate limits of a job (``motion_limits``,
+docs/motion-limits.md): the limits in solver units and the start-state check.
 
-Limits per joint (``None``: no limit, and then no row is built at all, so a job without limits
-has exactly the NLP it had before). Units: rad/s^2, rad/s^3, N m/s.
-
-The state polynomials of the collocation: ``qdot`` of element i is a polynomial in
-``tau = (t - t_i) / h``, so ``qddot = dqdot/dt`` and ``jerk = d^2 qdot/dt^2`` are linear in the
-decision vector (affine groups). They are bounded at every element's own nodes (its start,
-its roots and, Legendre, its end: both sides of every element boundary) and at the points
-between nodes where the envelope is checked (``CHECKS_PER_INTERVAL``):
-
-* ``acc``: ``|qddot| <= A (1 - margin)``;
-* ``jerk``: ``|d qddot/dt| <= J (1 - margin)``, and ``jerk_jump`` at each inner element
-  boundary ``t_b``. ``qdot`` is only C0 there, so the NLP's acceleration may jump; the tables'
-  feedforward is the inverse dynamics along the state polynomial, so the deployed torque, and with
-  it the plant's acceleration, takes that jump within one tick (rate f). The controller-rate
-  finite difference across it is then a convex combination of ``jump f + jerk`` of the two sides,
-  so the conservative treatment bounds both: ``|(qddot+ - qddot-) f + jerk(t_b-)| <= J (1 - m)``
-  and the same with ``jerk(t_b+)``;
-* ``torque_rate``: open-loop (the family every sampled design uses), the rate of that
-  feedforward ``ID(q, qdot, qddot)``: ``d ID/dt`` along ``(qdot, qddot, jerk)`` inside the
-  elements (``ca.jtimes``, a point group) and ``torque_rate_jump``: ``D(q) (qddot+ - qddot-) f +
-  d ID/dt`` of either side at the boundaries (the NLP's torque variable ``tau_s v`` is not what
-  the tables apply between roots, so bounding ``dv/dt`` would not bound the deployed rate);
-  Galerkin, the law ``tau(q, qdot, v, m_p)`` is what ships, and ``d tau/dt`` is its directional
-  derivative along ``(qdot, qddot, dv/dt)`` (``ca.jtimes``).
-
-Torque-rate rows are scaled by the stall torque (``d v/dt``, 1/s). The bounds come per stage from
-:func:`motion_bounds` with ``StageSettings.motion_margin`` (a fraction of each limit: 0 at the
-bound, the design loop's own for the designs). Start-state checks (:func:`check_start`) refuse
-limits that no motion can meet from the job's start state.
+Limits per joint (``None``: no limit, and then no NLP row is built at all). Units: rad/s^2, rad/s^3,
+N m/s. The NLP's rows are in :mod:`app.solver.nlp.motion_rows`; :func:`check_start` refuses limits
+that no motion can meet from the job's start state.
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import casadi as ca
 import numpy as np
-import scipy.sparse as sps
 
 from app.schemas.limits import MotionLimitsSpec
 from app.solver.errors import SpecError
-from app.solver.nlp.structured import AffineGroup, PointGroup, affine, identity_function, ones_column
 
 if TYPE_CHECKING:
-    from app.solver.nlp.stage import NlpResult, StageSettings
-    from app.solver.nlp.transcription import Transcription
     from app.solver.problem.trajectories import Reference
 
 QUANTITIES = ("acceleration", "jerk", "torque_rate")
@@ -59,7 +28,6 @@ GROUPS = {
     "torque_rate_jump": "torque_rate",
 }
 START_CHECKS = 2001  # points of the start-state check over the motion
-BINDING_RTOL = 1e-4  # a row within this of its limit, with a non-zero multiplier, binds
 
 
 @dataclass(frozen=True)
@@ -136,179 +104,3 @@ def check_start(limits: MotionLimits, reference: Reference, tolerance: float, fi
             f"start state's tangent, more than tolerance + A t^2/2 = {tolerance + 0.5 * A[j] * t[i] ** 2:.4g} rad "
             f"with A = {A[j]:.4g} rad/s^2",
         )
-
-
-def _maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix]:
-    """Value, first and second time-derivative maps from the node columns to ``taus`` of every
-    element (element-major)."""
-    N, K1, ncol, h = tr.N, tr.K1, tr.ncol, tr.grid.h
-    col = tr.grid.colloc
-    blocks = (col.basis_at(taus), col.basis_derivative_at(taus) / h, col.basis_second_derivative_at(taus) / h**2)
-    out = []
-    for B in blocks:
-        M = sps.lil_matrix((N * len(taus), ncol))
-        for i in range(N):
-            M[i * len(taus) : (i + 1) * len(taus), i * K1 : (i + 1) * K1] = B
-        out.append(M.tocsr())
-    return out[0], out[1], out[2]
-
-
-def check_taus(tr: Transcription, per_interval: int) -> np.ndarray:
-    """The points of every element where the limits are bounded: its nodes, its end and
-    ``per_interval`` points between consecutive nodes (sorted, in [0, 1])."""
-    col = tr.grid.colloc
-    return np.unique(np.concatenate([col.tau, [1.0], col.between_nodes(per_interval)]))
-
-
-def motion_limit_groups(tr: Transcription, sym: object, per_interval: int) -> list:
-    """The rows of the limits the job sets (none without limits); sets ``tr.motion_times`` (s,
-    the time of every point of each group)."""
-    limits: MotionLimits = tr.p.motion_limits
-    tr.motion_times, tr.motion_groups = {}, {}
-    if limits.empty:
-        return []
-    n, N, h = tr.n, tr.N, tr.grid.h
-    taus = check_taus(tr, per_interval)
-    W, dW, ddW = _maps(tr, taus)
-    count = W.shape[0]
-    times = ((np.arange(N)[:, None] + taus[None, :]) * h).ravel()
-    iqd = tr.ix[:, n:]
-    groups = []
-    if limits.acceleration is not None:
-        groups.append(affine(tr._group("acc", identity_function(n), [(dW, iqd)], count)))
-        tr.motion_times["acc"] = times
-    rate = float(getattr(tr.p.spec.controller, "rate_hz", 1000.0))
-    last = len(taus) - 1
-    inner = np.arange(N - 1)
-    # across boundary i + 1 (time t_b): the rows of its left side (end of element i) and right side
-    # (start of element i + 1) in the maps, and the jump of qddot there (right minus left)
-    left, right = inner * len(taus) + last, (inner + 1) * len(taus)
-    jump = (dW[right] - dW[left]).tocsr()
-    if limits.jerk is not None:
-        groups.append(affine(tr._group("jerk", identity_function(n), [(ddW, iqd)], count)))
-        tr.motion_times["jerk"] = times
-        if N > 1:
-            tick_jerk = sps.vstack([rate * jump + ddW[left], rate * jump + ddW[right]]).tocsr()
-            groups.append(affine(tr._group("jerk_jump", identity_function(n), [(tick_jerk, iqd)], 2 * (N - 1))))
-            tr.motion_times["jerk_jump"] = np.tile((inner + 1) * h, 2)
-    if limits.torque_rate is not None:
-        if tr.family == "open-loop":
-            groups += _feedforward_torque_rate(tr, sym, (W, dW, ddW), count, (left, right), rate)
-            if N > 1:
-                tr.motion_times["torque_rate_jump"] = np.repeat((inner + 1) * h, 2)  # both sides per point
-        else:
-            groups.append(_galerkin_torque_rate(tr, sym, W, dW, count))
-        tr.motion_times["torque_rate"] = times
-    tr.motion_groups = {gr.name: gr for gr in groups}
-    return groups
-
-
-def _feedforward_torque_rate(
-    tr: Transcription,
-    sym: object,
-    maps: tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix],
-    count: int,
-    sides: tuple[np.ndarray, np.ndarray],
-    rate: float,
-) -> list[PointGroup]:
-    """Open-loop family: the tables ship the inverse dynamics along the state polynomial as the
-    feedforward (:func:`controllers.feedforward`), so its rate is what the drive sees: inside the
-    elements ``d ID/dt`` along ``(qdot, qddot, jerk)`` (``ca.jtimes``); at a boundary the
-    acceleration jump makes the feedforward jump by ``D(q) (qddot+ - qddot-)``, which a held
-    torque takes within one tick, so the tick across it changes the torque by a convex combination
-    of ``jump f + d ID/dt`` of either side: both are bounded. Per stall torque."""
-    n = tr.n
-    W, dW, ddW = maps
-    q, qd, qdd, m, none = sym.q, sym.qd, sym.qdd, sym.m, sym.none  # type: ignore[attr-defined]
-    jerk = ca.SX.sym("jerk", n)
-    arm, stall = tr.p.arm, ca.DM(tr.stall)
-
-    def id_rate(a: ca.SX, j: ca.SX) -> ca.SX:
-        return ca.jtimes(arm.inverse_dynamics(q, qd, a, m), ca.vertcat(q, qd, a), ca.vertcat(qd, a, j))
-
-    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, jerk, m), none], [id_rate(qdd, jerk) / stall])
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
-    parts = [(W, iq), (W, iqd), (dW, iqd), (ddW, iqd), (ones_column(count), imp)]
-    groups = [tr._group("torque_rate", F, parts, count)]
-    left, right = sides
-    nb = len(left)
-    if nb:
-        a_l, a_r, j_l, j_r = (ca.SX.sym(s, n) for s in ("qdd_l", "qdd_r", "jerk_l", "jerk_r"))
-        step = rate * (arm.mass_matrix(q, m) @ (a_r - a_l))
-        expr = ca.vertcat(step + id_rate(a_l, j_l), step + id_rate(a_r, j_r)) / ca.vertcat(stall, stall)
-        F_jump = ca.Function("torque_rate_jump", [ca.vertcat(q, qd, a_l, a_r, j_l, j_r, m), none], [expr])
-        jump_parts = [(W[left], iq), (W[left], iqd), (dW[left], iqd), (dW[right], iqd), (ddW[left], iqd),
-                      (ddW[right], iqd), (ones_column(nb), imp)]  # fmt: skip
-        groups.append(tr._group("torque_rate_jump", F_jump, jump_parts, nb))
-    return groups
-
-
-def _galerkin_torque_rate(
-    tr: Transcription, sym: object, W: sps.csr_matrix, dW: sps.csr_matrix, count: int
-) -> PointGroup:
-    """``d tau/dt / tau_s`` of the Galerkin law along the state and coefficient polynomials."""
-    n, nv = tr.n, tr.nv
-    q, qd, qdd, v, m = sym.q, sym.qd, sym.qdd, sym.v, sym.m  # type: ignore[attr-defined]
-    vdot = ca.SX.sym("vdot", nv)
-    rate = ca.jtimes(sym.tau, ca.vertcat(q, qd, v), ca.vertcat(qd, qdd, vdot)) / ca.DM(tr.stall)  # type: ignore[attr-defined]
-    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, v, vdot, m), sym.none], [rate])  # type: ignore[attr-defined]
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
-    parts = [(W, iq), (W, iqd), (dW, iqd), (W, tr.iv), (dW, tr.iv), (ones_column(count), imp)]
-    return tr._group("torque_rate", F, parts, count)
-
-
-def _scaled_limit(tr: Transcription, group: str) -> np.ndarray:
-    """A group's limit per joint in the units of its rows (torque rate: per stall torque)."""
-    lim = getattr(tr.p.motion_limits, GROUPS[group])
-    return lim / tr.stall if GROUPS[group] == "torque_rate" else lim
-
-
-def motion_bounds(tr: Transcription, settings: StageSettings, lbg: np.ndarray, ubg: np.ndarray) -> None:
-    """Bound the limit rows (in place): ``+-limit (1 - margin)``, margin per quantity from
-    ``settings.motion_margin`` (a number or a dict by quantity; fractions of the limit)."""
-    for group in tr.motion_times:
-        sl = tr.slices[group]
-        margin = settings.motion_margin
-        m = float(margin.get(GROUPS[group], 0.0)) if isinstance(margin, dict) else float(margin)
-        lim = _scaled_limit(tr, group) * (1.0 - m)
-        ubg[sl] = np.tile(lim, (sl.stop - sl.start) // tr.n)
-        lbg[sl] = -ubg[sl]
-
-
-def _values(group: AffineGroup | PointGroup, w: np.ndarray) -> np.ndarray:
-    """A group's rows at ``w`` (point-major)."""
-    if isinstance(group, AffineGroup):
-        return group.G @ w + group.c
-    z = (group.A @ w + group.b).reshape(group.count, -1).T
-    return np.asarray(group.F.map(group.count)(z, group.c)).T.ravel()
-
-
-def binding_rows(tr: Transcription, result: NlpResult) -> list:
-    """What of the motion limits binds at ``result`` (the bound, a solve of ``tr``): rows within
-    :data:`BINDING_RTOL` of their limit with a non-zero multiplier, merged into intervals per
-    joint ("acceleration limit", "jerk limit", "torque rate limit")."""
-    from app.solver.report import MAX_BINDING_INTERVALS, intervals  # report imports the transcription
-
-    if not tr.motion_times:
-        return []
-    # the limit rows are the last of g: a later refinement (more hold rows) moves them by its growth
-    shift = len(result.lam_g) - tr.ng
-    rows = []
-    for quantity in QUANTITIES:
-        t_all, active_all = [], []
-        for group, q in GROUPS.items():
-            if q != quantity or group not in tr.motion_groups:
-                continue
-            sl = tr.slices[group]
-            val = _values(tr.motion_groups[group], result.w).reshape(-1, tr.n)
-            lam = result.lam_g[sl.start + shift : sl.stop + shift].reshape(-1, tr.n)
-            lim = _scaled_limit(tr, group)
-            t_all.append(tr.motion_times[group])
-            active_all.append((np.abs(val) >= lim * (1 - BINDING_RTOL)) & (np.abs(lam) > 1e-9))
-        if not t_all:
-            continue
-        t, active = np.concatenate(t_all), np.vstack(active_all)
-        order = np.argsort(t, kind="stable")
-        for k in range(tr.n):
-            rows += intervals(t[order], active[order, k], f"{quantity.replace('_', ' ')} limit", k)
-    return rows[:MAX_BINDING_INTERVALS]

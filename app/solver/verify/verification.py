@@ -38,13 +38,14 @@ import numpy as np
 
 from app.solver.gains.table import GainTable
 from app.solver.parallel import forked_map
-from app.solver.problem.load_limits import LoadLimits, apply_row_limits, utilisation_rows
+from app.solver.problem.load_limits import LoadLimits
 from app.solver.problem.trajectories import Reference
 from app.solver.robots.actuators import ENVELOPE_ALLOWANCE
 from app.solver.robots.models import actuators_from_spec
 from app.solver.verify.motion_figures import motion_rows
 from app.solver.verify.plants import independent_plant
 from app.solver.verify.sampled import SUBSTEPS, Simulation, simulate_continuous, simulate_zoh, table_spectral_radii
+from app.solver.verify.utilisation import apply_row_limits, utilisation_rows
 
 __all__ = ["Simulation", "figures", "robustness", "verify_table", "ROBUSTNESS_CASES"]
 
@@ -130,7 +131,7 @@ def verify_table(
     ``(t_k, x) -> u`` (N m) runs another implementation of the table's law in the as-deployed
     loop (the exported C library; ZOH only; the spectral radius stays the table's).
     ``load_limits``: the job's flange and RMS limits, measured into ``utilisation``
-    (:func:`load_limits.utilisation_rows`); ``motion_limits`` (per quantity, one value per joint or
+    (:func:`utilisation.utilisation_rows`); ``motion_limits`` (per quantity, one value per joint or
     None; ``MotionLimits.document()``): the limits the run's acceleration, jerk and torque rate are
     checked against (:func:`motion_figures.motion_rows`). A row over its limit fails ``passed``."""
     table = GainTable.from_document(gains_doc)
