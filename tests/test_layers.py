@@ -1,7 +1,9 @@
-"""The import layers (issue 29, item 2): ``lint-imports`` keeps the contracts in ``pyproject.toml``
-(schemas < solver < services < api, web, worker < cli; the app never imports the worker; the
-``dlcc`` commands are siblings), every package of ``app`` has a layer, and, independently of the
-contracts, the graph of packages (``app.*`` and ``worker``) has no cycle."""
+"""The import layers (issue 29, items 1 and 2): ``lint-imports`` keeps the contracts in
+``pyproject.toml`` (schemas < solver < services < api, web, worker < cli; inside the solver
+robots, gains < problem < nlp, verify < run < design < robust, report < pipeline; the app never
+imports the worker; the ``dlcc`` commands are siblings), every package of ``app`` and of
+``app.solver`` has a layer, and, independently of the contracts, the graph of packages (``app.*``
+and ``worker``) and the graph of the solver's modules have no cycle."""
 
 from __future__ import annotations
 
@@ -26,8 +28,8 @@ def _lint_imports(root: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _layer_modules() -> set[str]:
-    (layers,) = [c["layers"] for c in CONFIG["contracts"] if c["type"] == "layers"]
+def _layer_modules(contract: str = "layers") -> set[str]:
+    (layers,) = [c["layers"] for c in CONFIG["contracts"] if c["id"] == contract]
     return {name.strip() for layer in layers for name in layer.replace(":", "|").split("|")}
 
 
@@ -44,9 +46,12 @@ def test_an_upward_import_breaks_the_layers(tmp_path: Path) -> None:
     shutil.copy(REPO / "pyproject.toml", tmp_path)
     with (tmp_path / "app" / "services" / "jobs.py").open("a") as fh:
         fh.write("\nfrom app.web import forms  # noqa: E402\n")
+    with (tmp_path / "app" / "solver" / "verify" / "plants.py").open("a") as fh:  # verify shares no NLP code
+        fh.write("\nfrom app.solver.nlp import structured  # noqa: E402\n")
     r = _lint_imports(tmp_path)
     assert r.returncode == 1
     assert "BROKEN" in r.stdout and "app.services.jobs -> app.web.forms" in r.stdout, r.stdout
+    assert "app.solver.verify.plants -> app.solver.nlp.structured" in r.stdout, r.stdout
 
 
 def test_every_package_of_the_app_has_a_layer() -> None:
@@ -57,6 +62,16 @@ def test_every_package_of_the_app_has_a_layer() -> None:
     }
     assert children <= _layer_modules(), children - _layer_modules()
     assert "worker" in _layer_modules()
+
+
+def test_the_solver_top_holds_the_roles_and_every_step_has_a_layer() -> None:
+    solver = REPO / "app" / "solver"
+    top = sorted(p.stem for p in solver.glob("*.py") if p.stem != "__init__")
+    assert len(top) <= 6, top
+    children = {f"app.solver.{name}" for name in top} | {
+        f"app.solver.{p.name}" for p in solver.iterdir() if (p / "__init__.py").is_file()
+    }
+    assert children == _layer_modules("solver-steps"), children ^ _layer_modules("solver-steps")
 
 
 def _package(module: str) -> str:
@@ -78,6 +93,24 @@ def test_the_packages_import_each_other_without_a_cycle() -> None:
     while True:
         imported = {i for m, i in edges if m in left and i in left}
         free = left - imported
+        if not free:
+            break
+        left -= free
+    assert not left, sorted((m, i) for m, i in edges if m in left and i in left)
+
+
+def test_the_solver_modules_import_each_other_without_a_cycle() -> None:
+    """File by file, ``TYPE_CHECKING`` imports included: a helper of the transcription reads its
+    layout, it does not import the transcription back."""
+    graph = grimp.build_graph("app")
+    modules = {m for m in graph.modules if m.startswith("app.solver.")}
+    edges = {(m, i) for m in modules for i in graph.find_modules_directly_imported_by(m) if i in modules and i != m}
+    assert ("app.solver.nlp.transcription", "app.solver.nlp.stage_bounds") in edges  # the graph was read
+    # peel off modules that no remaining module imports, or that import none: a cycle is what is left
+    left = set(modules)
+    while True:
+        inner = [(m, i) for m, i in edges if m in left and i in left]
+        free = left - {i for _, i in inner} or left - {m for m, _ in inner}
         if not free:
             break
         left -= free

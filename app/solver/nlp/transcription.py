@@ -107,7 +107,7 @@ class Transcription:
     the two objective weights). The construction runs the steps below in order; each adds its
     constraint groups in the order of ``g``: kinematics and dynamics at the roots, continuity,
     the envelope at the nodes and between them, the tolerance band between nodes, and the job's
-    flange and RMS limits when it sets them (:mod:`load_limits`).
+    flange and RMS limits when it sets them (:mod:`load_rows`).
     """
 
     def __init__(
