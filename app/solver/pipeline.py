@@ -121,7 +121,8 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
-    limits = load_rows.binding_intervals(open_loop, bound) + binding_rows(open_loop, bound)
+    layout, rows = open_loop.layout, open_loop.rows
+    limits = load_rows.binding_intervals(layout, rows, bound) + binding_rows(layout, rows, open_loop.p, bound)
     out.binding = (limits + report.binding_intervals(problem, bound))[:20]
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop

@@ -114,7 +114,7 @@ class Run:
             rtol=v.rtol,
             torque_tolerance=v.torque_tolerance,
             sample_rate=max(1000.0, table.rate_hz),
-            load_limits=load_limits_of(problem),
+            load_limits=load_limits_of(problem.spec, problem.dof),
             motion_limits=problem.motion_limits.document(),
         )
         self.verify_seconds += time.perf_counter() - t

@@ -169,7 +169,7 @@ def test_acceleration_limit_bounds_the_nlp_and_binds() -> None:
     assert r.success and qdd.max() <= 10.0 * (1 + 1e-6)
     assert np.abs(limited.motion_groups["acc"].G @ free.w).max() > 20.0  # the free bound accelerates harder
     assert r.payload < free.payload * (1 - 1e-3)
-    assert any(b.constraint == "acceleration limit" for b in binding_rows(limited, r))
+    assert any(b.constraint == "acceleration limit" for b in binding_rows(limited.layout, limited.rows, limited.p, r))
 
 
 def _rows(result: dict, quantity: str) -> list[dict]:

@@ -25,61 +25,31 @@ never bounded by it.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
+from app.solver.nlp.layout import Layout
 from app.solver.nlp.structured import PointGroup, ones_column
 
 HOLD_CHECKS_PER_INTERVAL = 1  # hold points between consecutive nodes
 
-if TYPE_CHECKING:
-    from app.solver.nlp.transcription import Transcription
 
-
-def element_point_maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
-    """Value and time-derivative maps from the node columns to the points ``taus`` (in [0, 1])
-    of every element, and the point count (element-major)."""
-    N, K1, ncol, h = tr.N, tr.K1, tr.ncol, tr.grid.h
-    col = tr.grid.colloc
-    L, dL = col.basis_at(taus), col.basis_derivative_at(taus) / h
-    nh = len(taus)
-    W, dW = sps.lil_matrix((N * nh, ncol)), sps.lil_matrix((N * nh, ncol))
-    for i in range(N):
-        W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
-        dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
-    return W.tocsr(), dW.tocsr(), N * nh
-
-
-def time_point_maps(tr: Transcription, times: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix]:
-    """Value and time-derivative maps from the node columns to the element polynomials at
-    ``times`` (s), one row per time (a time on an element boundary belongs to the later one)."""
-    K1, ncol, h = tr.K1, tr.ncol, tr.grid.h
-    col = tr.grid.colloc
-    i, tau = tr.grid.locate(times)
-    L, dL = col.basis_at(tau), col.basis_derivative_at(tau) / h
-    rows = np.repeat(np.arange(len(times)), K1)
-    cols = (i[:, None] * K1 + np.arange(K1)[None, :]).ravel()
-    shape = (len(times), ncol)
-    return sps.csr_matrix((L.ravel(), (rows, cols)), shape), sps.csr_matrix((dL.ravel(), (rows, cols)), shape)
-
-
-def hold_point_maps(tr: Transcription) -> tuple[sps.csr_matrix, sps.csr_matrix, int]:
-    """The maps at the hold points: :func:`element_point_maps` at the regular points of every
-    element, then :func:`time_point_maps` at the refinement points ``tr.extra_hold_times``; sets
-    ``tr.hold_times`` (s) in that order."""
-    col = tr.grid.colloc
+def hold_point_maps(layout: Layout, extra_hold_times: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, np.ndarray]:
+    """The maps at the hold points: :meth:`Layout.element_point_maps` at the regular points of
+    every element, then :meth:`Layout.time_point_maps` at the refinement points
+    ``extra_hold_times`` (s), and the hold points' times (s) in that order."""
+    col = layout.grid.colloc
     taus = np.unique(np.concatenate([[0.0], col.between_nodes(HOLD_CHECKS_PER_INTERVAL), col.tau[1:]]))
-    regular = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()  # s, point times
-    W, dW, count = element_point_maps(tr, taus)
-    extra = np.asarray(tr.extra_hold_times, dtype=float)
+    regular = ((np.arange(layout.N)[:, None] + taus[None, :]) * layout.grid.h).ravel()  # s, point times
+    W, dW, _ = layout.element_point_maps(taus)
+    extra = np.asarray(extra_hold_times, dtype=float)
     if len(extra):
-        We, dWe = time_point_maps(tr, extra)
-        W, dW, count = sps.vstack([W, We]).tocsr(), sps.vstack([dW, dWe]).tocsr(), count + len(extra)
-    tr.hold_times = np.concatenate([regular, extra])
-    return W, dW, count
+        We, dWe = layout.time_point_maps(extra)
+        W, dW = sps.vstack([W, We]).tocsr(), sps.vstack([dW, dWe]).tocsr()
+    return W, dW, np.concatenate([regular, extra])
 
 
 def hold_offsets(hold_seconds: float, rate_hz: float) -> tuple[float, float]:
@@ -92,33 +62,36 @@ def hold_offsets(hold_seconds: float, rate_hz: float) -> tuple[float, float]:
     return hold_seconds - 1.5 * tick, hold_seconds - 0.5 * tick
 
 
-def _envelope_pair(tr: Transcription, tau: ca.SX, qd: ca.SX, qdd: ca.SX, offsets: tuple[float, float]) -> ca.SX:
-    k, ts = ca.DM(tr.slope), ca.DM(tr.stall)
+def _envelope_pair(layout: Layout, tau: ca.SX, qd: ca.SX, qdd: ca.SX, offsets: tuple[float, float]) -> ca.SX:
+    k, ts = ca.DM(layout.slope), ca.DM(layout.stall)
     a, b = offsets
     return ca.vertcat((tau + k * (qd + a * qdd)) / ts, (tau + k * (qd + b * qdd)) / ts)
 
 
-def held_envelope_groups(tr: Transcription, sym: Any, corners: tuple[tuple[float, float], ...]) -> list[PointGroup]:
-    """``env_hold``, or with ``corners`` ``env_set`` (see the module docstring)."""
-    n = tr.n
-    W, dW, count = hold_point_maps(tr)
-    hold = tr.hold_seconds if tr.family == "open-loop" else 0.0
-    offsets = hold_offsets(hold, float(getattr(tr.p.spec.controller, "rate_hz", 1000.0)))
+def held_envelope_groups(
+    layout: Layout, arm: Any, rate_hz: float, hold_seconds: float, extra_hold_times: np.ndarray, sym: Any,
+    corners: tuple[tuple[float, float], ...],
+) -> tuple[list[PointGroup], dict[str, ca.Function], np.ndarray]:  # fmt: skip
+    """``env_hold``, or with ``corners`` ``env_set`` (see the module docstring): the group, its
+    per-point function by name and the hold points' times (s)."""
+    n = layout.n
+    W, dW, times = hold_point_maps(layout, extra_hold_times)
+    count = len(times)
+    hold = hold_seconds if layout.family == "open-loop" else 0.0
+    offsets = hold_offsets(hold, rate_hz)
     z = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
+    iq, iqd, imp = layout.ix[:, :n], layout.ix[:, n:], np.full((1, 1), layout.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)]
     if not corners:
-        tau = tr.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
-        F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(tr, tau, sym.qd, sym.qdd, offsets)])
-        tr.hold_functions = {"env_hold": F}
-        return [tr._group("env_hold", F, parts, count)]
+        tau = arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
+        F = ca.Function("env_hold", [z, sym.none], [_envelope_pair(layout, tau, sym.qd, sym.qdd, offsets)])
+        return [layout.group("env_hold", F, parts, count)], {"env_hold": F}, times
     # the nominal plant's held torque is inside the corners' convex hull (the inverse dynamics are
     # affine in the mass factors): env_set bounds it, and env_hold rows would only enlarge the KKT
     pairs = []
     for link_factor, payload_factor in corners:
-        arm = tr.p.arm.scaled(link_factor)
-        tau_c = arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, payload_factor * sym.m)
-        pairs.append(_envelope_pair(tr, tau_c, sym.qd, sym.qdd, offsets))
+        scaled = arm.scaled(link_factor)
+        tau_c = scaled.inverse_dynamics(sym.q, sym.qd, sym.qdd, payload_factor * sym.m)
+        pairs.append(_envelope_pair(layout, tau_c, sym.qd, sym.qdd, offsets))
     F_set = ca.Function("env_set", [z, sym.none], [ca.vertcat(*pairs)])
-    tr.hold_functions = {"env_set": F_set}
-    return [tr._group("env_set", F_set, parts, count)]
+    return [layout.group("env_set", F_set, parts, count)], {"env_set": F_set}, times

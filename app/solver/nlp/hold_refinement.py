@@ -5,56 +5,27 @@ between them the inverse dynamics of the solution's polynomials can bulge out of
 (a minimum-effort motion riding the margined envelope does, by up to ~1 % of the stall torque at
 30 elements). :func:`hold_excess_times` evaluates the bounded groups at the middle of every
 controller tick (where the deployed feedforward is held from) and names the ticks to add as hold
-points; :func:`solve_refined` (what :meth:`Transcription.solve` runs) adds them and re-solves
-(at most ``MAX_REFINEMENTS`` rounds, each from the last solution in IPOPT's warm-start mode),
-so the envelope holds at every tick the arm will run, not only at the collocation points.
+points; :meth:`Transcription.solve` adds them and re-solves (at most ``MAX_REFINEMENTS``
+rounds, each from the last solution in IPOPT's warm-start mode), so the envelope holds at every
+tick the arm will run, not only at the collocation points.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import replace
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from app.solver.nlp.stage import NlpResult, StageSettings
-    from app.solver.nlp.transcription import Transcription
+from app.solver.nlp.layout import Layout, Rows
+from app.solver.nlp.stage import StageSettings
+from app.solver.problem.collocation import Grid
 
 REFINE_EXCESS = 1e-4  # of the stall torque: a held torque this far out between hold points adds one
 REFINE_POINTS_PER_ELEMENT = 4  # refinement points added per element and round
 MAX_REFINEMENTS = 3  # rounds of hold points added where a solved held torque left its bound
 
 
-def solve_refined(
-    tr: Transcription, settings: StageSettings, stage: str, progress: Callable[[int], None] | None
-) -> NlpResult:
-    """One stage solved, then (``settings.refine``, bounded held torques) re-solved with hold
-    points added where its held torque left the bound between them, until none does or
-    ``MAX_REFINEMENTS`` rounds; the result counts the iterations and seconds of every solve.
-    ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``;
-    ``settings.max_iterations`` caps the iterations of all the solves together."""
-    result = tr.solve_once(settings, stage, progress, warm_mode=settings.ipopt_warm and settings.warm is not None)
-    for _ in range(MAX_REFINEMENTS):
-        if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
-            break
-        times = hold_excess_times(tr, settings, result.w)
-        if not len(times):
-            break
-        tr.refine(times)
-        left = None if settings.max_iterations is None else settings.max_iterations - result.iterations
-        again = tr.solve_once(replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
-                              warm_mode=True)  # fmt: skip
-        if again.reason is not None:
-            again.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
-        again.iterations += result.iterations
-        again.seconds += result.seconds
-        result = again
-    return result
-
-
-def hold_excess_times(tr: Transcription, settings: StageSettings, w: np.ndarray) -> np.ndarray:
+def hold_excess_times(
+    layout: Layout, rows: Rows, rate_hz: float, settings: StageSettings, w: np.ndarray
+) -> np.ndarray:
     """Where a solved stage's held torque leaves its bound between the hold points (s).
 
     The bounded groups (``env_hold``; ``env_set`` with ``robust_set``) are evaluated on the
@@ -64,16 +35,15 @@ def hold_excess_times(tr: Transcription, settings: StageSettings, w: np.ndarray)
     ticks, per joint, is returned (at most :data:`REFINE_POINTS_PER_ELEMENT` per element, not
     already a hold point). Empty when every tick is inside."""
     active = [name for name, on in (("env_hold", settings.hold_drift), ("env_set", settings.robust_set)) if on]
-    functions = getattr(tr, "hold_functions", {})
+    functions = rows.hold_functions
     if not any(name in functions for name in active):
         return np.zeros(0)
-    n, grid = tr.n, tr.grid
-    rate = float(getattr(tr.p.spec.controller, "rate_hz", 1000.0))
-    t = (np.arange(int(np.ceil(grid.duration * rate - 1e-9))) + 0.5) / rate
+    n, grid = layout.n, layout.grid
+    t = (np.arange(int(np.ceil(grid.duration * rate_hz - 1e-9))) + 0.5) / rate_hz
     t = t[t < grid.duration]
-    X = w[tr.ix]
+    X = w[layout.ix]
     x, xdot = grid.interpolate(X, t), grid.interpolate_derivative(X, t)
-    z = np.vstack([x[:, :n].T, x[:, n:].T, xdot[:, n:].T, np.full((1, len(t)), w[tr.imp])])
+    z = np.vstack([x[:, :n].T, x[:, n:].T, xdot[:, n:].T, np.full((1, len(t)), w[layout.imp])])
     margin = np.broadcast_to(np.asarray(settings.torque_margin, dtype=float), (n,))
     lim = 1.0 - margin[None, :] - settings.margin_profile.at(t)  # (T, n)
     excess = np.full((len(t), n), -np.inf)
@@ -82,10 +52,10 @@ def hold_excess_times(tr: Transcription, settings: StageSettings, w: np.ndarray)
             values = np.asarray(functions[name].map(len(t))(z, np.zeros((0, len(t)))))  # (blocks * n, T)
             worst = np.max(np.abs(values.reshape(-1, n, len(t))), axis=0).T  # (T, n)
             excess = np.maximum(excess, worst - lim)
-    return _worst_of_runs(tr, t, excess)
+    return _worst_of_runs(grid, rows.hold_times, t, excess)
 
 
-def _worst_of_runs(tr: Transcription, t: np.ndarray, excess: np.ndarray) -> np.ndarray:
+def _worst_of_runs(grid: Grid, known: np.ndarray, t: np.ndarray, excess: np.ndarray) -> np.ndarray:
     picked: list[tuple[float, float]] = []  # (excess, time)
     for j in range(excess.shape[1]):
         over = excess[:, j] > REFINE_EXCESS
@@ -100,11 +70,11 @@ def _worst_of_runs(tr: Transcription, t: np.ndarray, excess: np.ndarray) -> np.n
             best = k + int(np.argmax(excess[k:end, j]))
             picked.append((float(excess[best, j]), float(t[best])))
             k = end
-    known = np.asarray(tr.hold_times)
+    known = np.asarray(known)
     chosen: list[float] = []
     per_element: dict[int, int] = {}
     for _, time in sorted(picked, reverse=True):
-        element = int(tr.grid.locate(np.array([time]))[0][0])
+        element = int(grid.locate(np.array([time]))[0][0])
         if per_element.get(element, 0) >= REFINE_POINTS_PER_ELEMENT or time in chosen:
             continue
         if len(known) and float(np.min(np.abs(known - time))) < 1e-9:

@@ -2,7 +2,7 @@
 (docs/payloads.md, "Structural and thermal limits"; the limits: :mod:`app.solver.problem.load_limits`).
 
 In the NLP (rows only when a limit is set; :func:`limit_groups` from ``Transcription._build``,
-:func:`limit_bounds` from ``stage_bounds``):
+:func:`limit_bounds` from ``stage_bounds``, both from the transcription's layout):
 
 * ``flange``: at every element's nodes and between them (the points of the envelope checks),
   ``|F|^2 / F_max^2`` and ``|M|^2 / M_max^2`` of the payload body, ``F = m_p (a_c - g)`` (N, base
@@ -31,14 +31,14 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from app.solver.nlp.held_envelope import element_point_maps
 from app.solver.nlp.intervals import intervals
+from app.solver.nlp.layout import Layout, Rows
 from app.solver.nlp.structured import SummedGroup, ones_column, select_columns
-from app.solver.problem.load_limits import load_limits_of
+from app.solver.problem.build import Problem
+from app.solver.problem.load_limits import LoadLimits, load_limits_of
 
 if TYPE_CHECKING:
     from app.solver.nlp.stage import NlpResult, StageSettings
-    from app.solver.nlp.transcription import Transcription
 
 ACTIVE = 1.0 - 2e-4  # a squared row at or above this (margin 0) binds: |value| within 1e-4 of its limit
 
@@ -87,19 +87,20 @@ def tool_wrench(arm: Any, q: ca.SX, qd: ca.SX, qdd: ca.SX, m: ca.SX) -> tuple[ca
     return spatial_wrench(arm, q, qd, qdd, m) if hasattr(arm, "tool_pose") else planar_wrench(arm, q, qd, qdd, m)
 
 
-def limit_groups(tr: Transcription, sym: Any) -> list:
-    """The ``flange`` point group and the ``rms`` summed group of the job's limits (none without)."""
-    lim = load_limits_of(tr.p)
-    tr.load_limits = lim
+def limit_groups(layout: Layout, p: Problem, sym: Any) -> tuple[list, LoadLimits, np.ndarray]:
+    """The ``flange`` point group and the ``rms`` summed group of the job's limits (none without),
+    the limits they bound and the flange points' times (s; empty without flange limits)."""
+    lim = load_limits_of(p.spec, p.dof)
     groups: list = []
-    n = tr.n
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
+    n = layout.n
+    iq, iqd, imp = layout.ix[:, :n], layout.ix[:, n:], np.full((1, 1), layout.imp)
+    flange_times = np.zeros(0)
     if lim.force is not None or lim.moment is not None:
-        col = tr.grid.colloc
+        col = layout.grid.colloc
         taus = np.unique(np.concatenate([col.tau, col.between_nodes(1), [1.0]]))
-        W, dW, count = element_point_maps(tr, taus)
-        tr.flange_times = ((np.arange(tr.N)[:, None] + taus[None, :]) * tr.grid.h).ravel()
-        F, M = tool_wrench(tr.p.arm, sym.q, sym.qd, sym.qdd, sym.m)
+        W, dW, count = layout.element_point_maps(taus)
+        flange_times = ((np.arange(layout.N)[:, None] + taus[None, :]) * layout.grid.h).ravel()
+        F, M = tool_wrench(p.arm, sym.q, sym.qd, sym.qdd, sym.m)
         out = []
         if lim.force is not None:
             out.append(ca.sumsqr(F) / lim.force**2)
@@ -107,64 +108,63 @@ def limit_groups(tr: Transcription, sym: Any) -> list:
             out.append(ca.sumsqr(M) / lim.moment**2)
         z = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
         Ff = ca.Function("flange", [z, sym.none], [ca.vertcat(*out)])
-        groups.append(tr._group("flange", Ff, [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)], count))
+        groups.append(layout.group("flange", Ff, [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)], count))
     joints = lim.rated_joints
     if len(joints):
         hold_flag = ca.SX.sym("hold")
-        G = tr.p.arm.gravity_torque(sym.q, sym.m)
+        G = p.arm.gravity_torque(sym.q, sym.m)
         sq = (1.0 - hold_flag) * sym.tau**2 + hold_flag * G**2
         scale = ca.DM(1.0 / lim.rated[joints] ** 2)
         Fr = ca.Function("rms", [sym.z_env, hold_flag], [scale * sq[joints.tolist()]])
-        wq = np.concatenate([np.tile(tr.grid.colloc.quadrature, tr.N) * tr.grid.h, [0.0]])
-        columns = np.arange(tr.ncol)
-        weights = lim.duty * wq / tr.p.reference.duration
-        flags = np.zeros(tr.ncol)
+        wq = np.concatenate([np.tile(layout.grid.colloc.quadrature, layout.N) * layout.grid.h, [0.0]])
+        columns = np.arange(layout.ncol)
+        weights = lim.duty * wq / p.reference.duration
+        flags = np.zeros(layout.ncol)
         if lim.duty < 1.0:  # the held final pose: x_f's column again, as a static hold
-            columns = np.concatenate([columns, [tr.nodes]])
+            columns = np.concatenate([columns, [layout.nodes]])
             weights = np.concatenate([weights, [1.0 - lim.duty]])
             flags = np.concatenate([flags, [1.0]])
-        s = select_columns(columns, tr.ncol)
-        parts = [(s, iq), (s, iqd), (s, tr.iv), (ones_column(len(columns)), imp)]
-        points = tr._group("rms_points", Fr, parts, len(columns), flags[None, :])
+        s = select_columns(columns, layout.ncol)
+        parts = [(s, iq), (s, iqd), (s, layout.iv), (ones_column(len(columns)), imp)]
+        points = layout.group("rms_points", Fr, parts, len(columns), flags[None, :])
         groups.append(SummedGroup("rms", points, weights))
-    return groups
+    return groups, lim, flange_times
 
 
-def limit_bounds(tr: Transcription, settings: StageSettings, lbg: np.ndarray, ubg: np.ndarray) -> None:
+def limit_bounds(layout: Layout, rows: Rows, settings: StageSettings, lbg: np.ndarray, ubg: np.ndarray) -> None:
     """The stage's bounds of ``flange`` and ``rms`` (in place): ``(1 - margin)^2`` above."""
-    margin = np.broadcast_to(np.asarray(settings.torque_margin, dtype=float), (tr.n,))
-    if "flange" in tr.slices:
-        sl = tr.slices["flange"]
+    margin = np.broadcast_to(np.asarray(settings.torque_margin, dtype=float), (layout.n,))
+    if "flange" in rows.slices:
+        sl = rows.slices["flange"]
         lbg[sl], ubg[sl] = -np.inf, (1.0 - float(np.max(margin))) ** 2
-    if "rms" in tr.slices:
-        sl = tr.slices["rms"]
-        lbg[sl], ubg[sl] = -np.inf, (1.0 - margin[tr.load_limits.rated_joints]) ** 2
+    if "rms" in rows.slices:
+        sl = rows.slices["rms"]
+        lbg[sl], ubg[sl] = -np.inf, (1.0 - margin[rows.load_limits.rated_joints]) ** 2
 
 
-def binding_intervals(tr: Transcription, bound: NlpResult) -> list:
+def binding_intervals(layout: Layout, rows: Rows, bound: NlpResult) -> list:
     """The limits active at the open-loop capacity (``bound``, margin 0): ``flange force limit`` and
     ``flange moment limit`` (joint = the last, the flange's) over the intervals where they bind,
     ``RMS torque limit`` of a joint over the whole motion."""
-    rows: list = []
-    lim = getattr(tr, "load_limits", None)
-    if lim is None or lim.empty:
-        return rows
-    values = _group_values(tr)
+    found: list = []
+    lim = rows.load_limits
+    if lim.empty:
+        return found
+    values = _group_values(rows)
     if "flange" in values:
         v = np.asarray(values["flange"](bound.w)).ravel()
         names = [k for k, on in (("flange force limit", lim.force), ("flange moment limit", lim.moment)) if on]
         v = v.reshape(-1, len(names))
         for i, name in enumerate(names):
-            rows += intervals(tr.flange_times, v[:, i] >= ACTIVE, name, tr.n - 1)
+            found += intervals(rows.flange_times, v[:, i] >= ACTIVE, name, layout.n - 1)
     if "rms" in values:
         v = np.asarray(values["rms"](bound.w)).ravel()
         for j, value in zip(lim.rated_joints, v, strict=True):
             if value >= ACTIVE:
-                rows += intervals(np.array([0.0, tr.p.reference.duration]), np.ones(2, bool), "RMS torque limit", j)
-    return rows
+                found += intervals(np.array([0.0, layout.grid.duration]), np.ones(2, bool), "RMS torque limit", j)
+    return found
 
 
-def _group_values(tr: Transcription) -> dict[str, ca.Function]:
-    w = tr.structured.w
-    wanted = [gr for gr in tr.structured.groups if gr.name in ("flange", "rms")]
-    return {gr.name: ca.Function(gr.name, [w], [gr.value(w)]) for gr in wanted}
+def _group_values(rows: Rows) -> dict[str, ca.Function]:
+    wanted = [gr for name, gr in rows.groups.items() if name in ("flange", "rms")]
+    return {gr.name: ca.Function(gr.name, [rows.w], [gr.value(rows.w)]) for gr in wanted}

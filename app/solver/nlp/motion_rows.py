@@ -32,28 +32,29 @@ bound, the design loop's own for the designs). :func:`binding_rows` says what bi
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
 from app.solver.nlp.intervals import MAX_BINDING_INTERVALS, intervals
+from app.solver.nlp.layout import Layout, Rows
 from app.solver.nlp.structured import AffineGroup, PointGroup, affine, identity_function, ones_column
+from app.solver.problem.build import Problem
 from app.solver.problem.motion_limits import GROUPS, QUANTITIES, MotionLimits
 
 if TYPE_CHECKING:
     from app.solver.nlp.stage import NlpResult, StageSettings
-    from app.solver.nlp.transcription import Transcription
 
 BINDING_RTOL = 1e-4  # a row within this of its limit, with a non-zero multiplier, binds
 
 
-def _maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix]:
+def _maps(layout: Layout, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix]:
     """Value, first and second time-derivative maps from the node columns to ``taus`` of every
     element (element-major)."""
-    N, K1, ncol, h = tr.N, tr.K1, tr.ncol, tr.grid.h
-    col = tr.grid.colloc
+    N, K1, ncol, h = layout.N, layout.K1, layout.ncol, layout.grid.h
+    col = layout.grid.colloc
     blocks = (col.basis_at(taus), col.basis_derivative_at(taus) / h, col.basis_second_derivative_at(taus) / h**2)
     out = []
     for B in blocks:
@@ -64,31 +65,33 @@ def _maps(tr: Transcription, taus: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_
     return out[0], out[1], out[2]
 
 
-def check_taus(tr: Transcription, per_interval: int) -> np.ndarray:
+def check_taus(layout: Layout, per_interval: int) -> np.ndarray:
     """The points of every element where the limits are bounded: its nodes, its end and
     ``per_interval`` points between consecutive nodes (sorted, in [0, 1])."""
-    col = tr.grid.colloc
+    col = layout.grid.colloc
     return np.unique(np.concatenate([col.tau, [1.0], col.between_nodes(per_interval)]))
 
 
-def motion_limit_groups(tr: Transcription, sym: object, per_interval: int) -> list:
-    """The rows of the limits the job sets (none without limits); sets ``tr.motion_times`` (s,
-    the time of every point of each group)."""
-    limits: MotionLimits = tr.p.motion_limits
-    tr.motion_times, tr.motion_groups = {}, {}
+def motion_limit_groups(
+    layout: Layout, p: Problem, sym: object, per_interval: int
+) -> tuple[list, dict[str, np.ndarray]]:
+    """The rows of the limits the job sets (none without limits) and the time (s) of every point
+    of each group, by group."""
+    limits: MotionLimits = p.motion_limits
+    motion_times: dict[str, np.ndarray] = {}
     if limits.empty:
-        return []
-    n, N, h = tr.n, tr.N, tr.grid.h
-    taus = check_taus(tr, per_interval)
-    W, dW, ddW = _maps(tr, taus)
+        return [], motion_times
+    n, N, h = layout.n, layout.N, layout.grid.h
+    taus = check_taus(layout, per_interval)
+    W, dW, ddW = _maps(layout, taus)
     count = W.shape[0]
     times = ((np.arange(N)[:, None] + taus[None, :]) * h).ravel()
-    iqd = tr.ix[:, n:]
+    iqd = layout.ix[:, n:]
     groups = []
     if limits.acceleration is not None:
-        groups.append(affine(tr._group("acc", identity_function(n), [(dW, iqd)], count)))
-        tr.motion_times["acc"] = times
-    rate = float(getattr(tr.p.spec.controller, "rate_hz", 1000.0))
+        groups.append(affine(layout.group("acc", identity_function(n), [(dW, iqd)], count)))
+        motion_times["acc"] = times
+    rate = float(getattr(p.spec.controller, "rate_hz", 1000.0))
     last = len(taus) - 1
     inner = np.arange(N - 1)
     # across boundary i + 1 (time t_b): the rows of its left side (end of element i) and right side
@@ -96,26 +99,26 @@ def motion_limit_groups(tr: Transcription, sym: object, per_interval: int) -> li
     left, right = inner * len(taus) + last, (inner + 1) * len(taus)
     jump = (dW[right] - dW[left]).tocsr()
     if limits.jerk is not None:
-        groups.append(affine(tr._group("jerk", identity_function(n), [(ddW, iqd)], count)))
-        tr.motion_times["jerk"] = times
+        groups.append(affine(layout.group("jerk", identity_function(n), [(ddW, iqd)], count)))
+        motion_times["jerk"] = times
         if N > 1:
             tick_jerk = sps.vstack([rate * jump + ddW[left], rate * jump + ddW[right]]).tocsr()
-            groups.append(affine(tr._group("jerk_jump", identity_function(n), [(tick_jerk, iqd)], 2 * (N - 1))))
-            tr.motion_times["jerk_jump"] = np.tile((inner + 1) * h, 2)
+            groups.append(affine(layout.group("jerk_jump", identity_function(n), [(tick_jerk, iqd)], 2 * (N - 1))))
+            motion_times["jerk_jump"] = np.tile((inner + 1) * h, 2)
     if limits.torque_rate is not None:
-        if tr.family == "open-loop":
-            groups += _feedforward_torque_rate(tr, sym, (W, dW, ddW), count, (left, right), rate)
+        if layout.family == "open-loop":
+            groups += _feedforward_torque_rate(layout, p.arm, sym, (W, dW, ddW), count, (left, right), rate)
             if N > 1:
-                tr.motion_times["torque_rate_jump"] = np.repeat((inner + 1) * h, 2)  # both sides per point
+                motion_times["torque_rate_jump"] = np.repeat((inner + 1) * h, 2)  # both sides per point
         else:
-            groups.append(_galerkin_torque_rate(tr, sym, W, dW, count))
-        tr.motion_times["torque_rate"] = times
-    tr.motion_groups = {gr.name: gr for gr in groups}
-    return groups
+            groups.append(_galerkin_torque_rate(layout, sym, W, dW, count))
+        motion_times["torque_rate"] = times
+    return groups, motion_times
 
 
 def _feedforward_torque_rate(
-    tr: Transcription,
+    layout: Layout,
+    arm: Any,
     sym: object,
     maps: tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix],
     count: int,
@@ -128,19 +131,19 @@ def _feedforward_torque_rate(
     acceleration jump makes the feedforward jump by ``D(q) (qddot+ - qddot-)``, which a held
     torque takes within one tick, so the tick across it changes the torque by a convex combination
     of ``jump f + d ID/dt`` of either side: both are bounded. Per stall torque."""
-    n = tr.n
+    n = layout.n
     W, dW, ddW = maps
     q, qd, qdd, m, none = sym.q, sym.qd, sym.qdd, sym.m, sym.none  # type: ignore[attr-defined]
     jerk = ca.SX.sym("jerk", n)
-    arm, stall = tr.p.arm, ca.DM(tr.stall)
+    stall = ca.DM(layout.stall)
 
     def id_rate(a: ca.SX, j: ca.SX) -> ca.SX:
         return ca.jtimes(arm.inverse_dynamics(q, qd, a, m), ca.vertcat(q, qd, a), ca.vertcat(qd, a, j))
 
     F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, jerk, m), none], [id_rate(qdd, jerk) / stall])
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
+    iq, iqd, imp = layout.ix[:, :n], layout.ix[:, n:], np.full((1, 1), layout.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (ddW, iqd), (ones_column(count), imp)]
-    groups = [tr._group("torque_rate", F, parts, count)]
+    groups = [layout.group("torque_rate", F, parts, count)]
     left, right = sides
     nb = len(left)
     if nb:
@@ -150,39 +153,41 @@ def _feedforward_torque_rate(
         F_jump = ca.Function("torque_rate_jump", [ca.vertcat(q, qd, a_l, a_r, j_l, j_r, m), none], [expr])
         jump_parts = [(W[left], iq), (W[left], iqd), (dW[left], iqd), (dW[right], iqd), (ddW[left], iqd),
                       (ddW[right], iqd), (ones_column(nb), imp)]  # fmt: skip
-        groups.append(tr._group("torque_rate_jump", F_jump, jump_parts, nb))
+        groups.append(layout.group("torque_rate_jump", F_jump, jump_parts, nb))
     return groups
 
 
 def _galerkin_torque_rate(
-    tr: Transcription, sym: object, W: sps.csr_matrix, dW: sps.csr_matrix, count: int
+    layout: Layout, sym: object, W: sps.csr_matrix, dW: sps.csr_matrix, count: int
 ) -> PointGroup:
     """``d tau/dt / tau_s`` of the Galerkin law along the state and coefficient polynomials."""
-    n, nv = tr.n, tr.nv
+    n, nv = layout.n, layout.nv
     q, qd, qdd, v, m = sym.q, sym.qd, sym.qdd, sym.v, sym.m  # type: ignore[attr-defined]
     vdot = ca.SX.sym("vdot", nv)
-    rate = ca.jtimes(sym.tau, ca.vertcat(q, qd, v), ca.vertcat(qd, qdd, vdot)) / ca.DM(tr.stall)  # type: ignore[attr-defined]
+    rate = ca.jtimes(sym.tau, ca.vertcat(q, qd, v), ca.vertcat(qd, qdd, vdot)) / ca.DM(layout.stall)  # type: ignore[attr-defined]
     F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, v, vdot, m), sym.none], [rate])  # type: ignore[attr-defined]
-    iq, iqd, imp = tr.ix[:, :n], tr.ix[:, n:], np.full((1, 1), tr.imp)
-    parts = [(W, iq), (W, iqd), (dW, iqd), (W, tr.iv), (dW, tr.iv), (ones_column(count), imp)]
-    return tr._group("torque_rate", F, parts, count)
+    iq, iqd, imp = layout.ix[:, :n], layout.ix[:, n:], np.full((1, 1), layout.imp)
+    parts = [(W, iq), (W, iqd), (dW, iqd), (W, layout.iv), (dW, layout.iv), (ones_column(count), imp)]
+    return layout.group("torque_rate", F, parts, count)
 
 
-def _scaled_limit(tr: Transcription, group: str) -> np.ndarray:
+def _scaled_limit(layout: Layout, limits: MotionLimits, group: str) -> np.ndarray:
     """A group's limit per joint in the units of its rows (torque rate: per stall torque)."""
-    lim = getattr(tr.p.motion_limits, GROUPS[group])
-    return lim / tr.stall if GROUPS[group] == "torque_rate" else lim
+    lim = getattr(limits, GROUPS[group])
+    return lim / layout.stall if GROUPS[group] == "torque_rate" else lim
 
 
-def motion_bounds(tr: Transcription, settings: StageSettings, lbg: np.ndarray, ubg: np.ndarray) -> None:
+def motion_bounds(
+    layout: Layout, rows: Rows, p: Problem, settings: StageSettings, lbg: np.ndarray, ubg: np.ndarray
+) -> None:
     """Bound the limit rows (in place): ``+-limit (1 - margin)``, margin per quantity from
     ``settings.motion_margin`` (a number or a dict by quantity; fractions of the limit)."""
-    for group in tr.motion_times:
-        sl = tr.slices[group]
+    for group in rows.motion_times:
+        sl = rows.slices[group]
         margin = settings.motion_margin
         m = float(margin.get(GROUPS[group], 0.0)) if isinstance(margin, dict) else float(margin)
-        lim = _scaled_limit(tr, group) * (1.0 - m)
-        ubg[sl] = np.tile(lim, (sl.stop - sl.start) // tr.n)
+        lim = _scaled_limit(layout, p.motion_limits, group) * (1.0 - m)
+        ubg[sl] = np.tile(lim, (sl.stop - sl.start) // layout.n)
         lbg[sl] = -ubg[sl]
 
 
@@ -194,30 +199,30 @@ def _values(group: AffineGroup | PointGroup, w: np.ndarray) -> np.ndarray:
     return np.asarray(group.F.map(group.count)(z, group.c)).T.ravel()
 
 
-def binding_rows(tr: Transcription, result: NlpResult) -> list:
-    """What of the motion limits binds at ``result`` (the bound, a solve of ``tr``): rows within
-    :data:`BINDING_RTOL` of their limit with a non-zero multiplier, merged into intervals per
-    joint ("acceleration limit", "jerk limit", "torque rate limit")."""
-    if not tr.motion_times:
+def binding_rows(layout: Layout, rows: Rows, p: Problem, result: NlpResult) -> list:
+    """What of the motion limits binds at ``result`` (the bound, a solve of the NLP ``rows``
+    describe): rows within :data:`BINDING_RTOL` of their limit with a non-zero multiplier, merged
+    into intervals per joint ("acceleration limit", "jerk limit", "torque rate limit")."""
+    if not rows.motion_times:
         return []
     # the limit rows are the last of g: a later refinement (more hold rows) moves them by its growth
-    shift = len(result.lam_g) - tr.ng
-    rows = []
+    shift = len(result.lam_g) - rows.ng
+    found = []
     for quantity in QUANTITIES:
         t_all, active_all = [], []
         for group, q in GROUPS.items():
-            if q != quantity or group not in tr.motion_groups:
+            if q != quantity or group not in rows.motion_times:
                 continue
-            sl = tr.slices[group]
-            val = _values(tr.motion_groups[group], result.w).reshape(-1, tr.n)
-            lam = result.lam_g[sl.start + shift : sl.stop + shift].reshape(-1, tr.n)
-            lim = _scaled_limit(tr, group)
-            t_all.append(tr.motion_times[group])
+            sl = rows.slices[group]
+            val = _values(rows.groups[group], result.w).reshape(-1, layout.n)
+            lam = result.lam_g[sl.start + shift : sl.stop + shift].reshape(-1, layout.n)
+            lim = _scaled_limit(layout, p.motion_limits, group)
+            t_all.append(rows.motion_times[group])
             active_all.append((np.abs(val) >= lim * (1 - BINDING_RTOL)) & (np.abs(lam) > 1e-9))
         if not t_all:
             continue
         t, active = np.concatenate(t_all), np.vstack(active_all)
         order = np.argsort(t, kind="stable")
-        for k in range(tr.n):
-            rows += intervals(t[order], active[order, k], f"{quantity.replace('_', ' ')} limit", k)
-    return rows[:MAX_BINDING_INTERVALS]
+        for k in range(layout.n):
+            found += intervals(t[order], active[order, k], f"{quantity.replace('_', ' ')} limit", k)
+    return found[:MAX_BINDING_INTERVALS]

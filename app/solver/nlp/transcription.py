@@ -34,7 +34,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import casadi as ca
@@ -43,8 +43,9 @@ import scipy.sparse as sps
 
 from app.solver.gains.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.nlp.allocation import allocation_failed
-from app.solver.nlp.held_envelope import element_point_maps, held_envelope_groups
-from app.solver.nlp.hold_refinement import map_duals, solve_refined
+from app.solver.nlp.held_envelope import held_envelope_groups
+from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, map_duals
+from app.solver.nlp.layout import Layout, Rows
 from app.solver.nlp.load_rows import limit_groups
 from app.solver.nlp.motion_rows import motion_limit_groups
 from app.solver.nlp.stage import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
@@ -57,7 +58,6 @@ from app.solver.nlp.structured import (
     identity_function,
     ones_column,
     select_columns,
-    stack_inputs,
 )
 from app.solver.problem.build import Problem
 
@@ -138,19 +138,24 @@ class Transcription:
     def _build(self) -> None:
         """Every constraint group and the objective (again after :meth:`refine`)."""
         self._layout()
+        layout, p = self.layout, self.p
         sym = self._point_functions()
         between = self._between_node_maps()
-        groups = [
-            *self._dynamics_groups(sym),
-            *self._continuity_groups(),
-            *self._envelope_groups(sym, between),
-            *held_envelope_groups(self, sym, self.corners),
-            *self._tolerance_groups(),
-            *limit_groups(self, sym),
-            *motion_limit_groups(self, sym, CHECKS_PER_INTERVAL),
-        ]
+        groups = [*self._dynamics_groups(sym), *self._continuity_groups(), *self._envelope_groups(sym, between)]
+        held, self.hold_functions, self.hold_times = held_envelope_groups(
+            layout, p.arm, self._rate_hz(), self.hold_seconds, self.extra_hold_times, sym, self.corners
+        )
+        tolerance = self._tolerance_groups()
+        limits, self.load_limits, self.flange_times = limit_groups(layout, p, sym)
+        motion, self.motion_times = motion_limit_groups(layout, p, sym, CHECKS_PER_INTERVAL)
+        self.motion_groups = {gr.name: gr for gr in motion}
+        groups += [*held, *tolerance, *limits, *motion]
         run, wq, H0 = self._objective(sym)
         self._assemble(groups, run, wq, H0, sym)
+
+    def _rate_hz(self) -> float:
+        """The controller's rate (Hz; the held torque's tick)."""
+        return float(getattr(self.p.spec.controller, "rate_hz", 1000.0))
 
     def _layout(self) -> None:
         """Sizes and the index layout of the decision vector ``w = (X, V, m_p)``.
@@ -160,24 +165,15 @@ class Transcription:
         coefficients of the monomials of the full state that reach the torque.
         """
         problem = self.p
-        n = self.n = problem.dof
-        self.grid = problem.grid
-        K, N = self.grid.colloc.degree, self.grid.elements
-        self.K, self.N, self.K1 = K, N, K + 1
-        self.nodes = N * self.K1  # element nodes; column `nodes` is x_f
-        self.times = self.grid.node_times  # (nodes + 1,) s
-        self.stall, self.slope = problem.stall, problem.slope  # N m, N m s/rad per joint
+        n = problem.dof
         full = quadratic_basis(2 * n)
         self.basis = [e for e, m in zip(full, reaches_torque(full, n), strict=True) if m]
         self.c_scale = 100.0
-        self.nv = n if self.family == "open-loop" else len(self.basis)
-        nX = 2 * n * (self.nodes + 1)
-        nV = self.nv * (self.nodes + 1)
-        self.ix = np.arange(nX).reshape(self.nodes + 1, 2 * n)  # [node, state]
-        self.iv = nX + np.arange(nV).reshape(self.nodes + 1, self.nv)
-        self.imp = nX + nV
-        self.nw = nX + nV + 1
-        self.ncol = self.nodes + 1
+        nv = n if self.family == "open-loop" else len(self.basis)
+        self.layout = Layout.of(problem.grid, self.family, n, nv, problem.stall, problem.slope)
+        for f in fields(Layout):  # also as attributes: what the designs and the tests read
+            if f.name != "family":
+                setattr(self, f.name, getattr(self.layout, f.name))
 
     def _point_functions(self) -> _Symbols:
         """The torque of the raw controls, the scaled dynamics residual and the scaled envelope
@@ -203,20 +199,6 @@ class Transcription:
             F_dyn=ca.Function("dyn", [ca.vertcat(q, qd, a, v, m), none], [res / ca.DM(self.stall)]),
             F_env=ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)]),
         )
-
-    def _group(
-        self,
-        name: str,
-        F: ca.Function,
-        parts: list[tuple[sps.spmatrix, np.ndarray]],
-        count: int,
-        c: np.ndarray | None = None,
-    ) -> PointGroup:
-        """``count`` points of ``F``; ``parts`` are (W, indices): the point inputs are the rows of
-        ``W @ w[indices]`` stacked in the order of ``F``'s input. ``c``: per-point constants."""
-        A = stack_inputs(count, self.nw, parts)
-        cc = np.zeros((F.size1_in(1), count)) if c is None else c
-        return PointGroup(name, F, A, np.zeros(A.shape[0]), cc)
 
     def _dynamics_groups(self, sym: _Symbols) -> list:
         """``q' = qdot`` (affine) and ``D(q) qdd + C + G = u`` at the collocation roots, plus the
@@ -245,14 +227,14 @@ class Transcription:
             lead[i, i * K1 : (i + 1) * K1] = col.leading / h
         d_kin = sps.vstack([d_roots, sps.csr_matrix((N, ncol))]).tocsr()
         sel_kin = sps.vstack([sel_roots, lead.tocsr()]).tocsr()
-        kin = affine(self._group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
+        kin = affine(self.layout.group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
         dyn_parts = [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones_column(NK), imp)]
-        dyn = self._group("dyn", sym.F_dyn, dyn_parts, NK)
+        dyn = self.layout.group("dyn", sym.F_dyn, dyn_parts, NK)
         d0 = sps.lil_matrix((1, ncol))
         d0[0, :K1] = col.basis_derivative_at(np.array([0.0]))[0] / h
         s0 = select_columns(np.array([0]), ncol)
         dyn0_parts = [(s0, iq), (s0, iqd), (d0.tocsr(), iqd), (s0, self.iv), (ones_column(1), imp)]
-        return [kin, dyn, self._group("dyn0", sym.F_dyn, dyn0_parts, 1)]
+        return [kin, dyn, self.layout.group("dyn0", sym.F_dyn, dyn0_parts, 1)]
 
     def _continuity_groups(self) -> list:
         """The start of element i+1 (or ``x_f``) equals the end of element i, for the states and
@@ -264,9 +246,10 @@ class Transcription:
             E_start[i, (i + 1) * K1 if i < N - 1 else self.nodes] = 1.0
             E_end[i, i * K1 : (i + 1) * K1] = self.grid.colloc.end
         E_start, E_end = E_start.tocsr(), E_end.tocsr()
+        group = self.layout.group
         return [
-            affine(self._group("cont_x", difference_function(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)),
-            affine(self._group("cont_v", difference_function(self.nv), [(E_start, self.iv), (E_end, self.iv)], N)),
+            affine(group("cont_x", difference_function(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)),
+            affine(group("cont_v", difference_function(self.nv), [(E_start, self.iv), (E_end, self.iv)], N)),
         ]
 
     def _between_node_maps(self) -> _BetweenNodes:
@@ -276,7 +259,7 @@ class Transcription:
         inner = self.grid.colloc.between_nodes(CHECKS_PER_INTERVAL)
         mids = np.concatenate([[0.0], inner]) if self.family == "open-loop" else inner
         self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
-        return _BetweenNodes(*element_point_maps(self, mids))
+        return _BetweenNodes(*self.layout.element_point_maps(mids))
 
     def _envelope_groups(self, sym: _Symbols, between: _BetweenNodes) -> list:
         """The torque envelope, scaled by the stall torque, at every distinct node (Radau:
@@ -293,7 +276,7 @@ class Transcription:
         ne = len(env_nodes)
         se = select_columns(self.env_nodes, ncol)
         iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        env = self._group("env", sym.F_env, [(se, iq), (se, iqd), (se, self.iv), (ones_column(ne), imp)], ne)
+        env = self.layout.group("env", sym.F_env, [(se, iq), (se, iqd), (se, self.iv), (ones_column(ne), imp)], ne)
         W, dW, count = between.W, between.dW, between.count
         if self.family == "open-loop":
             tau_mid = self.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
@@ -305,7 +288,7 @@ class Transcription:
             expr = sym.F_env(sym.z_env, sym.none)
             parts = [(W, iq), (W, iqd), (dW, iqd), (W, self.iv), (ones_column(count), imp)]
         F_mid = ca.Function("env_mid", [z_mid, sym.none], [expr])
-        env_mid = self._group("env_mid", F_mid, parts, count)
+        env_mid = self.layout.group("env_mid", F_mid, parts, count)
         return [affine(env) if self.family == "open-loop" else env, env_mid]
 
     def _tolerance_groups(self) -> list:
@@ -313,8 +296,8 @@ class Transcription:
         on ``q``). Affine, so cheap; sets ``tol_times``."""
         inner = self.grid.colloc.between_nodes(TOLERANCE_CHECKS)
         self.tol_times = ((np.arange(self.N)[:, None] + inner[None, :]) * self.grid.h).ravel()
-        W, _, count = element_point_maps(self, inner)
-        return [affine(self._group("tol_mid", identity_function(self.n), [(W, self.ix[:, : self.n])], count))]
+        W, _, count = self.layout.element_point_maps(inner)
+        return [affine(self.layout.group("tol_mid", identity_function(self.n), [(W, self.ix[:, : self.n])], count))]
 
     def _objective(self, sym: _Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
         """The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` at every column, its quadrature
@@ -335,7 +318,7 @@ class Transcription:
         s_all = select_columns(np.arange(ncol), ncol)
         iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
         parts = [(s_all, iq), (s_all, iqd), (s_all, self.iv), (ones_column(ncol), imp)]
-        run = self._group("run", F_run, parts, ncol, xd.T.copy())
+        run = self.layout.group("run", F_run, parts, ncol, xd.T.copy())
         self.J_scale = float(np.sum(problem.R * self.stall**2) * problem.reference.duration + 1e-12)
         H0 = None
         if self.family == "hjb-galerkin":
@@ -371,6 +354,20 @@ class Transcription:
             start += gr.size
         self.ng = start
         self._layouts[self.ng] = dict(self.slices)
+        self.rows = Rows(
+            slices=self.slices,
+            ng=self.ng,
+            env_times=self.times[self.env_nodes],
+            mid_times=self.mid_times,
+            tol_times=self.tol_times,
+            hold_times=self.hold_times,
+            flange_times=self.flange_times,
+            motion_times=self.motion_times,
+            groups={gr.name: gr for gr in groups},
+            w=self.structured.w,
+            hold_functions=self.hold_functions,
+            load_limits=self.load_limits,
+        )
         self.nlp = self.structured.nlp()
         self._solvers: dict[tuple[bool, float | None], Any] = {}  # by (warm-start mode, tolerance)
         self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
@@ -410,7 +407,7 @@ class Transcription:
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbw, ubw, lbg, ubg) of one stage (:func:`stage_bounds.stage_bounds`)."""
-        return stage_bounds(self, settings)
+        return stage_bounds(self.layout, self.rows, self.p, settings)
 
     def initial_guess(
         self, payload: float, torque: np.ndarray | None = None, states: np.ndarray | None = None
@@ -451,10 +448,30 @@ class Transcription:
     def solve(
         self, settings: StageSettings, stage: str = "", progress: Callable[[int], None] | None = None
     ) -> NlpResult:
-        """Solve one stage from ``settings.warm`` (or ``settings.initial``), its hold points refined
-        (:func:`hold_refinement.solve_refined`); ``progress(iteration)`` is called at every IPOPT
-        iteration and may raise :class:`Cancelled`."""
-        return solve_refined(self, settings, stage, progress)
+        """Solve one stage from ``settings.warm`` (or ``settings.initial``), then (``settings.refine``,
+        bounded held torques) re-solve it with hold points added where its held torque left the
+        bound between them (:func:`hold_refinement.hold_excess_times`), until none does or
+        ``MAX_REFINEMENTS`` rounds; the result counts the iterations and seconds of every solve.
+        ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``;
+        ``settings.max_iterations`` caps the iterations of all the solves together.
+        ``progress(iteration)`` is called at every IPOPT iteration and may raise :class:`Cancelled`."""
+        result = self.solve_once(settings, stage, progress, warm_mode=settings.ipopt_warm and settings.warm is not None)
+        for _ in range(MAX_REFINEMENTS):
+            if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
+                break
+            times = hold_excess_times(self.layout, self.rows, self._rate_hz(), settings, result.w)
+            if not len(times):
+                break
+            self.refine(times)
+            left = None if settings.max_iterations is None else settings.max_iterations - result.iterations
+            again = self.solve_once(replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
+                                    warm_mode=True)  # fmt: skip
+            if again.reason is not None:
+                again.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
+            again.iterations += result.iterations
+            again.seconds += result.seconds
+            result = again
+        return result
 
     def refine(self, times: np.ndarray) -> None:
         """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""

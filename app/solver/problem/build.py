@@ -123,7 +123,7 @@ def build_problem(spec: JobDocument) -> Problem:
     motion = motion_limits_of(spec.motion_limits, n)
     problem = Problem(spec, planar, note, arm, actuators, reference, spec.tolerance, final_state, Q, R, grid, motion)
     _check_limits(problem)
-    check_limits(problem)
+    check_limits(problem.spec, problem.arm, problem.reference)
     check_start(motion, reference, spec.tolerance)
     if isinstance(planar, UrdfRobotSpec):
         _check_dynamics(arm, np.asarray(reference.x0[:n], dtype=float), "at the start of the trajectory")

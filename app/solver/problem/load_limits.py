@@ -8,14 +8,13 @@ rows are in :mod:`app.solver.nlp.load_rows`, the as-deployed measure in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.schemas import JobDocument
 from app.solver.errors import SpecError
-
-if TYPE_CHECKING:
-    from app.solver.problem.build import Problem
+from app.solver.problem.trajectories import Reference
+from app.solver.robots.arms import ArmFunctions
 
 REFERENCE_RMS_SLACK = 1.05  # refuse a rating the bare arm's reference motion already exceeds by more
 
@@ -41,12 +40,12 @@ class LoadLimits:
         return self.force is None and self.moment is None and not len(self.rated_joints)
 
 
-def load_limits_of(problem: Problem) -> LoadLimits:
-    spec = problem.spec
+def load_limits_of(spec: JobDocument, dof: int) -> LoadLimits:
+    """The limits of the job ``spec`` for an arm of ``dof`` joints."""
     tool = spec.tool_limits
-    rated = np.full(problem.dof, np.nan)
+    rated = np.full(dof, np.nan)
     for i, a in enumerate(spec.actuators or []):
-        if i < problem.dof and a.rated_torque is not None:
+        if i < dof and a.rated_torque is not None:
             rated[i] = a.gear_ratio * a.rated_torque
     return LoadLimits(
         force=None if tool is None else tool.force,
@@ -56,22 +55,23 @@ def load_limits_of(problem: Problem) -> LoadLimits:
     )
 
 
-def check_limits(problem: Problem) -> None:
+def check_limits(spec: JobDocument, arm: ArmFunctions, reference: Reference) -> None:
     """Refuse a rating the payload-free arm already exceeds along the reference motion by more than
     :data:`REFERENCE_RMS_SLACK` (raises :class:`SpecError` naming ``actuators.<i>.rated_torque``;
     the band lets the motion move a little, so a closer call is left to the NLP, which then reports
     the job infeasible). Flange limits need no check: the wrench is proportional to the payload, so
     a zero payload always meets them."""
-    lim = load_limits_of(problem)
+    dof = arm.dof
+    lim = load_limits_of(spec, dof)
     joints = lim.rated_joints
     if not len(joints):
         return
-    ref = problem.reference
+    ref = reference
     t = np.linspace(0.0, ref.duration, 401)
     q, qd, qdd = ref.sample(t)
-    tau = np.asarray(problem.arm.inverse_dynamics.map(len(t))(q.T, qd.T, qdd.T, 0.0)).T
-    q_end = ref.x_goal[: problem.dof] if ref.kind == "point-to-point" else q[-1]
-    hold = np.asarray(problem.arm.gravity_torque(q_end, 0.0)).ravel()
+    tau = np.asarray(arm.inverse_dynamics.map(len(t))(q.T, qd.T, qdd.T, 0.0)).T
+    q_end = ref.x_goal[: dof] if ref.kind == "point-to-point" else q[-1]
+    hold = np.asarray(arm.gravity_torque(q_end, 0.0)).ravel()
     rms = rms_of(t, tau, hold, lim.duty)
     for j in joints:
         if rms[j] > REFERENCE_RMS_SLACK * lim.rated[j]:
