@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
-from app.solver.nlp.layout import Layout
+from app.solver.nlp.layout import Layout, Symbols
 from app.solver.nlp.structured import PointGroup, ones_column
 
 HOLD_CHECKS_PER_INTERVAL = 1  # hold points between consecutive nodes
@@ -69,7 +69,7 @@ def _envelope_pair(layout: Layout, tau: ca.SX, qd: ca.SX, qdd: ca.SX, offsets: t
 
 
 def held_envelope_groups(
-    layout: Layout, arm: Any, rate_hz: float, hold_seconds: float, extra_hold_times: np.ndarray, sym: Any,
+    layout: Layout, arm: Any, rate_hz: float, hold_seconds: float, extra_hold_times: np.ndarray, sym: Symbols,
     corners: tuple[tuple[float, float], ...],
 ) -> tuple[list[PointGroup], dict[str, ca.Function], np.ndarray]:  # fmt: skip
     """``env_hold``, or with ``corners`` ``env_set`` (see the module docstring): the group, its

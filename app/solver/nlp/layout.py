@@ -1,7 +1,8 @@
 """What the helpers of a :class:`~app.solver.nlp.transcription.Transcription` read of it.
 
 :class:`Layout` is the decision vector ``w = (X, V, m_p)`` and the mesh it lives on: the groups of
-:mod:`held_envelope`, :mod:`load_rows` and :mod:`motion_rows` are built from it. :class:`Rows` is
+:mod:`held_envelope`, :mod:`load_rows` and :mod:`motion_rows` are built from it and the per-point
+:class:`Symbols`. :class:`Rows` is
 the constraint vector ``g`` of one built NLP (the group slices and the times of the points they
 bound): :mod:`stage_bounds`, the limits' bounds and binding rows and :mod:`hold_refinement` read
 it. Both are frozen; the helpers return groups, maps, times and bounds, and the transcription
@@ -105,6 +106,28 @@ class Layout:
         cols = (i[:, None] * K1 + np.arange(K1)[None, :]).ravel()
         shape = (len(times), ncol)
         return sps.csr_matrix((L.ravel(), (rows, cols)), shape), sps.csr_matrix((dL.ravel(), (rows, cols)), shape)
+
+
+@dataclass(frozen=True)
+class Symbols:
+    """The per-point symbols and functions every constraint group is built from (the
+    transcription makes them, its helpers build their groups from them).
+
+    ``z_env = (q, qdot, v, m_p)`` is the input of the envelope and the running cost; ``tau`` is
+    the joint torque (N m) the raw controls ``v`` produce at that point.
+    """
+
+    q: ca.SX
+    qd: ca.SX
+    qdd: ca.SX
+    v: ca.SX
+    m: ca.SX
+    none: ca.SX  # an empty per-point constant
+    tau: ca.SX
+    z_env: ca.SX
+    F_tau: ca.Function  # (q, qdot, v, m_p) -> tau (N m)
+    F_dyn: ca.Function  # (q, qdot, qddot, v, m_p) -> (inverse dynamics - tau) / tau_s
+    F_env: ca.Function  # z_env -> (tau + k qdot) / tau_s, inside [-(1 - margin), 1 - margin]
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from app.solver.nlp.intervals import intervals
-from app.solver.nlp.layout import Layout, Rows
+from app.solver.nlp.layout import Layout, Rows, Symbols
 from app.solver.nlp.structured import SummedGroup, ones_column, select_columns
 from app.solver.problem.build import Problem
 from app.solver.problem.load_limits import LoadLimits, load_limits_of
@@ -87,7 +87,7 @@ def tool_wrench(arm: Any, q: ca.SX, qd: ca.SX, qdd: ca.SX, m: ca.SX) -> tuple[ca
     return spatial_wrench(arm, q, qd, qdd, m) if hasattr(arm, "tool_pose") else planar_wrench(arm, q, qd, qdd, m)
 
 
-def limit_groups(layout: Layout, p: Problem, sym: Any) -> tuple[list, LoadLimits, np.ndarray]:
+def limit_groups(layout: Layout, p: Problem, sym: Symbols) -> tuple[list, LoadLimits, np.ndarray]:
     """The ``flange`` point group and the ``rms`` summed group of the job's limits (none without),
     the limits they bound and the flange points' times (s; empty without flange limits)."""
     lim = load_limits_of(p.spec, p.dof)

@@ -39,7 +39,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from app.solver.nlp.intervals import MAX_BINDING_INTERVALS, intervals
-from app.solver.nlp.layout import Layout, Rows
+from app.solver.nlp.layout import Layout, Rows, Symbols
 from app.solver.nlp.structured import AffineGroup, PointGroup, affine, identity_function, ones_column
 from app.solver.problem.build import Problem
 from app.solver.problem.motion_limits import GROUPS, QUANTITIES, MotionLimits
@@ -73,7 +73,7 @@ def check_taus(layout: Layout, per_interval: int) -> np.ndarray:
 
 
 def motion_limit_groups(
-    layout: Layout, p: Problem, sym: object, per_interval: int
+    layout: Layout, p: Problem, sym: Symbols, per_interval: int
 ) -> tuple[list, dict[str, np.ndarray]]:
     """The rows of the limits the job sets (none without limits) and the time (s) of every point
     of each group, by group."""
@@ -119,7 +119,7 @@ def motion_limit_groups(
 def _feedforward_torque_rate(
     layout: Layout,
     arm: Any,
-    sym: object,
+    sym: Symbols,
     maps: tuple[sps.csr_matrix, sps.csr_matrix, sps.csr_matrix],
     count: int,
     sides: tuple[np.ndarray, np.ndarray],
@@ -133,7 +133,7 @@ def _feedforward_torque_rate(
     of ``jump f + d ID/dt`` of either side: both are bounded. Per stall torque."""
     n = layout.n
     W, dW, ddW = maps
-    q, qd, qdd, m, none = sym.q, sym.qd, sym.qdd, sym.m, sym.none  # type: ignore[attr-defined]
+    q, qd, qdd, m, none = sym.q, sym.qd, sym.qdd, sym.m, sym.none
     jerk = ca.SX.sym("jerk", n)
     stall = ca.DM(layout.stall)
 
@@ -158,14 +158,14 @@ def _feedforward_torque_rate(
 
 
 def _galerkin_torque_rate(
-    layout: Layout, sym: object, W: sps.csr_matrix, dW: sps.csr_matrix, count: int
+    layout: Layout, sym: Symbols, W: sps.csr_matrix, dW: sps.csr_matrix, count: int
 ) -> PointGroup:
     """``d tau/dt / tau_s`` of the Galerkin law along the state and coefficient polynomials."""
     n, nv = layout.n, layout.nv
-    q, qd, qdd, v, m = sym.q, sym.qd, sym.qdd, sym.v, sym.m  # type: ignore[attr-defined]
+    q, qd, qdd, v, m = sym.q, sym.qd, sym.qdd, sym.v, sym.m
     vdot = ca.SX.sym("vdot", nv)
-    rate = ca.jtimes(sym.tau, ca.vertcat(q, qd, v), ca.vertcat(qd, qdd, vdot)) / ca.DM(layout.stall)  # type: ignore[attr-defined]
-    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, v, vdot, m), sym.none], [rate])  # type: ignore[attr-defined]
+    rate = ca.jtimes(sym.tau, ca.vertcat(q, qd, v), ca.vertcat(qd, qdd, vdot)) / ca.DM(layout.stall)
+    F = ca.Function("torque_rate", [ca.vertcat(q, qd, qdd, v, vdot, m), sym.none], [rate])
     iq, iqd, imp = layout.ix[:, :n], layout.ix[:, n:], np.full((1, 1), layout.imp)
     parts = [(W, iq), (W, iqd), (dW, iqd), (W, layout.iv), (dW, layout.iv), (ones_column(count), imp)]
     return layout.group("torque_rate", F, parts, count)

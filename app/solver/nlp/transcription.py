@@ -45,7 +45,7 @@ from app.solver.gains.basis import quadratic_basis, reaches_torque, symbolic_mon
 from app.solver.nlp.allocation import allocation_failed
 from app.solver.nlp.held_envelope import held_envelope_groups
 from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, map_duals
-from app.solver.nlp.layout import Layout, Rows
+from app.solver.nlp.layout import Layout, Rows, Symbols
 from app.solver.nlp.load_rows import limit_groups
 from app.solver.nlp.motion_rows import motion_limit_groups
 from app.solver.nlp.stage import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
@@ -69,27 +69,6 @@ MAX_BUILT_STATES = 8  # NLPs of other refinement-point sets a transcription keep
 # attributes that are the transcription's, not one refinement state's
 _PERSISTENT = frozenset({"p", "family", "time_limit", "hold_seconds", "corners", "_layouts", "_built", "_built_key",
                          "_base_key"})  # fmt: skip
-
-
-@dataclass(frozen=True)
-class _Symbols:
-    """The per-point symbols and functions every constraint group is built from.
-
-    ``z_env = (q, qdot, v, m_p)`` is the input of the envelope and the running cost; ``tau`` is
-    the joint torque (N m) the raw controls ``v`` produce at that point.
-    """
-
-    q: ca.SX
-    qd: ca.SX
-    qdd: ca.SX
-    v: ca.SX
-    m: ca.SX
-    none: ca.SX  # an empty per-point constant
-    tau: ca.SX
-    z_env: ca.SX
-    F_tau: ca.Function  # (q, qdot, v, m_p) -> tau (N m)
-    F_dyn: ca.Function  # (q, qdot, qddot, v, m_p) -> (inverse dynamics - tau) / tau_s
-    F_env: ca.Function  # z_env -> (tau + k qdot) / tau_s, inside [-(1 - margin), 1 - margin]
 
 
 @dataclass(frozen=True)
@@ -175,7 +154,7 @@ class Transcription:
             if f.name != "family":
                 setattr(self, f.name, getattr(self.layout, f.name))
 
-    def _point_functions(self) -> _Symbols:
+    def _point_functions(self) -> Symbols:
         """The torque of the raw controls, the scaled dynamics residual and the scaled envelope
         expression at one point (recursive Newton-Euler for the inverse dynamics: far fewer
         operations than the Lagrangian form)."""
@@ -186,7 +165,7 @@ class Transcription:
         tau = self._torque_expr(q, qd, v, m, arm.mass_matrix(q, m))
         res = arm.inverse_dynamics(q, qd, a, m) - tau
         z_env = ca.vertcat(q, qd, v, m)
-        return _Symbols(
+        return Symbols(
             q=q,
             qd=qd,
             qdd=a,
@@ -200,7 +179,7 @@ class Transcription:
             F_env=ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)]),
         )
 
-    def _dynamics_groups(self, sym: _Symbols) -> list:
+    def _dynamics_groups(self, sym: Symbols) -> list:
         """``q' = qdot`` (affine) and ``D(q) qdd + C + G = u`` at the collocation roots, plus the
         dynamics at t = 0 (node tau_0 of element 0 enters no collocation equation; pinning it
         makes the exported u_ff(0) the consistent torque, not an arbitrary point of the envelope)."""
@@ -261,7 +240,7 @@ class Transcription:
         self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
         return _BetweenNodes(*self.layout.element_point_maps(mids))
 
-    def _envelope_groups(self, sym: _Symbols, between: _BetweenNodes) -> list:
+    def _envelope_groups(self, sym: Symbols, between: _BetweenNodes) -> list:
         """The torque envelope, scaled by the stall torque, at every distinct node (Radau:
         element starts after the first coincide with the previous element's last root, and
         ``x_f`` with the last root) and between nodes, where it is the torque the plant needs to
@@ -299,7 +278,7 @@ class Transcription:
         W, _, count = self.layout.element_point_maps(inner)
         return [affine(self.layout.group("tol_mid", identity_function(self.n), [(W, self.ix[:, : self.n])], count))]
 
-    def _objective(self, sym: _Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
+    def _objective(self, sym: Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
         """The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` at every column, its quadrature
         weights ``wq`` (s) and, for Galerkin, a constant ridge Hessian on the coefficients.
 
@@ -329,7 +308,7 @@ class Transcription:
         return run, wq, H0
 
     def _assemble(
-        self, groups: list, run: PointGroup, wq: np.ndarray, H0: sps.csr_matrix | None, sym: _Symbols
+        self, groups: list, run: PointGroup, wq: np.ndarray, H0: sps.csr_matrix | None, sym: Symbols
     ) -> None:
         """The structured NLP with objective ``-w_payload m_p + w_effort J / J_scale`` (+ ridge),
         the slices of ``g`` per group, the torque at every column and the iteration callback."""
