@@ -24,7 +24,7 @@ import pytest
 from app.schemas.study import StudyRequest
 from app.services import studies
 from app.settings import Settings
-from app.solver import cache
+from app.solver.nlp import cache
 from app.solver.pipeline import solve_job
 from tests.api.harness import small_job
 
