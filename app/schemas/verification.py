@@ -2,7 +2,7 @@
 cases and each design attempt's): one independent simulation of the exported gain table on a
 plant that shares no code with the NLP (README, "The result document"). Units: s, rad, N m, Hz.
 
-The solver builds the figures as dicts (:func:`app.solver.verification.verify_table`, completed
+The solver builds the figures as dicts (:func:`app.solver.verify.verification.verify_table`, completed
 by :mod:`app.solver.run`); these models read them and are what every other module reads.
 The models stay open (``extra="allow"``): a robust design attempt adds its worst-case figures
 over the scenarios, a run that stopped early says until when it simulated.

@@ -6,7 +6,7 @@ Stages, for every job:
    bound for every controller; also the static-holding bound (no NLP).
 2. the chosen family:
 
-   * ``hjb-tracking`` (default): the design loop of :mod:`app.solver.tracking` (margins,
+   * ``hjb-tracking`` (default): the design loop of :mod:`app.solver.design.tracking` (margins,
      payload back-off, minimum-effort design, Riccati coefficients, verification, up to
      ``max_attempts`` times); the first attempt that verifies is the result.
    * ``open-loop``: the bound's own torque history as a pure feedforward table.
@@ -34,21 +34,22 @@ from app.schemas import (
 )
 from app.schemas.result import Bounds, Infeasibility, ResultDocument, ResultStatus, RobustnessCase
 from app.schemas.robust import RobustReport
-from app.solver import cache, load_limits, report
-from app.solver.basis import monomial_name, quadratic_basis, reaches_torque
-from app.solver.controllers import galerkin_table, open_loop_table
+from app.solver import report
+from app.solver.design.controllers import galerkin_table, open_loop_table
+from app.solver.design.tracking import TrackingDesign
 from app.solver.errors import TIME_LIMIT_STATUSES, Cancelled, StageTimeLimit
-from app.solver.gains import GainTable
-from app.solver.motion_limits import binding_rows
-from app.solver.nlp import NlpResult, StageSettings
-from app.solver.problem import Problem, build_problem, job_errors, validate_job
+from app.solver.gains.basis import monomial_name, quadratic_basis, reaches_torque
+from app.solver.gains.table import GainTable
+from app.solver.nlp import cache, load_rows
+from app.solver.nlp.motion_rows import binding_rows
+from app.solver.nlp.stage import NlpResult, StageSettings
+from app.solver.nlp.transcription import Transcription
+from app.solver.problem.build import Problem, build_problem, job_errors, validate_job
+from app.solver.problem.static_bound import static_dlcc
 from app.solver.progress import ProgressCallback
-from app.solver.robust import Uncertainty, uncertainty_of
-from app.solver.robust_design import RobustDesign, robust_bound_kg
+from app.solver.robust.robust import Uncertainty, uncertainty_of
+from app.solver.robust.robust_design import RobustDesign, robust_bound_kg
 from app.solver.run import Run
-from app.solver.static_bound import static_dlcc
-from app.solver.tracking import TrackingDesign
-from app.solver.transcription import Transcription
 
 __all__ = ["solve", "solve_job", "validate_job", "job_errors"]
 
@@ -121,7 +122,8 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     if not uncertainty.empty and out.status == ResultStatus.succeeded:
         out = _robust(problem, run, open_loop, bound, fixed, out, uncertainty)
     out.bounds = Bounds(open_loop_dlcc_kg=m_open_loop, static_dlcc_kg=static)
-    limits = load_limits.binding_intervals(open_loop, bound) + binding_rows(open_loop, bound)
+    layout, rows = open_loop.layout, open_loop.rows
+    limits = load_rows.binding_intervals(layout, rows, bound) + binding_rows(layout, rows, open_loop.p, bound)
     out.binding = (limits + report.binding_intervals(problem, bound))[:20]
     if out.dlcc_kg is not None and m_open_loop > 0:
         out.ratio_to_open_loop = out.dlcc_kg / m_open_loop

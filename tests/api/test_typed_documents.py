@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from app.schemas import GainTableDocument, ResultDocument, Series
-from app.solver.gains import GainTable
+from app.solver.gains.table import GainTable
 from app.solver.pipeline import solve_job
 from tests.api.harness import AUTH, Service, quick_job
 
