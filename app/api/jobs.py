@@ -21,12 +21,13 @@ from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.http.examples import JOB_EXAMPLES
 from app.http.views import API_PREFIX, JobList, JobView, job_view, responses
 from app.schemas import GainTableDocument, JobDocument, JobStatus, ResultDocument
+from app.schemas.ids import ID_PATTERN
 from app.services import controller_download, downloads, jobs
 from app.services.errors import Conflict
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=OffLoopBodyRoute)
 
-JobId = Annotated[str, Path(description="Job id (UUID).", pattern=r"^[0-9A-Za-z-]{1,64}$")]
+JobId = Annotated[str, Path(description="Job id (UUID).", pattern=ID_PATTERN)]
 
 
 @router.post(

@@ -16,13 +16,14 @@ from app.api.offloop_body import OffLoopBodyRoute
 from app.db.studies import StudyStore
 from app.http.deps import QueueDep, ReadAuth, SettingsDep, StoreDep, WriteAuth
 from app.http.views import API_PREFIX, responses
+from app.schemas.ids import ID_PATTERN
 from app.schemas.study import StudyList, StudyRequest, StudyView
 from app.services import studies
 from app.services.errors import DocumentRejected
 
 router = APIRouter(prefix="/studies", tags=["studies"], route_class=OffLoopBodyRoute)
 
-StudyId = Annotated[str, Path(description="Study id (UUID).", pattern=r"^[0-9A-Za-z-]{1,64}$")]
+StudyId = Annotated[str, Path(description="Study id (UUID).", pattern=ID_PATTERN)]
 
 
 def _store(store: StoreDep) -> StudyStore:

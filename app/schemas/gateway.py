@@ -12,6 +12,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.schemas.ids import ID_PATTERN
+
 DEFAULT_BAUDRATE = 1_000_000
 
 _CONTROL = frozenset({chr(c) for c in range(0x20)} | {"\x7f"})
@@ -69,7 +71,7 @@ class GatewayRunRequest(RunRequest):
     )
     job_id: str | None = Field(
         None,
-        pattern=r"^[0-9A-Za-z-]{1,64}$",
+        pattern=ID_PATTERN,
         description="RUN only if the armed slot holds this job's gain table (its CRC-32); else 409, nothing "
         "sent. At most one of `expected_crc` and `job_id`; without either the slot is run as armed.",
     )

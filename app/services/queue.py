@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 
 from huey import Huey, RedisHuey, SqliteHuey
 
+from app.schemas.ids import is_id
 from app.settings import Settings
 
 log = logging.getLogger("dlcc.worker")
 
-JOB_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
 FRONT_PRIORITY = 10.0  # SQLite storage: served before ordinary messages
 
 
@@ -40,7 +39,7 @@ def decode(data: bytes | str | None) -> str | None:
     except (ValueError, UnicodeDecodeError):
         return None
     job_id = body.get("job_id") if isinstance(body, dict) else None
-    if isinstance(job_id, str) and JOB_ID.match(job_id):
+    if is_id(job_id):
         return job_id
     return None
 

@@ -32,12 +32,13 @@ from app.http.errors import validation_response
 from app.http.views import json_body, page_responses
 from app.schemas import format_validation_errors
 from app.schemas.gateway import DEFAULT_BAUDRATE, DeployRequest, GatewayTarget, RunRequest
+from app.schemas.ids import ID_PATTERN
 from app.services import deploy as deploy_service
 from app.services import devices
 
 router = APIRouter(tags=["web"])
 SCRIPT = page_responses(200, 400, 401, 403, 404, 409, 413, 422, 429, 502, 504, media="application/json")
-JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+JobId = Annotated[str, PathParam(pattern=ID_PATTERN)]
 Baud = Annotated[int, Query(ge=1200, le=20_000_000)]
 DeviceId = Annotated[int, Query(ge=0, le=252)]
 

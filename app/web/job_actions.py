@@ -18,12 +18,13 @@ from starlette.concurrency import run_in_threadpool
 
 from app.http.deps import TOKEN_REFUSED, PageFormAuth, SettingsDep, StoreDep
 from app.http.views import form_body, page_responses
+from app.schemas.ids import ID_PATTERN
 from app.services import jobs
 from app.services.errors import Conflict, NotFound
 from app.web.routes import render_job_page
 
 router = APIRouter(tags=["web"])
-JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+JobId = Annotated[str, PathParam(pattern=ID_PATTERN)]
 
 
 @router.post(

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import re
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -40,6 +39,7 @@ from app.http import urdf_upload
 from app.http.deps import TOKEN_REFUSED, PageFormAuth, QueueDep, ReadAuth, SettingsDep, StoreDep
 from app.http.security import page_csrf, set_session_cookie
 from app.http.views import API_PREFIX, form_body, job_view, page_responses, responses
+from app.schemas.ids import ID_PATTERN, is_id
 from app.schemas.verification import figures_of
 from app.services import as_deployed, jobs
 from app.services import deploy as deploy_service
@@ -77,12 +77,11 @@ router = APIRouter(tags=["web"])
 router.include_router(deploy.router)
 plots_router = APIRouter(prefix=f"{API_PREFIX}/jobs", tags=["plots"])
 compare_router = APIRouter(prefix=f"{API_PREFIX}/compare", tags=["plots"])
-JobId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+JobId = Annotated[str, PathParam(pattern=ID_PATTERN)]
 # ``ids`` parameters accepted (a list page's checkboxes, at most 100 rows; six are used): 2000
 # allowed a refused URL of 160 kB, and the server closed such connections before the client had
 # read the 422 (a reset, seen by the fuzz test under load).
 MAX_IDS_PARAMS = 100
-JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 
 
 def static_files() -> StaticFiles:
@@ -281,7 +280,7 @@ def compare(
     jobs = []
     missing = 0
     for i in dict.fromkeys(wanted):
-        job = store.get_summary(i, document=True) if JOB_ID.fullmatch(i) else None
+        job = store.get_summary(i, document=True) if is_id(i) else None
         if job is None:
             missing += 1  # counted, never echoed: the page shows no text of the caller's choosing
         else:
@@ -339,7 +338,7 @@ def get_overlay_plot(
     if name not in plot_overlay.OVERLAYS:
         known = ", ".join(plot_overlay.OVERLAYS)
         raise HTTPException(status_code=404, detail=f"no overlay plot '{name}'; plots: {known}")
-    wanted = [i for i in dict.fromkeys(_wanted(ids)) if JOB_ID.fullmatch(i)]
+    wanted = [i for i in dict.fromkeys(_wanted(ids)) if is_id(i)]
     found = [job for i in wanted if (job := store.get_summary(i))]
     if not found:
         raise HTTPException(status_code=404, detail="none of the requested jobs was found")

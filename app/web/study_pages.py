@@ -22,6 +22,7 @@ from starlette.concurrency import run_in_threadpool
 from app.db.studies import StudyStore
 from app.http.deps import ReadAuth, StoreDep
 from app.http.views import API_PREFIX, page_responses, responses
+from app.schemas.ids import ID_PATTERN
 from app.schemas.study import axis_label, is_load_diagram
 from app.services import studies
 from app.web import study_plots
@@ -29,7 +30,7 @@ from app.web.routes import page
 
 router = APIRouter(tags=["web"])
 plot_router = APIRouter(prefix=f"{API_PREFIX}/studies", tags=["studies"])
-StudyId = Annotated[str, PathParam(pattern=r"^[0-9A-Za-z-]{1,64}$")]
+StudyId = Annotated[str, PathParam(pattern=ID_PATTERN)]
 PAGE_SIZE = 50
 
 
