@@ -10,7 +10,9 @@ reported as kind ``memory``) or kills the process, and either way the job fails 
 - ``{"type": "progress", "stage", "fraction", "iteration", "message"}`` (throttled)
 - ``{"type": "result", "result": {...}}``: the result document, serialised once here through
   :class:`app.schemas.ResultDocument` (so what the store keeps is a well-formed document)
-- ``{"type": "error", "kind": "spec" | "memory" | <exception name>, "field", "message"}``
+- ``{"type": "error", "kind": "spec" | "memory" | <exception name>, "field", "message"}``: for
+  an exception name, ``message`` is public (:mod:`app.schemas.errors`) and ``traceback`` the
+  exception's own text, for the worker's log
 
 The supervisor owns cancellation and the time limit: it kills this process. Once it has sent
 its final message the process ends at once (:func:`exit_now`, no interpreter finalization), and a
@@ -142,18 +144,20 @@ def main(argv: list[str]) -> int:
         channel.send({"type": "error", "kind": "memory", "message": f"memory limit exceeded ({limit} bytes)"})
         return 3
     except Exception as exc:  # reported to the supervisor, which records the job as failed
+        from app.schemas.errors import PublicError, internal_reason
         from app.solver.errors import SpecError
 
         if limit and is_memory_failure(f"{type(exc).__name__}: {exc}"):
             channel.send({"type": "error", "kind": "memory", "message": f"{type(exc).__name__}: {exc}"[:2000]})
         elif isinstance(exc, SpecError):
             channel.send({"type": "error", "kind": "spec", "field": exc.field, "message": exc.reason})
-        else:
+        else:  # the exception's own words only in the traceback, which the supervisor logs
+            public = exc.reason if isinstance(exc, PublicError) else internal_reason(type(exc).__name__)
             channel.send(
                 {
                     "type": "error",
                     "kind": type(exc).__name__,
-                    "message": f"{type(exc).__name__}: {exc}",
+                    "message": public,
                     "traceback": traceback.format_exc()[-4000:],
                 }
             )

@@ -23,6 +23,7 @@ from typing import Any
 
 from app.db.models import JobStatus
 from app.db.repo import Claim, JobStore
+from app.schemas.errors import public_error
 from app.services import downloads
 from app.settings import Settings
 from worker.backoff import Backoff
@@ -260,9 +261,13 @@ class Attempt:
             if status == JobStatus.infeasible:
                 error = str((result.get("infeasibility") or {}).get("reason") or result.get("message") or "")
             elif status == JobStatus.failed:
-                error = str(result.get("message") or "solver reported failure")
-                if self.settings.job_memory_limit and is_memory_failure(error):
-                    error = f"{self._memory_reason()} ({error[:300]})"
+                said = str(result.get("message") or "solver reported failure")
+                error = public_error(said) or said
+                if self.settings.job_memory_limit and is_memory_failure(said):
+                    error = f"{self._memory_reason()} ({said[:300]})"
+                elif error != said:  # the exception the pipeline caught: its words to the log only
+                    log.error("job %s: solver failed: %s", self.claim.job_id, said)
+                    result = {**result, "message": error}
             if not self._finish(status, result, error or None):
                 return "lost"  # someone else owns the job now: its result is theirs to write
             return status

@@ -3,28 +3,14 @@ adapters in :mod:`app.http.errors` turn them into responses); none of them is an
 
 from __future__ import annotations
 
-import re
-
+from app.schemas.errors import PublicError
+from app.schemas.errors import public_error as public_error  # the services' name for it
 from app.schemas.gateway import DeploymentOutcome
 
-_EXCEPTION_TEXT = re.compile(r"^\s*([A-Za-z_][\w.]*(?:Error|Exception|Exit|Interrupt|Warning))\b\s*(?::|$)")
 
-
-def public_error(text: str | None) -> str | None:
-    """``text`` as a client may read it: an exception's own words (``AttributeError: 'NoneType'
-    ...``, a traceback) become a reason naming only the exception class; anything else is kept."""
-    if not text:
-        return text
-    if "Traceback (most recent call last)" in text:
-        return "internal error in the solver; the details are in the worker's log"
-    match = _EXCEPTION_TEXT.match(text)
-    if match is None:
-        return text
-    return f"internal error in the solver ({match.group(1).rsplit('.', 1)[-1]}); the details are in the worker's log"
-
-
-class ServiceError(Exception):
-    """Base class: ``status`` is the HTTP status an adapter answers with, ``detail`` the words."""
+class ServiceError(PublicError):
+    """Base class: ``status`` is the HTTP status an adapter answers with, ``detail`` (= ``reason``)
+    the words."""
 
     status = 500
 
