@@ -44,25 +44,12 @@ log = logging.getLogger("dlcc.api.checking")
 QUEUE_FACTOR = 4
 STARTS_KEPT = 256
 CPU_POLL_S = 0.2  # how often a running check's CPU time is read
-CRASHED = "could not be checked ("
-CRASH_REASON = "the document could not be checked (an internal error, logged on the server)"
 
 
 class CheckBusy(ServiceError):
     """Too many documents waiting to be checked: retry later (503, ``Retry-After``)."""
 
     status = 503
-
-
-def public_problems(problems: list[tuple[str, str]]) -> list[tuple[str, str]]:
-    """The problems as a client may see them: a crashed check's exception text is replaced."""
-    out = []
-    for field, reason in problems:
-        if field == "(document)" and CRASHED in reason:
-            log.error("document check crashed: %s", reason)
-            reason = CRASH_REASON
-        out.append((field, reason))
-    return out
 
 
 _started: Any = None  # in a pool process: the queue its checks announce themselves on
@@ -76,11 +63,10 @@ def _announce(task: int) -> None:
 
 def _one(document: Any, settings: Settings) -> validation.CheckedDocument:
     try:
-        checked = validation.check(document, settings)
+        return validation.check(document, settings)
     except Exception:  # validation promises not to raise; if it does, the caller gets a reason
         log.exception("document check raised")
-        return validation.CheckedDocument(None, [("(document)", CRASH_REASON)])
-    return validation.CheckedDocument(checked.job, public_problems(checked.problems))
+        return validation.CheckedDocument(None, [("(document)", validation.CRASH_REASON)])
 
 
 def check_in_worker(document: Any, settings: Settings, task: int = 0) -> validation.CheckedDocument:

@@ -35,6 +35,7 @@ PRESET_JOINTS = 2
 PRESET_LINKS = 2
 BYTES_PER_NUMBER = 20
 SERIES_SAMPLES = 400
+CRASH_REASON = "the document could not be checked (an internal error, logged on the server)"
 
 log = logging.getLogger("dlcc.services")
 
@@ -85,10 +86,8 @@ def check(document: Any, settings: Settings | None) -> CheckedDocument:
     except SpecError as exc:
         return CheckedDocument(job, [(exc.field, exc.reason)])
     except Exception as exc:  # a solver check crashed: still the caller's document we could not use
-        log.exception("build_problem raised %s", type(exc).__name__)
-        return CheckedDocument(
-            job, [("(document)", f"the document could not be checked ({type(exc).__name__}: {exc})")]
-        )
+        log.exception("build_problem raised %s", type(exc).__name__)  # its words here, never in the answer
+        return CheckedDocument(job, [("(document)", CRASH_REASON)])
     return CheckedDocument(job, [])
 
 
