@@ -72,7 +72,10 @@ def test_a_study_over_the_work_cap_is_refused(tmp_path: Path) -> None:
 
 def test_the_estimate_bounds_a_measured_solve_from_above() -> None:
     """The seed job solved here (its robustness runs in forked children, counted too): the
-    estimate is at least the CPU time used and at most 10x it."""
+    estimate is at least the CPU time used and at most 20x it. It is an upper estimate (every
+    design attempt the document allows is counted, where the seed needs one), and its constants
+    must stay upper bounds on slower cores than this test runs on, so the ratio varies with the
+    machine."""
     from app.solver.pipeline import solve_job
 
     doc = copy.deepcopy(SEED)
@@ -83,4 +86,4 @@ def test_the_estimate_bounds_a_measured_solve_from_above() -> None:
     kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = time.process_time() - own0 + (kids1.ru_utime - kids0.ru_utime) + (kids1.ru_stime - kids0.ru_stime)
     assert result["status"] == "succeeded"
-    assert cpu <= estimate <= 10 * cpu, (cpu, estimate)
+    assert cpu <= estimate <= 20 * cpu, (cpu, estimate)
