@@ -15,7 +15,7 @@ import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.api.harness import AUTH, Service, quick_job, slow_job, small_job  # noqa: E402
+from tests.api.harness import AUTH, Service, quick_job, slow_job, small_job
 
 __all__ = [
     "AUTH",

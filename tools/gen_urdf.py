@@ -53,7 +53,7 @@ def _f(x: float) -> str:
     return f"{0.0 if abs(x) < 1e-12 else x:.10g}"
 
 
-def _vec(v) -> str:  # noqa: ANN001
+def _vec(v) -> str:
     return " ".join(_f(float(x)) for x in v)
 
 

@@ -90,7 +90,7 @@ def _warm(started: Any = None) -> None:
     global _started
     _started = started
     os.nice(CHECK_NICE)
-    import app.solver.problem.build  # noqa: F401
+    import app.solver.problem.build
     import app.solver.robots.urdf  # noqa: F401
 
 

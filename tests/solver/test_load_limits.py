@@ -55,7 +55,7 @@ def _robot(links: list[tuple[float, float, float, float]], com: tuple[float, flo
     }
 
 
-def _casadi_wrench(robot: dict):  # noqa: ANN202
+def _casadi_wrench(robot: dict):
     arm = arm_from_spec(robot)
     n = arm.dof
     q, qd, qdd, m = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n), ca.SX.sym("m")
@@ -63,7 +63,7 @@ def _casadi_wrench(robot: dict):  # noqa: ANN202
     return ca.Function("w", [q, qd, qdd, m], [F, M])
 
 
-def _pinocchio_wrench(links, com, izz, m, q, qd, qdd) -> tuple[np.ndarray, float]:  # noqa: ANN001
+def _pinocchio_wrench(links, com, izz, m, q, qd, qdd) -> tuple[np.ndarray, float]:
     """The oracle: the chain in pinocchio (revolute z joints), the body on an extra joint at the tool
     point held at rest; ``data.f`` of that joint (its frame = the last link's, origin the tool
     point) rotated to the base is the force, its z component the moment about the tool point."""

@@ -23,7 +23,7 @@ def _doc(name: str, elements: int) -> dict:
     return doc
 
 
-def _autodiff(tr: Transcription):  # noqa: ANN202
+def _autodiff(tr: Transcription):
     w, p, f, g = (tr.nlp[k] for k in ("x", "p", "f", "g"))
     lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", tr.ng)
     J = ca.Function("J", [w, p], [g, ca.jacobian(g, w)])
@@ -40,7 +40,7 @@ CASES = [
 
 
 @pytest.mark.parametrize(("name", "family", "elements", "disc"), CASES)
-def test_structured_derivatives_equal_automatic_ones(name, family, elements, disc) -> None:  # noqa: ANN001
+def test_structured_derivatives_equal_automatic_ones(name, family, elements, disc) -> None:
     doc = _doc(name, elements)
     doc["discretization"].update(disc)
     tr = Transcription(build_problem(validate_job(doc)), family)

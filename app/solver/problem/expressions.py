@@ -57,7 +57,7 @@ def _finite(value: float, field: str) -> float:
     return value
 
 
-def _build(node: ast.AST, t: ca.SX, params: Mapping[str, float], field: str):  # noqa: C901
+def _build(node: ast.AST, t: ca.SX, params: Mapping[str, float], field: str):
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, int | float):
             raise SpecError(field, f"only numbers are allowed as constants, not {node.value!r}")

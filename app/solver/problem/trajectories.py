@@ -169,7 +169,7 @@ def build_reference(spec, arm: PlanarArm) -> Reference:
     raise SpecError("trajectory.type", "unsupported trajectory type")  # pragma: no cover
 
 
-def _piecewise_cubic(spline, t: ca.SX) -> ca.SX:  # noqa: ANN001 - scipy CubicSpline
+def _piecewise_cubic(spline, t: ca.SX) -> ca.SX:
     """A scipy cubic spline as a CasADi expression (nested if_else over the segments)."""
     x = spline.x
     c = spline.c  # (4, segments, dof)

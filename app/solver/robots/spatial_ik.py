@@ -45,7 +45,7 @@ def ik_work(joints: int, targets: int, point_to_point: bool = False) -> int:
     return starts * NFEV_PER_JOINT * joints * joints
 
 
-def _bounds(arm, n: int) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+def _bounds(arm, n: int) -> tuple[np.ndarray, np.ndarray]:
     lo = np.full(n, -np.inf)
     hi = np.full(n, np.inf)
     for k, lim in enumerate(getattr(arm, "limits", ()) or ()):
@@ -55,10 +55,10 @@ def _bounds(arm, n: int) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
 
 
 def solve_ik(
-    arm,  # noqa: ANN001 - a model with dof, tool_position, tool_pose, limits
-    position,  # noqa: ANN001
-    rpy=None,  # noqa: ANN001
-    seed=None,  # noqa: ANN001
+    arm,
+    position,
+    rpy=None,
+    seed=None,
     field: str = "trajectory",
     restarts: int = FIRST_RESTARTS,
 ) -> np.ndarray:
@@ -133,10 +133,10 @@ def solve_ik(
 
 
 def solve_path_ik(
-    arm,  # noqa: ANN001
+    arm,
     points: np.ndarray,
-    rpy=None,  # noqa: ANN001
-    seed=None,  # noqa: ANN001
+    rpy=None,
+    seed=None,
     field: str = "trajectory.points",
 ) -> np.ndarray:
     """IK of successive targets, each seeded with the previous solution (one branch)."""
