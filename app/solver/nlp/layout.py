@@ -1,12 +1,11 @@
 """What the helpers of a :class:`~app.solver.nlp.transcription.Transcription` read of it.
 
 :class:`Layout` is the decision vector ``w = (X, V, m_p)`` and the mesh it lives on: the groups of
-:mod:`held_envelope`, :mod:`load_rows` and :mod:`motion_rows` are built from it and the per-point
-:class:`Symbols`. :class:`Rows` is
-the constraint vector ``g`` of one built NLP (the group slices and the times of the points they
-bound): :mod:`stage_bounds`, the limits' bounds and binding rows and :mod:`hold_refinement` read
-it. Both are frozen; the helpers return groups, maps, times and bounds, and the transcription
-keeps them.
+:mod:`collocation_rows`, :mod:`held_envelope`, :mod:`load_rows` and :mod:`motion_rows` are built
+from it and the per-point :class:`Symbols`. :class:`Rows` is the constraint vector ``g`` of one
+built NLP (the group slices and the times of the points they bound): :mod:`stage_bounds`, the
+limits' bounds and binding rows and :mod:`hold_refinement` read it. Both are frozen; the helpers
+return groups, maps, times and bounds, and the transcription keeps them.
 """
 
 from __future__ import annotations

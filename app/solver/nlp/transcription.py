@@ -34,7 +34,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import fields, replace
 from typing import Any
 
 import casadi as ca
@@ -43,6 +43,13 @@ import scipy.sparse as sps
 
 from app.solver.gains.basis import quadratic_basis, reaches_torque, symbolic_monomial, velocity_gradient_matrix
 from app.solver.nlp.allocation import allocation_failed
+from app.solver.nlp.collocation_rows import (
+    CHECKS_PER_INTERVAL,
+    continuity_groups,
+    dynamics_groups,
+    envelope_groups,
+    tolerance_groups,
+)
 from app.solver.nlp.held_envelope import held_envelope_groups
 from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, map_duals
 from app.solver.nlp.layout import Layout, Rows, Symbols
@@ -50,33 +57,15 @@ from app.solver.nlp.load_rows import limit_groups
 from app.solver.nlp.motion_rows import motion_limit_groups
 from app.solver.nlp.stage import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
 from app.solver.nlp.stage_bounds import stage_bounds
-from app.solver.nlp.structured import (
-    PointGroup,
-    StructuredNlp,
-    affine,
-    difference_function,
-    identity_function,
-    ones_column,
-    select_columns,
-)
+from app.solver.nlp.structured import PointGroup, StructuredNlp, ones_column, select_columns
 from app.solver.problem.build import Problem
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
 GALERKIN_RIDGE = 1e-3
-CHECKS_PER_INTERVAL = 1  # envelope and tolerance checks between consecutive nodes
-TOLERANCE_CHECKS = 5  # tolerance checks between nodes (the C1 q polynomial bulged 2.6 % between 3)
 MAX_BUILT_STATES = 8  # NLPs of other refinement-point sets a transcription keeps (Transcription._switch)
 # attributes that are the transcription's, not one refinement state's
 _PERSISTENT = frozenset({"p", "family", "time_limit", "hold_seconds", "corners", "_layouts", "_built", "_built_key",
                          "_base_key"})  # fmt: skip
-
-
-@dataclass(frozen=True)
-class _BetweenNodes:
-    """Linear maps from the node columns to the points between nodes (``mid_times``)."""
-    W: sps.csr_matrix  # value of the element polynomial, (N * nm, columns)
-    dW: sps.csr_matrix  # its time derivative (1/s)
-    count: int  # N * nm
 
 
 class Transcription:
@@ -85,8 +74,9 @@ class Transcription:
     Built once per family and reused by every stage (the stage settings only change bounds and
     the two objective weights). The construction runs the steps below in order; each adds its
     constraint groups in the order of ``g``: kinematics and dynamics at the roots, continuity,
-    the envelope at the nodes and between them, the tolerance band between nodes, and the job's
-    flange and RMS limits when it sets them (:mod:`load_rows`).
+    the envelope at the nodes and between them (:mod:`collocation_rows`), the held torque's
+    envelope (:mod:`held_envelope`), the tolerance band between nodes, and the job's flange and
+    RMS limits and motion limits when it sets them (:mod:`load_rows`, :mod:`motion_rows`).
     """
 
     def __init__(
@@ -119,12 +109,12 @@ class Transcription:
         self._layout()
         layout, p = self.layout, self.p
         sym = self._point_functions()
-        between = self._between_node_maps()
-        groups = [*self._dynamics_groups(sym), *self._continuity_groups(), *self._envelope_groups(sym, between)]
+        envelope, self.env_nodes, self.mid_times = envelope_groups(layout, p.arm, sym)
+        groups = [*dynamics_groups(layout, sym), *continuity_groups(layout), *envelope]
         held, self.hold_functions, self.hold_times = held_envelope_groups(
             layout, p.arm, self._rate_hz(), self.hold_seconds, self.extra_hold_times, sym, self.corners
         )
-        tolerance = self._tolerance_groups()
+        tolerance, self.tol_times = tolerance_groups(layout)
         limits, self.load_limits, self.flange_times = limit_groups(layout, p, sym)
         motion, self.motion_times = motion_limit_groups(layout, p, sym, CHECKS_PER_INTERVAL)
         self.motion_groups = {gr.name: gr for gr in motion}
@@ -178,105 +168,6 @@ class Transcription:
             F_dyn=ca.Function("dyn", [ca.vertcat(q, qd, a, v, m), none], [res / ca.DM(self.stall)]),
             F_env=ca.Function("env", [z_env, none], [(tau + ca.DM(self.slope) * qd) / ca.DM(self.stall)]),
         )
-
-    def _dynamics_groups(self, sym: Symbols) -> list:
-        """``q' = qdot`` (affine) and ``D(q) qdd + C + G = u`` at the collocation roots, plus the
-        dynamics at t = 0 (node tau_0 of element 0 enters no collocation equation; pinning it
-        makes the exported u_ff(0) the consistent torque, not an arbitrary point of the envelope)."""
-        n, N, K, K1, ncol = self.n, self.N, self.K, self.K1, self.ncol
-        col, h = self.grid.colloc, self.grid.h
-        roots = np.array([i * K1 + 1 + j for i in range(N) for j in range(K)])
-        NK = N * K
-        sel_roots = select_columns(roots, ncol)
-        d_roots = sps.lil_matrix((NK, ncol))  # time derivative at the roots
-        for i in range(N):
-            for j in range(K):
-                d_roots[i * K + j, i * K1 : (i + 1) * K1] = col.derivative[:, j] / h
-        d_roots = d_roots.tocsr()
-        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        # q' = qdot everywhere, not only at the roots (there they disagreed by up to ~1 rad/s
-        # between roots on a bound): q' has degree K - 1, so with the K root equations it is
-        # enough that qdot has no tau^K term (one row per element). The same motions as
-        # q' = qdot also at the element start, whose row (nearly a combination of the root
-        # rows) took IPOPT 490 bound-stage iterations at N = 160 instead of 44. Scaled by
-        # 1/h like the root rows: unscaled, IPOPT's restoration phase took ~2x longer to prove a
-        # stage infeasible (bisection, halved margins).
-        lead = sps.lil_matrix((N, ncol))
-        for i in range(N):
-            lead[i, i * K1 : (i + 1) * K1] = col.leading / h
-        d_kin = sps.vstack([d_roots, sps.csr_matrix((N, ncol))]).tocsr()
-        sel_kin = sps.vstack([sel_roots, lead.tocsr()]).tocsr()
-        kin = affine(self.layout.group("kin", difference_function(n), [(d_kin, iq), (sel_kin, iqd)], NK + N))
-        dyn_parts = [(sel_roots, iq), (sel_roots, iqd), (d_roots, iqd), (sel_roots, self.iv), (ones_column(NK), imp)]
-        dyn = self.layout.group("dyn", sym.F_dyn, dyn_parts, NK)
-        d0 = sps.lil_matrix((1, ncol))
-        d0[0, :K1] = col.basis_derivative_at(np.array([0.0]))[0] / h
-        s0 = select_columns(np.array([0]), ncol)
-        dyn0_parts = [(s0, iq), (s0, iqd), (d0.tocsr(), iqd), (s0, self.iv), (ones_column(1), imp)]
-        return [kin, dyn, self.layout.group("dyn0", sym.F_dyn, dyn0_parts, 1)]
-
-    def _continuity_groups(self) -> list:
-        """The start of element i+1 (or ``x_f``) equals the end of element i, for the states and
-        for the control (or coefficient) polynomials."""
-        n, N, K1, ncol = self.n, self.N, self.K1, self.ncol
-        E_start = sps.lil_matrix((N, ncol))
-        E_end = sps.lil_matrix((N, ncol))
-        for i in range(N):
-            E_start[i, (i + 1) * K1 if i < N - 1 else self.nodes] = 1.0
-            E_end[i, i * K1 : (i + 1) * K1] = self.grid.colloc.end
-        E_start, E_end = E_start.tocsr(), E_end.tocsr()
-        group = self.layout.group
-        return [
-            affine(group("cont_x", difference_function(2 * n), [(E_start, self.ix), (E_end, self.ix)], N)),
-            affine(group("cont_v", difference_function(self.nv), [(E_start, self.iv), (E_end, self.iv)], N)),
-        ]
-
-    def _between_node_maps(self) -> _BetweenNodes:
-        """Where the envelope is checked between nodes: ``CHECKS_PER_INTERVAL`` points per gap
-        (open-loop also at tau = 0). Sets ``mid_times`` (s)."""
-        N, h = self.N, self.grid.h
-        inner = self.grid.colloc.between_nodes(CHECKS_PER_INTERVAL)
-        mids = np.concatenate([[0.0], inner]) if self.family == "open-loop" else inner
-        self.mid_times = ((np.arange(N)[:, None] + mids[None, :]) * h).ravel()
-        return _BetweenNodes(*self.layout.element_point_maps(mids))
-
-    def _envelope_groups(self, sym: Symbols, between: _BetweenNodes) -> list:
-        """The torque envelope, scaled by the stall torque, at every distinct node (Radau:
-        element starts after the first coincide with the previous element's last root, and
-        ``x_f`` with the last root) and between nodes, where it is the torque the plant needs to
-        follow the state polynomial (open-loop: inverse dynamics; Galerkin: the law with
-        interpolated coefficients). Sets ``env_nodes``."""
-        n, N, K1, ncol = self.n, self.N, self.K1, self.ncol
-        if self.grid.colloc.end_is_node:
-            env_nodes = [0] + [i * K1 + j for i in range(N) for j in range(1, K1)]
-        else:
-            env_nodes = list(range(self.nodes + 1))
-        self.env_nodes = np.array(env_nodes)
-        ne = len(env_nodes)
-        se = select_columns(self.env_nodes, ncol)
-        iq, iqd, imp = self.ix[:, :n], self.ix[:, n:], np.full((1, 1), self.imp)
-        env = self.layout.group("env", sym.F_env, [(se, iq), (se, iqd), (se, self.iv), (ones_column(ne), imp)], ne)
-        W, dW, count = between.W, between.dW, between.count
-        if self.family == "open-loop":
-            tau_mid = self.p.arm.inverse_dynamics(sym.q, sym.qd, sym.qdd, sym.m)
-            z_mid = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.m)
-            expr = (tau_mid + ca.DM(self.slope) * sym.qd) / ca.DM(self.stall)
-            parts = [(W, iq), (W, iqd), (dW, iqd), (ones_column(count), imp)]
-        else:
-            z_mid = ca.vertcat(sym.q, sym.qd, sym.qdd, sym.v, sym.m)
-            expr = sym.F_env(sym.z_env, sym.none)
-            parts = [(W, iq), (W, iqd), (dW, iqd), (W, self.iv), (ones_column(count), imp)]
-        F_mid = ca.Function("env_mid", [z_mid, sym.none], [expr])
-        env_mid = self.layout.group("env_mid", F_mid, parts, count)
-        return [affine(env) if self.family == "open-loop" else env, env_mid]
-
-    def _tolerance_groups(self) -> list:
-        """The band at ``TOLERANCE_CHECKS`` points per gap between nodes (at the nodes: a bound
-        on ``q``). Affine, so cheap; sets ``tol_times``."""
-        inner = self.grid.colloc.between_nodes(TOLERANCE_CHECKS)
-        self.tol_times = ((np.arange(self.N)[:, None] + inner[None, :]) * self.grid.h).ravel()
-        W, _, count = self.layout.element_point_maps(inner)
-        return [affine(self.layout.group("tol_mid", identity_function(self.n), [(W, self.ix[:, : self.n])], count))]
 
     def _objective(self, sym: Symbols) -> tuple[PointGroup, np.ndarray, sps.csr_matrix | None]:
         """The running cost ``(x - x_d)' Q (x - x_d) + u' R u`` at every column, its quadrature
