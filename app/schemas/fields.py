@@ -11,6 +11,8 @@ Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)]
 StrictInt = Annotated[int, Field(strict=True)]
+# a point or direction in 3-D (m, or m/s^2 for gravity, or rad for roll, pitch, yaw)
+Vec3 = tuple[Finite, Finite, Finite]
 
 
 class Strict(BaseModel):

@@ -8,7 +8,7 @@
   ``payload_offset`` / ``tool_offset``, the 3-vector), ``I_c alpha + omega x (I_c omega) + r_c x
   m_p (a_c - g)``. That is the wrench the flange applies to the payload; the payload loads the
   flange with its negative, so the magnitudes are the same.
-* ``actuators[i].rated_torque`` (:data:`RatedTorque`, on :class:`~app.schemas.job.ActuatorSpec`):
+* ``actuators[i].rated_torque`` (:data:`RatedTorque`, on :class:`~app.schemas.robot.ActuatorSpec`):
   the motor's continuous rating (N m at the motor, like ``stall_torque``, at most it); the RMS of
   the joint torque over a duty cycle must stay at or below ``gear_ratio x rated_torque``.
 * ``duty_cycle`` (:data:`DutyCycle`) d in (0, 1], default 1: the motion repeats back to back;

@@ -1,6 +1,7 @@
-"""The payload body of a job document (``payload.com``, ``payload.inertia``, ``payload.shape``):
-a rigid body given per kg of payload, so that a heavier payload is the same body scaled in mass
-(README, "The payload body")."""
+"""The payload of a job document (``payload``): its body (``payload.com``, ``payload.inertia``,
+``payload.shape``), a rigid body given per kg of payload, so that a heavier payload is the same
+body scaled in mass (README, "The payload body"), and its mode: the largest mass searched
+(``maximize``) or one mass rated (``fixed``)."""
 
 from __future__ import annotations
 
@@ -188,3 +189,16 @@ class PayloadBodyFields(PayloadBodySpec):
         return self.com is not None or self.inertia is not None or self.shape is not None
 
 
+# ----------------------------------------------------------------------------- payload mode
+class MaximizePayload(PayloadBodyFields):
+    mode: Literal["maximize"] = "maximize"
+    method: Literal["nlp", "bisection"] = Field("nlp", description="nlp: m_p a decision variable.")
+    max_mass: Positive = Field(1000.0, description="Upper bound on the payload searched (kg).")
+
+
+class FixedPayload(PayloadBodyFields):
+    mode: Literal["fixed"]
+    mass: NonNegative = Field(le=1e5, description="Payload (kg).")
+
+
+PayloadSpec = Annotated[MaximizePayload | FixedPayload, Field(discriminator="mode")]

@@ -21,7 +21,8 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, model_validator
 
-from app.schemas.job import Finite, JobDocument
+from app.schemas.fields import Finite
+from app.schemas.job import JobDocument
 from app.schemas.result import JobStatus
 
 MAX_AXES = 2

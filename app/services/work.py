@@ -23,7 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from app.schemas.job import JobDocument, MaximizePayload
+from app.schemas.job import JobDocument
+from app.schemas.payload import MaximizePayload
 
 SOLVE_SECONDS = 1.0e-3  # s per (element x collocation point x joint^3) of one NLP solve
 VERIFY_SECONDS = 6.0e-4  # s per (gain-table row x joint^2) of one as-deployed run

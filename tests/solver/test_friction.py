@@ -16,7 +16,7 @@ import pytest
 from pydantic import ValidationError
 
 from app.schemas import JobDocument, format_validation_errors
-from app.schemas.job import DEFAULT_COULOMB_WIDTH
+from app.schemas.robot import DEFAULT_COULOMB_WIDTH
 from app.solver.pipeline import solve_job
 from app.solver.problem.build import build_problem
 from app.solver.robots.models import arm_from_spec

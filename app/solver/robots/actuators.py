@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.schemas.job import DEFAULT_COULOMB_WIDTH
+from app.schemas.robot import DEFAULT_COULOMB_WIDTH
 
 # The one envelope rule (issue 11): a commanded torque may leave the envelope by at most this
 # fraction of the largest joint stall torque, i.e. numerical noise. Solver verification, the

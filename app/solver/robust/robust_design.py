@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from app.schemas.job import FeedbackWeights
+from app.schemas.controller import FeedbackWeights
 from app.solver.design.controllers import tracking_table
 from app.solver.design.tracking import (
     GROWTH_SAFETY,

@@ -39,7 +39,7 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
-from app.schemas.job import DEFAULT_COULOMB_WIDTH
+from app.schemas.robot import DEFAULT_COULOMB_WIDTH
 
 
 class Plant(Protocol):
