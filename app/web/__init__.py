@@ -7,7 +7,11 @@
 - :mod:`app.web.plot_overlay`: several jobs on one chart per plot (the compare page).
 - :mod:`app.web.forms`: guided form <-> job document, with errors keyed by form field.
 - :mod:`app.web.plots`: matplotlib (Agg) figures drawn from a result document, cached under
-  ``<data_dir>/plots``.
+  ``<data_dir>/plots``; the drawings in :mod:`app.web.plot_arm` (tool path, arm),
+  :mod:`app.web.plot_joints` (angles, velocities, torques), :mod:`app.web.plot_error` (tracking
+  error, robustness, tube) and :mod:`app.web.plot_gains` (controller coefficients), on
+  :mod:`app.web.plot_data` (what they read from a result) and :mod:`app.web.plot_layout`
+  (style, lock, joint panels).
 - :mod:`app.web.explain`: results and failures in words.
 - :mod:`app.services.as_deployed`: how a job was verified (rate, hold, delay), the sampled loop's
   spectral radius, nominal vs robust capacity (shared with the ``dlcc solve`` table).

@@ -18,19 +18,21 @@ import re
 from collections.abc import Callable
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from app.web import plots
 from app.web.explain import name_parts
+from app.web.plot_data import PlotUnavailable, series_array, tolerance
+from app.web.plot_layout import DPI, FORMATS, LOCK, RC, grid, joint_axes
 from app.web.tracking_error import tracking_error
 
 MAX_JOBS = 6
 VERSION = "o2"  # bump when these drawings change: old cached overlays are then ignored
 LABEL_CHARS = 36  # a job's legend label at most (three such columns fit the 11 in figure)
-_RC = {**plots._RC, "svg.fonttype": "none"}
+_RC = {**RC, "svg.fonttype": "none"}
 _LEGEND_PT = float(_RC["legend.fontsize"])
 # Legend geometry in font sizes (em), matplotlib's defaults: handle, pad to the text, gap between
 # columns, the frame's padding and its gap to the figure's edge; one row of text and its spacing.
@@ -47,7 +49,7 @@ def _series(result: dict[str, Any]) -> dict[str, Any] | None:
 def _joint_count(runs: list[tuple[str, dict[str, Any]]], key: str) -> int:
     n = 0
     for _label, s in runs:
-        y = plots._arr(s, key)
+        y = series_array(s, key)
         if y is not None:
             n = max(n, y.shape[1])
     return n
@@ -83,13 +85,13 @@ def legend_columns(entries: list[str], width_in: float) -> int:
 
 def figure_size(name: str, job_labels: list[str], joints: int = 2) -> tuple[float, float]:
     """Figure size (in) of overlay ``name`` for jobs labelled ``job_labels`` and arms of up to
-    ``joints`` joints: the joint panels in rows of :data:`app.web.plots.MAX_COLUMNS`, plus the
+    ``joints`` joints: the joint panels in rows of :data:`app.web.plot_layout.MAX_COLUMNS`, plus the
     legend's rows below them."""
     entries = [*job_labels, "base"] if name == "path" else job_labels
     if name == "path":
         w, h = 10.0, 5.6
     else:
-        rows, _ = plots._grid(joints)
+        rows, _ = grid(joints)
         w, h = 11.0, (4.6 if rows == 1 else 3.3 * rows + 0.6)
     legend_rows = -(-len(entries) // legend_columns(entries, w))
     return w, h + (legend_rows * _ROW_EM + _FRAME_EM) * _LEGEND_PT / 72.0
@@ -98,7 +100,7 @@ def figure_size(name: str, job_labels: list[str], joints: int = 2) -> tuple[floa
 def pixel_size(name: str, job_labels: list[str], joints: int = 2) -> tuple[int, int]:
     """Width and height (px) of the PNG of overlay ``name`` (for the img tag's layout)."""
     w, h = figure_size(name, job_labels, joints)
-    return round(w * plots.DPI), round(h * plots.DPI)
+    return round(w * DPI), round(h * DPI)
 
 
 def _legend(fig: Figure, name: str, drawn: list[tuple[int, str]]) -> None:
@@ -128,18 +130,18 @@ def _per_joint(
     title: str,
     colours: list[int] | None = None,
 ) -> list[tuple[int, str]]:
-    """One panel per joint (rows of :data:`app.web.plots.MAX_COLUMNS`); in each, every job's
+    """One panel per joint (rows of :data:`app.web.plot_layout.MAX_COLUMNS`); in each, every job's
     ``key`` (solid) and ``key_d`` (dashed, thin), job ``i`` in colour ``C<colours[i]>`` (default
     ``C<i>``). Returns the ``(colour index, label)`` of each job drawn."""
     n = _joint_count(runs, key)
     if n == 0:
-        raise plots.PlotUnavailable(f"no {key} series in these jobs")
-    axes = plots._joint_axes(fig, n)
+        raise PlotUnavailable(f"no {key} series in these jobs")
+    axes = joint_axes(fig, n)
     drawn = []
     for k, (label, s) in zip(colours or range(len(runs)), runs, strict=True):
         t = np.asarray(s["time"], dtype=float)
-        y = plots._arr(s, key)
-        y_d = plots._arr(s, key_d) if key_d else None
+        y = series_array(s, key)
+        y_d = series_array(s, key_d) if key_d else None
         if y is None:
             continue
         drawn.append((k, label))
@@ -173,7 +175,7 @@ def _torques(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list
     drawn = _per_joint(fig, runs, "torque", None, "N m", "torque", "Applied joint torques of each job")
     for k, (_label, s) in enumerate(runs):  # each job's envelope, thin and in its colour
         t = np.asarray(s["time"], dtype=float)
-        lo, hi = plots._arr(s, "torque_min"), plots._arr(s, "torque_max")
+        lo, hi = series_array(s, "torque_min"), series_array(s, "torque_max")
         if lo is None or hi is None:
             continue
         for j, ax in enumerate(fig.axes[: lo.shape[1]]):
@@ -191,13 +193,13 @@ def _error(fig: Figure, runs: list[tuple[str, dict[str, Any]]], results: list[di
             errors.append((label, {"time": s["time"], "e": err.e.tolist()}))
             measured.append((k, result, err))
     if not errors:
-        raise plots.PlotUnavailable("no angle series in these jobs")
+        raise PlotUnavailable("no angle series in these jobs")
     symbols = " / ".join(dict.fromkeys(err.symbol for _k, _r, err in measured))
     title = f"Tracking error {symbols} of each job"
     colours = [k for k, _r, _e in measured]  # a job without an error keeps the others' colours
     drawn = _per_joint(fig, errors, "e", None, "rad", "tracking error", title, colours)
     for k, result, err in measured:
-        tol = plots._tolerance(result)
+        tol = tolerance(result)
         if tol is None:
             continue
         for ax in fig.axes:
@@ -219,7 +221,7 @@ def _path(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list[di
     ax = fig.subplots()
     drawn = []
     for k, (label, s) in enumerate(runs):
-        tool, tool_d = plots._arr(s, "tool_xy"), plots._arr(s, "tool_xy_d")
+        tool, tool_d = series_array(s, "tool_xy"), series_array(s, "tool_xy_d")
         if tool is None:
             continue
         (line,) = ax.plot(tool[:, 0], tool[:, 1], "-", color=f"C{k}", lw=2)
@@ -228,7 +230,7 @@ def _path(fig: Figure, runs: list[tuple[str, dict[str, Any]]], _results: list[di
             ax.plot(tool_d[:, 0], tool_d[:, 1], "--", color=f"C{k}", lw=1, alpha=0.7)
         drawn.append((k, label))
     if not drawn:
-        raise plots.PlotUnavailable("no tool path in these jobs")
+        raise PlotUnavailable("no tool path in these jobs")
     ax.plot([0], [0], "ks", ms=9)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
@@ -262,13 +264,13 @@ def labels(names: list[str], ids: list[str]) -> list[str]:
 
 
 def _figure(jobs: list[tuple[str, dict[str, Any]]], name: str) -> Figure:
-    """The figure of overlay ``name`` (drawn under :data:`app.web.plots._LOCK` and :data:`_RC`)."""
+    """The figure of overlay ``name`` (drawn under :data:`app.web.plot_layout.LOCK` and :data:`_RC`)."""
     draw = OVERLAYS[name]
     runs = [(label, s) for label, r in jobs if (s := _series(r)) is not None]
     if not runs:
-        raise plots.PlotUnavailable("none of these jobs has a simulated time series")
+        raise PlotUnavailable("none of these jobs has a simulated time series")
     size = figure_size(name, [label for label, _s in runs], _joint_count(runs, "q"))
-    fig = Figure(figsize=size, dpi=plots.DPI, layout="constrained")
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     _legend(fig, name, draw(fig, runs, [r for _label, r in jobs if _series(r) is not None]))
     return fig
@@ -276,7 +278,7 @@ def _figure(jobs: list[tuple[str, dict[str, Any]]], name: str) -> Figure:
 
 def overlay_figure(jobs: list[tuple[str, dict[str, Any]]], name: str) -> Figure:
     """The laid-out figure of :func:`render_overlay` (for reading its artists' extents)."""
-    with plots._LOCK, plots.matplotlib.rc_context(_RC):
+    with LOCK, matplotlib.rc_context(_RC):
         fig = _figure(jobs, name)
         fig.canvas.draw()
     return fig
@@ -284,10 +286,10 @@ def overlay_figure(jobs: list[tuple[str, dict[str, Any]]], name: str) -> Figure:
 
 def render_overlay(jobs: list[tuple[str, dict[str, Any]]], name: str, fmt: str = "png") -> bytes:
     """Plot ``name`` with every job of ``jobs`` (``(label, result)``) on the same axes, PNG or SVG.
-    Raises ``KeyError`` (unknown plot or format) or :class:`app.web.plots.PlotUnavailable`."""
-    if name not in OVERLAYS or fmt not in plots.FORMATS:
+    Raises ``KeyError`` (unknown plot or format) or :class:`app.web.plot_data.PlotUnavailable`."""
+    if name not in OVERLAYS or fmt not in FORMATS:
         raise KeyError(name if name not in OVERLAYS else fmt)
-    with plots._LOCK, plots.matplotlib.rc_context(_RC):
+    with LOCK, matplotlib.rc_context(_RC):
         fig = _figure(jobs, name)
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, metadata={"Date": None} if fmt == "svg" else None)

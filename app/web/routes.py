@@ -47,6 +47,8 @@ from app.services.errors import Conflict, NotFound
 from app.services.file_cache import cached_file
 from app.settings import Settings
 from app.web import deploy, explain, forms, plot_overlay, plots
+from app.web.plot_data import PlotUnavailable, dof
+from app.web.plot_layout import FORMATS
 
 log = logging.getLogger("dlcc.web")
 
@@ -109,7 +111,7 @@ def _job_context(job: Job) -> dict[str, Any]:
         "parts": {"series": parts.get("series"), "gains": parts.get("gains")},
         "verdict": explain.verdict(str(job.status), result, job.error),
         "plot_names": plots.available(result, parts),
-        "plot_size": lambda name, n=plots.dof(result or {}): plots.pixel_size(name, n),
+        "plot_size": lambda name, n=dof(result or {}): plots.pixel_size(name, n),
         "no_robustness": ver is not None and ver.max_tracking_error is not None and not ver.robustness,
         "animation": anim,
         "binding": binding,
@@ -290,7 +292,7 @@ def compare(
     # the labels and joints get_overlay_plot draws with: the img tags state each PNG's size
     labels = plot_overlay.labels([c["job"].name or "" for c in jobs], [c["job"].id for c in jobs])
     drawn = [(label, c) for label, c in zip(labels, jobs, strict=True) if "angles" in c["plot_names"]]
-    joints = max((plots.dof(c["result"] or {}) for _label, c in drawn), default=2)
+    joints = max((dof(c["result"] or {}) for _label, c in drawn), default=2)
     return page(
         request,
         "compare.html",
@@ -352,7 +354,7 @@ def get_overlay_plot(
         ]
         try:
             return plot_overlay.render_overlay(runs, name, fmt)
-        except plots.PlotUnavailable as exc:
+        except PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
 
     if all(j.status in TERMINAL_STATUSES for j in found):
@@ -360,12 +362,12 @@ def get_overlay_plot(
         path = settings.data_dir / "plots" / "compare" / f"{plots.VERSION}-{plot_overlay.VERSION}-{key}.{fmt}"
         return FileResponse(
             cached_file(path, draw, heavy),
-            media_type=plots.FORMATS[fmt],
+            media_type=FORMATS[fmt],
             headers={"Cache-Control": "private, max-age=60"},
         )
     with heavy.slot():
         data = draw()
-    return Response(data, media_type=plots.FORMATS[fmt], headers={"Cache-Control": "private, max-age=60"})
+    return Response(data, media_type=FORMATS[fmt], headers={"Cache-Control": "private, max-age=60"})
 
 
 @plots_router.get(
@@ -392,12 +394,12 @@ def get_plot(
         result = _plot_data(store, job_id)
         try:
             path = plots.cached_plot(settings.data_dir, job_id, result, name, fmt)
-        except plots.PlotUnavailable as exc:
+        except PlotUnavailable as exc:
             raise Conflict(str(exc)) from exc
     cache = "private, max-age=86400" if settings.protect_reads else "public, max-age=86400"
     return FileResponse(
         path,
-        media_type=plots.FORMATS[fmt],
+        media_type=FORMATS[fmt],
         headers={"Cache-Control": cache},
         filename=None,
     )

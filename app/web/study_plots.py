@@ -33,6 +33,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from app.schemas.study import StudyView, axis_label, is_load_diagram
+from app.web.plot_data import planar_arm
 
 GOAL_AXES = ("trajectory.goal.0", "trajectory.goal.1")
 PENDING = {"queued", "running"}
@@ -184,10 +185,8 @@ def _map(fig: Figure, view: StudyView, base: dict[str, Any]) -> None:
 
 def _draw_arm(ax: Any, base: dict[str, Any]) -> None:
     """The arm at its start pose (2R planar arms; others are not drawn) and its reach."""
-    from app.web.plots import _arm
-
     traj = base.get("trajectory") or {}
-    arm = _arm({"spec": base})
+    arm = planar_arm({"spec": base})
     if arm is None or arm.dof != 2 or "start" not in traj:
         return
     from app.solver.problem.trajectories import ik_2r

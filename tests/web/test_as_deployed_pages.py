@@ -26,6 +26,7 @@ from app.main import create_app
 from app.services import as_deployed
 from app.settings import Settings
 from app.web import explain, plot_tube, plots
+from app.web.plot_data import PlotUnavailable
 
 DATA = Path(__file__).resolve().parent / "fixtures"
 ZOH_WORDS = "verified as deployed at 1 kHz (zero-order hold)"
@@ -116,7 +117,7 @@ def test_the_tube_plot_renders_only_for_a_robust_result(robust, continuous) -> N
     assert b"<svg" in plots.render(result, "tube", "svg")[:1000]
     _, plain = continuous
     assert "tube" not in plots.available(plain)
-    with pytest.raises(plots.PlotUnavailable):
+    with pytest.raises(PlotUnavailable):
         plots.render(plain, "tube", "png")
 
 

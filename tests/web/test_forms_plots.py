@@ -14,6 +14,7 @@ import pytest
 from app.services.validation import check_document
 from app.settings import Settings
 from app.web import explain, forms, plot_overlay, plots
+from app.web.plot_data import PlotUnavailable
 
 
 @pytest.mark.parametrize("name", sorted(forms.examples()))
@@ -247,7 +248,7 @@ def test_plots_are_cached_once(tmp_path: Path) -> None:
 
 def test_results_without_series_have_no_plots() -> None:
     assert plots.available({"status": "infeasible", "series": None, "gains": None, "verification": None}) == []
-    with pytest.raises(plots.PlotUnavailable):
+    with pytest.raises(PlotUnavailable):
         plots.render({"series": None}, "path")
 
 
