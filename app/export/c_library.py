@@ -13,6 +13,7 @@
 * ``example_main.c`` and a ``Makefile``: a desktop replay that prints torques.
 
 The arithmetic is ``double`` unless the build defines ``DLCC_FLOAT=1`` (``float``, ``sinf``...).
+Each file's C text is the Jinja template ``templates/<file>.j2``; this module computes the values.
 """
 
 from __future__ import annotations
