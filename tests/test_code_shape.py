@@ -17,7 +17,6 @@ OVERSIZED_MODULES = frozenset(
     {
         "app/gateway/device.py",
         "app/schemas/job.py",
-        "app/solver/nlp/transcription.py",
         "app/web/plots.py",
     }
 )
@@ -55,4 +54,5 @@ def test_no_module_is_over_the_limit_but_the_listed_ones() -> None:
     sizes = {name: len(text.splitlines()) for name, text in _modules().items()}
     over = {name for name, lines in sizes.items() if lines > MAX_MODULE_LINES}
     assert over <= OVERSIZED_MODULES, {name: sizes[name] for name in over - OVERSIZED_MODULES}
-    assert OVERSIZED_MODULES <= over, f"split, so off OVERSIZED_MODULES: {sorted(OVERSIZED_MODULES - over)}"
+    split = sorted(OVERSIZED_MODULES - over)
+    assert not split, f"under the limit now, so off OVERSIZED_MODULES: {split}"
