@@ -11,15 +11,9 @@ APP = REPO / "app"
 MAX_FUNCTION_LINES = 80  # ``def`` line to last line, decorators excluded
 MAX_MODULE_LINES = 500
 
-# Modules over MAX_MODULE_LINES today. This list must shrink to empty: remove a module once it is
-# split (the test fails while a listed module is back under the limit); never add one.
-OVERSIZED_MODULES = frozenset(
-    {
-        "app/gateway/device.py",
-        "app/schemas/job.py",
-        "app/web/plots.py",
-    }
-)
+# Modules allowed over MAX_MODULE_LINES: none. A module that outgrows the limit is split, not listed
+# (the test fails while a listed module is back under the limit).
+OVERSIZED_MODULES: frozenset[str] = frozenset()
 
 
 def _long_functions(source: str) -> list[tuple[str, int, int]]:

@@ -86,21 +86,8 @@ class GatewayDevice:
         self._stop_run = threading.Event()
         self.last_run: RunResult | None = None
         self.commands: list[tuple[int, int]] = []  # (command, result) history, for tests/logs
-        struct.pack_into(
-            "<HIBBHHIBBH",
-            self.regs,
-            0,
-            ct.MODEL_NUMBER,
-            0,
-            ct.FIRMWARE_VERSION,
-            device_id,
-            ct.LAYOUT_VERSION,
-            max_packet,
-            slot_capacity,
-            dof,
-            min(max_basis, 255),
-            rate_hz,
-        )
+        struct.pack_into("<HIBBHHIBBH", self.regs, 0, ct.MODEL_NUMBER, 0, ct.FIRMWARE_VERSION, device_id,
+                         ct.LAYOUT_VERSION, max_packet, slot_capacity, dof, min(max_basis, 255), rate_hz)  # fmt: skip
         self._set_u8(ct.ADDR_REALTIME, 1 if realtime else 0)
         self._set_state(ct.STATE_EMPTY)
         self._set_u8(ct.ADDR_TEL_DOF, dof)
