@@ -293,13 +293,14 @@ def test_a_check_starved_by_load_is_503_with_retry_after_not_a_document_error(tm
 
 
 def test_a_document_too_heavy_to_check_is_still_its_own_422(tmp_path: Path) -> None:
-    limits = {"validation_timeout": 2.0, "validation_load_factor": 30.0, "max_ik_work": 100_000_000}
+    # the 200-waypoint document's check takes 2.7 s of CPU on a fast core: a 1 s cap is well under it
+    limits = {"validation_timeout": 1.0, "validation_load_factor": 30.0, "max_ik_work": 100_000_000}
     with app_client(tmp_path, **limits) as c:
         _warm_up(c, "warm")
         r = c.post("/api/v1/jobs", json=slow_document(waypoints=200), headers=AUTH)
         assert r.status_code == 422, r.text
         assert r.json()["detail"][0]["field"] == "(document)"
-        assert "takes more than 2 s of computing" in r.json()["detail"][0]["reason"]
+        assert "takes more than 1 s of computing" in r.json()["detail"][0]["reason"]
 
 
 # ---------------------------------------------------------------------------- issue 28, items 7 and 15

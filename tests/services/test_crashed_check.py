@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-import app.solver.problem as problem
+import app.solver.problem.build as problem
 from app.services import validation
 from app.settings import Settings
 from tests.api.harness import quick_job
