@@ -3,7 +3,8 @@
 robots, gains < problem < nlp, verify < run < design < robust, report < pipeline; the app never
 imports the worker; the ``dlcc`` commands are siblings), every package of ``app`` and of
 ``app.solver`` has a layer, and, independently of the contracts, the graph of packages (``app.*``
-and ``worker``) and the graph of the solver's modules have no cycle."""
+and ``worker``) and the graph of the modules (file by file, lazy and ``TYPE_CHECKING`` imports included) has no
+cycle."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import tomllib
 from pathlib import Path
 
 import grimp
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]
@@ -99,13 +101,11 @@ def test_the_packages_import_each_other_without_a_cycle() -> None:
     assert not left, sorted((m, i) for m, i in edges if m in left and i in left)
 
 
-def test_the_solver_modules_import_each_other_without_a_cycle() -> None:
-    """File by file, ``TYPE_CHECKING`` imports included: a helper of the transcription reads its
-    layout, it does not import the transcription back."""
-    graph = grimp.build_graph("app")
-    modules = {m for m in graph.modules if m.startswith("app.solver.")}
+def _cycles(graph: grimp.ImportGraph, prefixes: tuple[str, ...]) -> list[tuple[str, str]]:
+    """The import edges between the graph's modules under ``prefixes`` that lie on a cycle (or
+    between two cycles); empty if the modules import each other without one."""
+    modules = {m for m in graph.modules if m.startswith(prefixes)}
     edges = {(m, i) for m in modules for i in graph.find_modules_directly_imported_by(m) if i in modules and i != m}
-    assert ("app.solver.nlp.transcription", "app.solver.nlp.stage_bounds") in edges  # the graph was read
     # peel off modules that no remaining module imports, or that import none: a cycle is what is left
     left = set(modules)
     while True:
@@ -114,4 +114,36 @@ def test_the_solver_modules_import_each_other_without_a_cycle() -> None:
         if not free:
             break
         left -= free
-    assert not left, sorted((m, i) for m, i in edges if m in left and i in left)
+    return sorted((m, i) for m, i in edges if m in left and i in left)
+
+
+def test_the_modules_import_each_other_without_a_cycle() -> None:
+    """File by file, over every module of ``app`` and ``worker``: an import inside a function
+    (a "lazy" import) and a ``TYPE_CHECKING`` import count like any other, since grimp reads
+    every import statement of a file. What two modules both need goes down into a third (the
+    gateway's client and upload share ``app.gateway.link``; a helper of the transcription reads
+    its layout, it does not import the transcription back)."""
+    graph = grimp.build_graph("app", "worker")
+    assert "app.solver.nlp.stage_bounds" in graph.find_modules_directly_imported_by("app.solver.nlp.transcription")
+    assert "app.gateway.upload" in graph.find_modules_directly_imported_by("app.gateway.client")  # the graph was read
+    assert _cycles(graph, ("app.", "worker")) == []
+
+
+def test_a_lazy_or_type_checking_import_closes_a_cycle(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cycle check is not vacuous: a function-level import one way and a ``TYPE_CHECKING``
+    import the other way are a cycle."""
+    package = tmp_path / "cyclepkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "base.py").write_text("")
+    (package / "client.py").write_text("from cyclepkg import base\n\ndef upload():\n    from cyclepkg import upload\n")
+    (package / "upload.py").write_text(
+        "from typing import TYPE_CHECKING\nfrom cyclepkg import base\n"
+        "if TYPE_CHECKING:\n    from cyclepkg import client\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    graph = grimp.build_graph("cyclepkg", cache_dir=None)
+    cycle = [("cyclepkg.client", "cyclepkg.upload"), ("cyclepkg.upload", "cyclepkg.client")]
+    assert _cycles(graph, ("cyclepkg.",)) == cycle
+    (package / "upload.py").write_text("from cyclepkg import base\n")
+    assert _cycles(grimp.build_graph("cyclepkg", cache_dir=None), ("cyclepkg.",)) == []

@@ -1,4 +1,4 @@
-"""Host side of the gateway: a Protocol 2.0 client on pyserial, and the upload procedure.
+"""Host side of the gateway: a Protocol 2.0 client on pyserial; its upload runs :mod:`app.gateway.upload`.
 
 Every exchange is one instruction packet and one status packet, with bounded retries: an
 attempt fails on no answer within ``timeout`` seconds, on a corrupted or truncated answer (no
@@ -15,7 +15,6 @@ from __future__ import annotations
 import struct
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import serial
@@ -37,6 +36,8 @@ from app.gateway.errors import (
     WrongDofError,
     WrongModelError,
 )
+from app.gateway.link import DeviceInfo, LinkStats
+from app.gateway.upload import upload as upload_slot
 
 __all__ = [
     "ArmRefusedError",
@@ -62,30 +63,6 @@ __all__ = [
 #: never uses a length a late answer to an earlier barrier may still carry, nor one the client
 #: otherwise reads.
 SYNC_LENGTHS = (2, 5, 6, 7, 8, 9, 10, 11, 12)
-
-
-@dataclass
-class DeviceInfo:
-    model_number: int
-    firmware_version: int
-    id: int
-    layout_version: int
-    max_packet: int
-    slot_capacity: int
-    dof: int
-    max_basis: int
-    rate_hz: int
-
-    def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
-
-@dataclass
-class LinkStats:
-    packets: int = 0  # instruction packets that got their status
-    attempts: int = 0
-    retries: int = 0  # failed attempts that were resent
-    bytes_sent: int = 0
 
 
 class GatewayClient:
@@ -115,7 +92,8 @@ class GatewayClient:
         self.retries = retries
         self.stats = LinkStats()
         self.parser = p.PacketParser(max_length=65535)
-        self._deadline: float | None = None
+        #: time.monotonic() (s) after which a transaction raises UploadTimeoutError; None: no bound
+        self.deadline: float | None = None
         self._in_flight: list[tuple[int, bytes]] = []  # (instruction, params) maybe still answered
         self._stale_sync: set[int] = set()  # barrier lengths whose late answers may arrive
         try:  # exclusive: a second opener (another program, another host process) is refused
@@ -152,8 +130,8 @@ class GatewayClient:
         self.stats.bytes_sent += len(wire)
         start = time.monotonic()
         end = start + self.timeout
-        if self._deadline is not None:
-            end = min(end, self._deadline)
+        if self.deadline is not None:
+            end = min(end, self.deadline)
         last_rx: float | None = None
         nacked = False
         while True:
@@ -220,7 +198,7 @@ class GatewayClient:
         )
 
     def _check_deadline(self) -> None:
-        if self._deadline is not None and time.monotonic() >= self._deadline:
+        if self.deadline is not None and time.monotonic() >= self.deadline:
             raise UploadTimeoutError(f"deadline passed talking to id {self.device_id} on {self.port_name}")
 
     def transact(
@@ -412,6 +390,4 @@ class GatewayClient:
         "attempts", "duration_s", "chunk_bytes", "device"}``. Raises a :class:`GatewayError`
         subclass on any failure; a device never arms a slot whose CRC does not match. The
         procedure is :func:`app.gateway.upload.upload`."""
-        from app.gateway.upload import upload
-
-        return upload(self, table, arm=arm, deadline_s=deadline_s, chunk_bytes=chunk_bytes, min_chunk=min_chunk)
+        return upload_slot(self, table, arm=arm, deadline_s=deadline_s, chunk_bytes=chunk_bytes, min_chunk=min_chunk)

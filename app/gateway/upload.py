@@ -1,4 +1,5 @@
-"""The upload procedure of a controller slot over a :class:`~app.gateway.client.GatewayClient`
+"""The upload procedure of a controller slot over a :class:`~app.gateway.link.Link`, the
+session interface :class:`~app.gateway.client.GatewayClient` implements
 (``docs/gateway-protocol.md``): PING and check the model, read the info block and check layout
 version, joints and capacity; LOAD; WRITE the slot in chunks sized to the device's packet limit
 (halved after a failed attempt, sized by :class:`_ChunkSizer` from the observed fault rate);
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from app.gateway import control_table as ct
 from app.gateway import protocol as p
@@ -25,15 +26,13 @@ from app.gateway.errors import (
     VerificationError,
     WrongDofError,
 )
-
-if TYPE_CHECKING:
-    from app.gateway.client import DeviceInfo, GatewayClient
+from app.gateway.link import DeviceInfo, Link, LinkStats
 
 PACKET_OVERHEAD = 23  # bytes of request and status framing around one WRITE's data
 
 
 def upload(
-    client: GatewayClient,
+    client: Link,
     table: dict[str, Any] | bytes,
     *,
     arm: bool = True,
@@ -45,11 +44,9 @@ def upload(
 
     Returns the report described at :meth:`GatewayClient.upload`; raises a
     :class:`GatewayError` subclass on any failure."""
-    from app.gateway.client import LinkStats
-
     t0 = time.monotonic()
     stats0 = LinkStats(**client.stats.__dict__)
-    client._deadline = None if deadline_s is None else t0 + deadline_s
+    client.deadline = None if deadline_s is None else t0 + deadline_s
     try:
         data = table if isinstance(table, bytes | bytearray) else ct.encode_slot(table)
         crc = ct.crc32(data)
@@ -64,7 +61,7 @@ def upload(
             client.command(ct.CMD_ARM)
             armed = client.status()["state"] == "armed"
     finally:
-        client._deadline = None
+        client.deadline = None
     return {
         "verified": True,
         "armed": armed,
@@ -93,7 +90,7 @@ def _check_fits(data: bytes, info: DeviceInfo, min_chunk: int) -> int:
     return max_chunk
 
 
-def write_slot(client: GatewayClient, data: bytes, info: DeviceInfo, chunk: int, min_chunk: int) -> int:
+def write_slot(client: Link, data: bytes, info: DeviceInfo, chunk: int, min_chunk: int) -> int:
     """WRITE ``data`` into the slot through the device's window; returns the final chunk size.
 
     A lost or corrupted WRITE is resent with a smaller chunk (fewer bytes exposed to the fault);
@@ -139,7 +136,7 @@ def write_slot(client: GatewayClient, data: bytes, info: DeviceInfo, chunk: int,
     return sizer.size()
 
 
-def _verify_crc(client: GatewayClient, crc: int) -> None:
+def _verify_crc(client: Link, crc: int) -> None:
     """Give the device the host's CRC-32, VERIFY, and read back the device's own."""
     client.write_u32(ct.ADDR_SLOT_CRC_EXPECTED, crc)
     try:
