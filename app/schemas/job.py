@@ -28,7 +28,7 @@ from app.schemas.limits import MotionLimitsSpec
 from app.schemas.load_limits import DutyCycle, ToolLimitsSpec
 from app.schemas.payload import MaximizePayload, PayloadSpec
 from app.schemas.robot import ActuatorSpec, RobotSpec
-from app.schemas.trajectory import TrajectorySpec
+from app.schemas.trajectory import ExpressionTrajectory, TrajectorySpec
 
 
 class DiscretizationSpec(_Strict):
@@ -104,7 +104,8 @@ class JobDocument(_Strict):
     @model_validator(mode="after")
     def _finite_everywhere(self) -> JobDocument:
         # pydantic already refuses inf/nan on typed floats; this catches dict values too.
-        for k, v in getattr(self.trajectory, "parameters", {}).items():
+        params = self.trajectory.parameters if isinstance(self.trajectory, ExpressionTrajectory) else {}
+        for k, v in params.items():
             if not math.isfinite(v):
                 raise ValueError(f"trajectory.parameters.{k} is not finite")
         return self

@@ -17,6 +17,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from app.schemas import (
+    ExpressionTrajectory,
     JobDocument,
     PlanarRobotSpec,
     PointToPointTrajectory,
@@ -269,7 +270,7 @@ def _plan_limits(job: JobDocument, settings: Settings) -> list[tuple[str, str]]:
     if solves > settings.max_solves:
         where = "controller.max_attempts" if solves <= 3 * 10 else "payload.method"
         problems.append(_over(where, f"up to {solves} NLP solves (attempts x stages)", settings.max_solves))
-    params = getattr(job.trajectory, "parameters", None) or {}
+    params = job.trajectory.parameters if isinstance(job.trajectory, ExpressionTrajectory) else {}
     if len(params) > settings.max_parameters:
         problems.append(_over("trajectory.parameters", f"{len(params)} parameters", settings.max_parameters))
     work = _ik_work(job)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from app.schemas.controller import HjbTrackingController
 from app.schemas.job import JobDocument
 from app.schemas.payload import MaximizePayload
 
@@ -54,7 +55,8 @@ class Work:
 def planned_solves(job: JobDocument) -> int:
     """NLP solves a job may run at most: the open-loop bound, then two stages (margin, design)
     per design attempt; bisection multiplies each by its bracketing and halving steps."""
-    attempts = getattr(job.controller, "max_attempts", 1)
+    # only the tracking design retries (backing off the payload); the other controllers design once
+    attempts = job.controller.max_attempts if isinstance(job.controller, HjbTrackingController) else 1
     stages = 1 + 2 * attempts
     payload = job.payload
     if isinstance(payload, MaximizePayload) and payload.method == "bisection":

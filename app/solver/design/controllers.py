@@ -145,9 +145,9 @@ def _short_runs(mask: np.ndarray, longest: int = ISOLATED_TICKS) -> np.ndarray:
 
 
 def _sampling(problem: Problem) -> tuple[str, int]:
-    """(hold, delay) of the controller as the arm runs it (defaults: ZOH, no delay)."""
+    """(hold, delay) of the controller as the arm runs it (every controller type has both)."""
     c = problem.spec.controller
-    return str(getattr(c, "hold", "zoh")), int(getattr(c, "delay", 0))
+    return c.hold, c.delay
 
 
 def _common(problem: Problem, payload: float, rate_hz: float, controller: str) -> dict:

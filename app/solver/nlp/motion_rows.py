@@ -91,7 +91,7 @@ def motion_limit_groups(
     if limits.acceleration is not None:
         groups.append(affine(layout.group("acc", identity_function(n), [(dW, iqd)], count)))
         motion_times["acc"] = times
-    rate = float(getattr(p.spec.controller, "rate_hz", 1000.0))
+    rate = float(p.spec.controller.rate_hz)
     last = len(taus) - 1
     inner = np.arange(N - 1)
     # across boundary i + 1 (time t_b): the rows of its left side (end of element i) and right side

@@ -124,7 +124,7 @@ class Transcription:
 
     def _rate_hz(self) -> float:
         """The controller's rate (Hz; the held torque's tick)."""
-        return float(getattr(self.p.spec.controller, "rate_hz", 1000.0))
+        return float(self.p.spec.controller.rate_hz)
 
     def _layout(self) -> None:
         """Sizes and the index layout of the decision vector ``w = (X, V, m_p)``.

@@ -93,7 +93,7 @@ def _diag(value: float | list[float], size: int, field: str) -> np.ndarray:
 
 
 def build_problem(spec: JobDocument) -> Problem:
-    if getattr(spec.robot, "payload_body", None) is not None:
+    if isinstance(spec.robot, PlanarRobotSpec | UrdfRobotSpec) and spec.robot.payload_body is not None:
         raise SpecError(
             "robot.payload_body",
             "is filled in from the job's payload (com, inertia or shape) for the gain table; give the body there",
