@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from app.procutil import single_threaded_blas
 from app.schemas import (
     FixedPayload,
     HjbGalerkinController,
@@ -52,6 +53,8 @@ from app.solver.robust.robust_design import RobustDesign, robust_bound_kg
 from app.solver.run import Run
 
 __all__ = ["solve", "solve_job", "validate_job", "job_errors"]
+
+single_threaded_blas()  # NumPy's and SciPy's BLAS (both loaded by the imports above) on one thread
 
 UNLIMITED_TORQUE_MARGIN = -1e6  # a torque margin that removes the envelope (diagnosis)
 BISECTION_RTOL = 1e-4

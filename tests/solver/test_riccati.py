@@ -132,3 +132,52 @@ def test_frozen_riccati_is_the_algebraic_solution_at_every_sample() -> None:
     P = frozen_riccati(A, B, Q, R)
     for k in range(len(qs)):
         np.testing.assert_allclose(P[k], solve_continuous_are(A[k], B[k], Q, R), rtol=1e-8)
+
+
+def _time_varying(m: int, seed: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """A(t), B(t) of a 2-joint error system at m grid points and their midpoints (2 m - 1)."""
+    s = np.linspace(0.0, 1.0, 2 * m - 1)[:, None, None]
+    rng = np.random.default_rng(seed)
+    A0, A1 = np.zeros((4, 4)), 0.5 * rng.standard_normal((4, 4))
+    A0[:2, 2:] = np.eye(2)
+    B0 = np.vstack([np.zeros((2, 2)), np.array([[2.0, -0.5], [-0.5, 3.0]])])
+    return A0 + np.sin(3.0 * s) * A1, B0 * (1.0 + 0.3 * s)
+
+
+def _reference_sweep(A_all: np.ndarray, B_all: np.ndarray, Rinv: np.ndarray, Q: np.ndarray, S: np.ndarray,
+                     t: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The Riccati ODE with A, B linear between the half steps, integrated by Radau (tight)."""
+    th = np.linspace(t[0], t[-1], len(A_all))
+
+    def rhs(s: float, p: np.ndarray) -> np.ndarray:
+        A = np.stack([np.interp(s, th, A_all[:, i, j]) for i in range(4) for j in range(4)]).reshape(4, 4)
+        B = np.stack([np.interp(s, th, B_all[:, i, j]) for i in range(4) for j in range(2)]).reshape(4, 2)
+        P = p.reshape(4, 4)
+        return (-(A.T @ P + P @ A - P @ B @ Rinv @ B.T @ P + Q)).ravel()
+
+    ref = solve_ivp(rhs, (t[-1], t[0]), S.ravel(), method="Radau", t_eval=t[::-1], rtol=1e-11, atol=1e-12)
+    return ref.y.T[::-1].reshape(-1, 4, 4)
+
+
+def test_substepped_sweep_matches_a_reference_integration_of_time_varying_coefficients() -> None:
+    from app.solver.design.riccati import _rk4_sweep
+
+    t = np.linspace(0.0, 1.0, 201)
+    A_all, B_all = _time_varying(len(t))
+    Q, Rinv, S = np.diag([10.0, 10.0, 0.1, 0.1]), np.linalg.inv(np.diag([0.5, 0.2])), np.eye(4)
+    P_ref = _reference_sweep(A_all, B_all, Rinv, Q, S, t)
+    # RK4's error falls ~4^4 with 4 substeps (h lambda ~ 0.1 here)
+    for sub, rtol in ((1, 3e-5), (4, 1e-6)):
+        P = _rk4_sweep(A_all, B_all, Rinv, Q, S, t, sub)
+        assert np.max(np.abs(P - P_ref)) < rtol * np.max(np.abs(P_ref)), sub
+        assert np.array_equal(P, np.transpose(P, (0, 2, 1)))
+
+
+def test_sweep_that_blows_up_reports_none() -> None:
+    from app.solver.design.riccati import _rk4_sweep
+
+    t = np.linspace(0.0, 1.0, 51)
+    A_all, B_all = _time_varying(len(t))
+    # an unstable plant with almost no control authority and a huge terminal weight: P grows past 1e12
+    P = _rk4_sweep(40.0 * np.abs(A_all), 1e-9 * B_all, np.eye(2), np.eye(4), 1e6 * np.eye(4), t, 1)
+    assert P is None

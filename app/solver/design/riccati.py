@@ -263,6 +263,8 @@ def _rk4_sweep(
     m, dim = len(t), Q.shape[0]
 
     def AB(k: float) -> tuple[np.ndarray, np.ndarray]:  # k: fractional half-step index
+        if sub == 1:  # a grid point or a midpoint: no interpolation (also at t_f, where w = 1 is exact)
+            return A_all[int(k)], B_all[int(k)]
         k0 = min(int(np.floor(k)), 2 * m - 3)
         w = k - k0
         if w <= 1e-12:
@@ -289,7 +291,7 @@ def _rk4_sweep(
                 k4 = f(P + h * k3, k_lo)
                 P = P + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
                 P = 0.5 * (P + P.T)
-            if not np.all(np.isfinite(P)) or np.abs(P).max() > 1e12:
+            if not np.abs(P).max() <= 1e12:  # also inf and NaN
                 return None
             out[i - 1] = P
     return out

@@ -88,11 +88,17 @@ class Layout:
         col = self.grid.colloc
         L, dL = col.basis_at(taus), col.basis_derivative_at(taus) / h
         nh = len(taus)
-        W, dW = sps.lil_matrix((N * nh, ncol)), sps.lil_matrix((N * nh, ncol))
-        for i in range(N):
-            W[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = L
-            dW[i * nh : (i + 1) * nh, i * K1 : (i + 1) * K1] = dL
-        return W.tocsr(), dW.tocsr(), N * nh
+        # element i's block: rows i nh .. (i+1) nh - 1, columns i K1 .. (i+1) K1 - 1 (exact zeros
+        # of the basis are not stored)
+        rows = (np.arange(N)[:, None, None] * nh + np.arange(nh)[None, :, None]) + np.zeros((1, 1, K1), dtype=int)
+        cols = (np.arange(N)[:, None, None] * K1 + np.arange(K1)[None, None, :]) + np.zeros((1, nh, 1), dtype=int)
+
+        def blocks(B: np.ndarray) -> sps.csr_matrix:
+            vals = np.broadcast_to(B, (N, nh, K1))
+            keep = vals != 0
+            return sps.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(N * nh, ncol))
+
+        return blocks(L), blocks(dL), N * nh
 
     def time_point_maps(self, times: np.ndarray) -> tuple[sps.csr_matrix, sps.csr_matrix]:
         """Value and time-derivative maps from the node columns to the element polynomials at

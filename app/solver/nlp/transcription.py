@@ -261,7 +261,7 @@ class Transcription:
         key = (warm, tol)
         if key not in self._solvers:
             if self._derivative_functions is None:  # shared by every instance
-                self._derivative_functions = (self.structured.jac_g(), self.structured.hess_lag())
+                self._derivative_functions = (self.structured.jac_g(with_g=False), self.structured.hess_lag())
             jac_g, hess_lag = self._derivative_functions
             opts = {
                 "expand": False,
