@@ -45,7 +45,6 @@ def rss_bytes(pid: int | None = None) -> int:
     return 0
 
 
-
 BLAS_THREADS_ENV = "OPENBLAS_NUM_THREADS"
 # the thread setters of NumPy's and SciPy's OpenBLAS builds (symbol prefix scipy_, 64- and 32-bit
 # integers); CasADi's own OpenBLAS calls its setter openblas_set_num_threads
@@ -58,11 +57,12 @@ def single_threaded_blas() -> None:
     The matrices the solver hands them are small (4x4 Riccati and CARE steps, eigenvalues of
     the sampled loop), too small to gain from threads, and on a shared machine an OpenBLAS
     thread pool waits for cores that other processes hold: an 8x8 triangular solve took 2 ms
-    instead of 12 us on 2 loaded cores, and the seed pipeline's CPU 1.15x. Both libraries must
-    be loaded already (:mod:`app.solver.pipeline` calls this after its imports). CasADi's own OpenBLAS, under
-    IPOPT's MUMPS, keeps its threads: its larger fronts are split across them, so its thread
-    count moves IPOPT's iterates by rounding (UR5's bound stage: 50 iterations instead of 79 on
-    one thread, the payload by 1e-8 relative), which is a change of what is computed."""
+    instead of 12 us on 2 loaded cores, the seed's gain table 0.25 s of CPU instead of 0.06.
+    Both libraries must be loaded already (:mod:`app.solver.pipeline` calls this after its
+    imports). CasADi's own OpenBLAS, under IPOPT's MUMPS, keeps its threads: MUMPS's larger
+    fronts are split across them, so its thread count moves IPOPT's iterates by rounding (UR5's
+    bound stage with SX blocks: 50 iterations instead of 79 on one thread, the payload 1e-8
+    relative), a change of what is computed."""
     if os.environ.get(BLAS_THREADS_ENV, "").strip():
         return
     for path in _loaded_libraries("scipy_openblas"):
