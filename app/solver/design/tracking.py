@@ -53,6 +53,10 @@ MARGIN_TOL = 1e-6
 # ends with the cap as its reason and the next one starts: converging stages of the examples take
 # 20-110 (seed, UR5); the README's z1 crawled 891 in a design stage that ended infeasible
 STAGE_MAX_ITERATIONS = 300
+# IPOPT iterations after which one solve of a design stage that has not converged is stopped and
+# its payload tested on the same NLP (feasibility.probed_solve): a design whose refined hold points
+# leave its payload out of reach then ends within ~70 iterations instead of crawling to the cap
+DESIGN_PROBE_ITERATIONS = 40
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 # fraction of each motion limit (acceleration, jerk, torque rate) the designs keep free for the
 # feedback and the held torque; grown by what a verification measured over a limit
@@ -269,7 +273,9 @@ class TrackingDesign:
             # a margin stage that barely moved: the last design is the closest start (measured: 7
             # instead of 35 iterations); after a larger growth it is not (92 instead of 44)
             restart = self.last_design if self.warm_restarts and moved < WARM_DESIGN_MOVE else None
-            design = self._design(k, m_design, base, span, warm=restart)
+            # after its margin stage the design's first NLP is the one that stage maximised: known
+            # to carry m_design <= m_margin, so only its refinement re-solves are probed
+            design = self._design(k, m_design, base, span, warm=restart, carried=not self.fixed)
         if not design.success:
             self.records.append({**record, **self._margins(), "design_payload_kg": m_design, "status": design.status,
                                  "reason": design.reason})  # fmt: skip
@@ -292,14 +298,23 @@ class TrackingDesign:
         return DesignAttempt(design, table, checks, solve_seconds)
 
     def _design(
-        self, k: int, m_design: float, base: float, span: float, stage: str = "", warm: NlpResult | None = None
+        self,
+        k: int,
+        m_design: float,
+        base: float,
+        span: float,
+        stage: str = "",
+        warm: NlpResult | None = None,
+        carried: bool = False,
     ) -> NlpResult:
         """The minimum-effort motion at ``m_design`` (kg) inside the current margins, from ``warm``
-        (default: the last margin stage)."""
+        (default: the last margin stage). ``carried``: a margin stage just carried more on the same
+        NLP, so the first solve is not probed (:data:`DESIGN_PROBE_ITERATIONS`)."""
         settings = StageSettings.min_effort(m_design, self.torque_margins, self.tolerance_margins, warm or self.warm)
         settings = self.staged(settings)
         settings.ipopt_warm = warm is not None  # a design re-solved from a design: same objective
         settings.max_iterations = STAGE_MAX_ITERATIONS
+        settings.probe_after, settings.probe_first = DESIGN_PROBE_ITERATIONS, not carried
         stage = stage or f"design #{k + 1}"
         design = self.run.nlp(self.open_loop, settings, stage, base + span / 3, base + 2 * span / 3)
         if design.success:

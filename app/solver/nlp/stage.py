@@ -73,6 +73,7 @@ class NlpResult:
     V: np.ndarray  # (nodes + 1, nv) raw control variables (scaled)
     stage: str = ""
     reason: str | None = None  # why a stage that did not succeed ended, when IPOPT's status does not say
+    probe_iterations: int = 0  # of ``iterations``, those of feasibility probes (feasibility.probed_solve)
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,12 @@ class StageSettings:
     # IPOPT iterations the stage may take over all its solves (refinement re-solves included);
     # reaching it stops the stage unsolved (CAPPED_STATUS, with a reason). None: IPOPT's max_iter
     max_iterations: int | None = None
+    # a fixed-payload solve not converged after this many IPOPT iterations is stopped and its payload
+    # tested on the same NLP (feasibility.probed_solve); None: never. Probe iterations are not
+    # charged against ``max_iterations``
+    probe_after: int | None = None
+    # False: only the refinement re-solves are probed (the first NLP is known to carry the payload)
+    probe_first: bool = True
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""

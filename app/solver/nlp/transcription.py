@@ -50,6 +50,7 @@ from app.solver.nlp.collocation_rows import (
     envelope_groups,
     tolerance_groups,
 )
+from app.solver.nlp.feasibility import probed_solve
 from app.solver.nlp.held_envelope import held_envelope_groups
 from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, map_duals
 from app.solver.nlp.layout import Layout, Rows, Symbols
@@ -323,9 +324,11 @@ class Transcription:
         bound between them (:func:`hold_refinement.hold_excess_times`), until none does or
         ``MAX_REFINEMENTS`` rounds; the result counts the iterations and seconds of every solve.
         ``settings.ipopt_warm`` starts the first solve in IPOPT's warm-start mode from ``warm``;
-        ``settings.max_iterations`` caps the iterations of all the solves together.
+        ``settings.max_iterations`` caps the iterations of all the solves together; with
+        ``settings.probe_after`` a solve that cannot carry its fixed payload stops early
+        (:func:`feasibility.probed_solve`, its probe iterations counted but not charged to the cap).
         ``progress(iteration)`` is called at every IPOPT iteration and may raise :class:`Cancelled`."""
-        result = self.solve_once(settings, stage, progress, warm_mode=settings.ipopt_warm and settings.warm is not None)
+        result = probed_solve(self, settings, stage, progress, settings.ipopt_warm and settings.warm is not None, True)
         for _ in range(MAX_REFINEMENTS):
             if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
                 break
@@ -333,12 +336,14 @@ class Transcription:
             if not len(times):
                 break
             self.refine(times)
-            left = None if settings.max_iterations is None else settings.max_iterations - result.iterations
-            again = self.solve_once(replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
-                                    warm_mode=True)  # fmt: skip
-            if again.reason is not None:
+            charged = result.iterations - result.probe_iterations
+            left = None if settings.max_iterations is None else settings.max_iterations - charged
+            again = probed_solve(self, replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
+                                 warm_mode=True)  # fmt: skip
+            if again.status == CAPPED_STATUS:
                 again.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
             again.iterations += result.iterations
+            again.probe_iterations += result.probe_iterations
             again.seconds += result.seconds
             result = again
         return result

@@ -1,0 +1,71 @@
+"""Issue 27, item 3: a design stage that cannot be feasible is detected early. A design solve that
+has not converged after ``DESIGN_PROBE_ITERATIONS`` is stopped and its NLP asked for its largest
+payload; when that is below the design payload the stage ends (``UNREACHABLE_STATUS``, with the
+reason) well before 100 iterations and the next attempt starts. A feasible slow design is solved
+exactly as without the probe.
+
+The case: the seed arm at a fixed 1.93 kg with a 2 % torque margin. The open-loop bound carries
+1.937 kg, so the job passes the bound, but inside the margins (and the held-torque and motion
+margins of a design) no motion carries it: unprobed, IPOPT takes over 100 iterations to find
+design #1 infeasible. The oracle of the largest payload is the margin stage of the maximise job
+with the same margins, a different solve of the same margined NLP."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from app.solver.design import tracking
+from app.solver.nlp.feasibility import UNREACHABLE_STATUS
+from app.solver.pipeline import solve
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+MASS = 1.93  # kg: under the open-loop bound (1.937 kg), over what a 2 % torque margin leaves
+
+
+def _seed(payload: dict, attempts: int = 2) -> dict:
+    doc = json.loads((EXAMPLES / "seed-harmonic.json").read_text())
+    doc["payload"] = payload
+    doc["controller"] = {"type": "hjb-tracking", "torque_margin": 0.02, "max_attempts": attempts}
+    return doc
+
+
+def _stage(result, name: str):
+    return next(s for s in result.stages if s.stage == name)
+
+
+def test_an_out_of_reach_design_stops_early_with_its_reason_and_the_next_attempt_starts() -> None:
+    r = solve(_seed({"mode": "fixed", "mass": MASS}))
+    first, second = _stage(r, "design #1"), _stage(r, "design #2")  # the next attempt ran
+    for design in (first, second):
+        assert design.status == UNREACHABLE_STATUS and design.iterations < 100
+        assert design.reason.startswith(f"no motion at {MASS:g} kg within reach")
+    assert r.attempts[0].status == UNREACHABLE_STATUS and "within reach" in r.attempts[0].model_extra["reason"]
+    assert r.status.value == "infeasible" and r.dlcc_kg is None
+    # the largest payload the reason names is the margined NLP's: the maximise job's margin stage
+    carried = float(re.search(r"carries at most ([0-9.]+) kg", first.reason).group(1))
+    margin = _stage(solve(_seed({"mode": "maximize"}, attempts=1)), "margin #1")
+    assert carried == pytest.approx(margin.payload_kg, rel=1e-5) and carried < MASS
+
+
+def test_the_stopped_design_does_fail_without_the_probe(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Soundness on this case: the design the probe stopped is infeasible when left to IPOPT,
+    which takes more than 100 iterations to say so."""
+    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", None)
+    design = _stage(solve(_seed({"mode": "fixed", "mass": MASS}, attempts=1)), "design #1")
+    assert design.status == "Infeasible_Problem_Detected" and design.iterations > 100
+
+
+def test_a_feasible_design_that_is_probed_is_solved_as_without_the_probe(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A probe that finds the payload within reach re-runs the solve from its start: the same
+    design (payload, iterations of its own) and the same verified capacity."""
+    plain = solve(_seed({"mode": "maximize"}, attempts=1))
+    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every design solve is probed
+    probed = solve(_seed({"mode": "maximize"}, attempts=1))
+    a, b = _stage(plain, "design #1"), _stage(probed, "design #1")
+    assert b.status == a.status == "Solve_Succeeded" and b.iterations > a.iterations
+    assert b.payload_kg == a.payload_kg and probed.dlcc_kg == plain.dlcc_kg
+    assert probed.verification.max_tracking_error == pytest.approx(plain.verification.max_tracking_error, rel=1e-9)
