@@ -1,8 +1,8 @@
 """Issue 27, item 3: a design stage that cannot be feasible is detected early. A design solve that
-has not converged after ``DESIGN_PROBE_ITERATIONS`` is stopped and its NLP asked for its largest
-payload; when that is below the design payload the stage ends (``UNREACHABLE_STATUS``, with the
-reason) well before 100 iterations and the next attempt starts. A feasible slow design is solved
-exactly as without the probe.
+has made too little progress after ``DESIGN_PROBE_ITERATIONS`` is stopped and its NLP asked for its
+largest payload; when that is below the design payload the stage ends (``UNREACHABLE_STATUS``, with
+the reason) well before 100 iterations and the next attempt starts. A feasible design that is
+probed is solved exactly as without the probe.
 
 The case: the seed arm at a fixed 1.93 kg with a 2 % torque margin. The open-loop bound carries
 1.937 kg, so the job passes the bound, but inside the margins (and the held-torque and motion
@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from app.solver.design import tracking
+from app.solver.nlp import stage
 from app.solver.nlp.feasibility import UNREACHABLE_STATUS
 from app.solver.pipeline import solve
 
@@ -39,11 +40,12 @@ def _stage(result, name: str):
 
 def test_an_out_of_reach_design_stops_early_with_its_reason_and_the_next_attempt_starts() -> None:
     r = solve(_seed({"mode": "fixed", "mass": MASS}))
-    first, second = _stage(r, "design #1"), _stage(r, "design #2")  # the next attempt ran
-    for design in (first, second):
-        assert design.status == UNREACHABLE_STATUS and design.iterations < 100
-        assert design.reason.startswith(f"no motion at {MASS:g} kg within reach")
+    first = _stage(r, "design #1")
+    assert first.status == UNREACHABLE_STATUS and first.iterations < 100
+    assert first.reason.startswith(f"no motion at {MASS:g} kg within reach")
     assert r.attempts[0].status == UNREACHABLE_STATUS and "within reach" in r.attempts[0].model_extra["reason"]
+    second = _stage(r, "design #2")  # the next attempt ran (doubled margins: IPOPT finds it infeasible itself)
+    assert not second.status.startswith("Solve") and len(r.attempts) == 2
     assert r.status.value == "infeasible" and r.dlcc_kg is None
     # the largest payload the reason names is the margined NLP's: the maximise job's margin stage
     carried = float(re.search(r"carries at most ([0-9.]+) kg", first.reason).group(1))
@@ -63,7 +65,9 @@ def test_a_feasible_design_that_is_probed_is_solved_as_without_the_probe(monkeyp
     """A probe that finds the payload within reach re-runs the solve from its start: the same
     design (payload, iterations of its own) and the same verified capacity."""
     plain = solve(_seed({"mode": "maximize"}, attempts=1))
-    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every design solve is probed
+    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every watched design solve is probed
+    monkeypatch.setattr(stage, "PROBE_PROGRESS", 0.0)
+    monkeypatch.setattr(stage, "PROBE_FEASIBLE", 0.0)
     probed = solve(_seed({"mode": "maximize"}, attempts=1))
     a, b = _stage(plain, "design #1"), _stage(probed, "design #1")
     assert b.status == a.status == "Solve_Succeeded" and b.iterations > a.iterations

@@ -53,9 +53,10 @@ MARGIN_TOL = 1e-6
 # ends with the cap as its reason and the next one starts: converging stages of the examples take
 # 20-110 (seed, UR5); the README's z1 crawled 891 in a design stage that ended infeasible
 STAGE_MAX_ITERATIONS = 300
-# IPOPT iterations after which one solve of a design stage that has not converged is stopped and
-# its payload tested on the same NLP (feasibility.probed_solve): a design whose refined hold points
-# leave its payload out of reach then ends within ~70 iterations instead of crawling to the cap
+# IPOPT iterations after which one solve of a design stage whose constraint violation has not
+# fallen to a tenth is stopped and its payload tested on the same NLP (feasibility.probed_solve): a
+# design whose refined hold points leave its payload out of reach ends ~70 iterations into that
+# solve (z1: 184 iterations in all) instead of crawling to the cap (298)
 DESIGN_PROBE_ITERATIONS = 40
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 # fraction of each motion limit (acceleration, jerk, torque rate) the designs keep free for the

@@ -7,15 +7,17 @@ phase gives up (the README's z1, design #1, second refinement round: 788 iterati
 margined NLP 7e-5 below the design payload). The primal infeasibility alone does not tell such a
 solve from a slow feasible one (a feasible z1 re-solve stays as flat for 50 iterations).
 
-So a probed solve (:func:`probed_solve`, on when ``StageSettings.probe_after`` is set) stops the
-solve after ``probe_after`` iterations if it has not converged and asks the same NLP (hold points,
-margins, limits) for its largest payload in ``[0, m]`` from the same start: a cheap question
-(z1: 31 iterations), since the payload objective pulls straight at the missing feasibility. A
-converged largest payload below ``m (1 - PROBE_RTOL)``, or that NLP found infeasible, means no
-motion at ``m`` is within reach: the solve ends unsolved (:data:`UNREACHABLE_STATUS`) with that as
-its reason. Otherwise the stopped solve is run again from its start with its own budget: IPOPT
-is deterministic, so its iterates and outcome are those of an unprobed solve (the probe costs
-its iterations, which the result counts in ``iterations`` and ``probe_iterations``).
+So a watched solve (:func:`probed_solve`, on when ``StageSettings.probe_after`` is set) is stopped
+after ``probe_after`` iterations if its constraint violation has not fallen to
+``stage.PROBE_PROGRESS`` of its start (a cost heuristic: it only decides whether to ask), and the
+same NLP (hold points, margins, limits) is asked for its largest payload in ``[0, m]`` from the
+same start: a cheap question (z1: 32 iterations), since the payload objective pulls straight at
+the missing feasibility. A converged largest payload below ``m (1 - PROBE_RTOL)``, or that NLP
+found infeasible, means no motion at ``m`` is within reach: the solve ends unsolved
+(:data:`UNREACHABLE_STATUS`) with that as its reason. Otherwise the stopped solve is run again
+from its start, unwatched: IPOPT is deterministic, so its iterates and outcome are those of an
+unwatched solve (the probe costs its iterations, which the result counts in ``iterations`` and
+``probe_iterations``). A solve that made progress is never stopped, so it runs as before.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Protocol
 
-from app.solver.nlp.stage import CAPPED_STATUS, NlpResult, StageSettings
+from app.solver.nlp.stage import PROBED_STATUS, NlpResult, StageSettings
 
 UNREACHABLE_STATUS = "Payload_Out_Of_Reach"  # a probed solve whose NLP cannot carry its payload
 # relative shortfall of the test's largest payload that counts as out of reach: the test converges
@@ -51,31 +53,32 @@ def probed_solve(
     first: bool = False,
 ) -> NlpResult:
     """``tr.solve_once(settings, ...)``, stopped early when its NLP cannot carry its fixed payload
-    (see the module docstring). Unprobed when ``settings.probe_after`` is None, the payload is
+    (see the module docstring). Unwatched when ``settings.probe_after`` is None, the payload is
     not fixed, the solve's own cap is no larger than ``probe_after``, or it is the ``first`` solve
     of a stage whose settings say its first NLP carries the payload (``probe_first`` False)."""
     lo, hi = settings.payload_bounds
     probe, budget = settings.probe_after, settings.max_iterations
+    unwatched = replace(settings, probe_after=None)
     if probe is None or lo != hi or (budget is not None and budget <= probe) or (first and not settings.probe_first):
-        return tr.solve_once(settings, stage, progress, warm_mode)
-    first = tr.solve_once(replace(settings, max_iterations=probe), stage, progress, warm_mode)
-    if first.status != CAPPED_STATUS:
-        return first
+        return tr.solve_once(unwatched, stage, progress, warm_mode)
+    watched = tr.solve_once(settings, stage, progress, warm_mode)
+    if watched.status != PROBED_STATUS:
+        return watched  # it made progress: solved on as an unwatched solve
     test = tr.solve_once(_test_settings(settings), stage, progress)
-    spent = first.iterations + test.iterations
+    spent = watched.iterations + test.iterations
     if _out_of_reach(test, hi):
-        first.status, first.success = UNREACHABLE_STATUS, False
-        first.reason = (
+        watched.status, watched.success = UNREACHABLE_STATUS, False
+        watched.reason = (
             f"no motion at {hi:.6g} kg within reach: the same NLP carries at most {test.payload:.6g} kg"
             if test.status not in INFEASIBLE_STATUSES
             else f"no motion at {hi:.6g} kg within reach: the same NLP is infeasible at any payload up to it"
-        ) + f" (stopped after {first.iterations} + {test.iterations} IPOPT iterations)"
-        first.iterations, first.seconds = spent, first.seconds + test.seconds
-        first.probe_iterations = spent
-        return first
-    again = tr.solve_once(settings, stage, progress, warm_mode)  # the unprobed solve, from the same start
+        ) + f" (stopped after {watched.iterations} + {test.iterations} IPOPT iterations)"
+        watched.iterations, watched.seconds = spent, watched.seconds + test.seconds
+        watched.probe_iterations = spent
+        return watched
+    again = tr.solve_once(unwatched, stage, progress, warm_mode)  # the unwatched solve, from the same start
     again.iterations += spent
-    again.seconds += first.seconds + test.seconds
+    again.seconds += watched.seconds + test.seconds
     again.probe_iterations = spent
     return again
 

@@ -33,6 +33,12 @@ WARM_START = {
 
 TOL = 1e-8  # IPOPT's convergence tolerance (scaled NLP error) of every stage unless it says otherwise
 CAPPED_STATUS = "Maximum_Iterations_Exceeded"  # a stage stopped at its StageSettings.max_iterations
+PROBED_STATUS = "Stopped_For_Probe"  # a solve stopped by its progress watch (StageSettings.probe_after)
+# a watched solve stops after ``probe_after`` iterations unless its constraint violation (max over
+# the rows, scaled units) has fallen below this fraction of its start or below PROBE_FEASIBLE: z1's
+# feasible slow re-solve fell to 0.04 of its start by iteration 40, its infeasible one to 0.7
+PROBE_PROGRESS = 0.1
+PROBE_FEASIBLE = 1e-6  # a violation this small: a point (nearly) carrying the payload was reached
 
 
 def ipopt_options(time_limit: float, warm: bool = False, tol: float | None = None) -> dict[str, Any]:
@@ -181,7 +187,9 @@ class StageSettings:
 class IterationCallback(ca.Callback):
     """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
     user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after. With a
-    ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``)."""
+    ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``). With a
+    watch (:meth:`watch`), IPOPT is stopped (``probed``) after that many iterations if the
+    constraint violation has not fallen enough (:data:`PROBE_PROGRESS`)."""
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
@@ -191,7 +199,31 @@ class IterationCallback(ca.Callback):
         self.cancelled: Cancelled | None = None
         self.limit: int | None = None  # iterations this solve may take
         self.capped = False
+        self.probe_after: int | None = None  # iterations after which a watched solve is judged
+        self.lbg = self.ubg = np.zeros(0)
+        self.first_violation = self.least_violation = np.inf
+        self.probed = False
+        self._g = ca.nlpsol_out().index("g")
         self.construct("iteration_callback", {"enable_fd": False})
+
+    def watch(self, probe_after: int | None, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        """Watch the next solve's constraint violation against ``lbg``/``ubg`` (None: do not)."""
+        self.probe_after, self.lbg, self.ubg = probe_after, lbg, ubg
+        self.first_violation = self.least_violation = np.inf
+        self.probed = False
+
+    def _judge(self, g: Any) -> None:
+        """Track the least violation; after ``probe_after`` iterations stop a solve whose violation
+        has not fallen below PROBE_PROGRESS of its start nor PROBE_FEASIBLE, else stop watching."""
+        g = np.asarray(g).ravel()
+        violation = max(0.0, float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
+        if self.iteration == 1:
+            self.first_violation = violation
+        self.least_violation = min(self.least_violation, violation)
+        if self.probe_after is not None and self.iteration > self.probe_after:
+            threshold = max(PROBE_PROGRESS * self.first_violation, PROBE_FEASIBLE)
+            self.probed = self.least_violation > threshold
+            self.probe_after = None
 
     def get_n_in(self) -> int:
         return ca.nlpsol_n_out()
@@ -226,4 +258,6 @@ class IterationCallback(ca.Callback):
                 self.cancelled = exc
         if self.limit is not None and self.iteration > self.limit:
             self.capped = True
-        return [1 if self.cancelled is not None or self.capped else 0]
+        if self.probe_after is not None:
+            self._judge(arg[self._g])
+        return [1 if self.cancelled is not None or self.capped or self.probed else 0]

@@ -56,7 +56,14 @@ from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, m
 from app.solver.nlp.layout import Layout, Rows, Symbols
 from app.solver.nlp.load_rows import limit_groups
 from app.solver.nlp.motion_rows import motion_limit_groups
-from app.solver.nlp.stage import CAPPED_STATUS, IterationCallback, NlpResult, StageSettings, ipopt_options
+from app.solver.nlp.stage import (
+    CAPPED_STATUS,
+    PROBED_STATUS,
+    IterationCallback,
+    NlpResult,
+    StageSettings,
+    ipopt_options,
+)
 from app.solver.nlp.stage_bounds import stage_bounds
 from app.solver.nlp.structured import PointGroup, StructuredNlp, ones_column, select_columns
 from app.solver.problem.build import Problem
@@ -408,6 +415,7 @@ class Transcription:
         cb.cancelled = None
         cb.handler = progress
         cb.limit, cb.capped = settings.max_iterations, False
+        cb.watch(settings.probe_after, lbg, ubg)
         opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
@@ -425,6 +433,8 @@ class Transcription:
         if cb.capped:
             result.status, result.success = CAPPED_STATUS, False
             result.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
+        elif cb.probed:
+            result.status, result.success = PROBED_STATUS, False
         return result
 
     def _result(self, w: np.ndarray, sol: dict, status: str, stats: dict, seconds: float, stage: str) -> NlpResult:
