@@ -85,7 +85,9 @@ def probed_solve(
 
 def _test_settings(settings: StageSettings) -> StageSettings:
     """The stage's NLP with its payload maximised over ``[0, m]`` from the stage's start: same
-    margins, hold points and limits, IPOPT's ordinary start, capped, not refined nor probed."""
+    margins, hold points and limits, IPOPT's ordinary start, capped, not refined nor probed; it
+    stops at the first iterate that carries ``m (1 - PROBE_RTOL)`` with every row satisfied to
+    ``stage.PROBE_FEASIBLE``, which is all the answer needs (panda: 50 iterations to converge)."""
     m = settings.payload_bounds[1]
     return replace(
         settings,
@@ -97,6 +99,7 @@ def _test_settings(settings: StageSettings) -> StageSettings:
         tol=None,
         max_iterations=PROBE_TEST_ITERATIONS,
         probe_after=None,
+        stop_at_payload=m * (1.0 - PROBE_RTOL),
     )
 
 

@@ -34,6 +34,7 @@ WARM_START = {
 TOL = 1e-8  # IPOPT's convergence tolerance (scaled NLP error) of every stage unless it says otherwise
 CAPPED_STATUS = "Maximum_Iterations_Exceeded"  # a stage stopped at its StageSettings.max_iterations
 PROBED_STATUS = "Stopped_For_Probe"  # a solve stopped by its progress watch (StageSettings.probe_after)
+REACHED_STATUS = "Payload_Reached"  # a solve stopped at StageSettings.stop_at_payload
 # a watched solve stops after ``probe_after`` iterations unless its constraint violation (max over
 # the rows, scaled units) has fallen below this fraction of its start or below PROBE_FEASIBLE: z1's
 # feasible slow re-solve fell to 0.04 of its start by iteration 40, its infeasible one to 0.7
@@ -140,6 +141,9 @@ class StageSettings:
     probe_after: int | None = None
     # False: only the refinement re-solves are probed (the first NLP is known to carry the payload)
     probe_first: bool = True
+    # stop at the first iterate carrying this payload (kg) with every row within PROBE_FEASIBLE:
+    # the probe's test, which such a point answers (feasibility._test_settings)
+    stop_at_payload: float | None = None
 
     def holding(self) -> StageSettings:
         """The same stage with the held-torque envelope bounded (zero-order-hold controllers)."""
@@ -202,21 +206,30 @@ class IterationCallback(ca.Callback):
         self.probe_after: int | None = None  # iterations after which a watched solve is judged
         self.lbg = self.ubg = np.zeros(0)
         self.first_violation = self.least_violation = np.inf
-        self.probed = False
+        self.probed = self.reached = False
+        self.reach: tuple[int, float | None] = (0, None)
         self._g = ca.nlpsol_out().index("g")
         self.construct("iteration_callback", {"enable_fd": False})
 
-    def watch(self, probe_after: int | None, lbg: np.ndarray, ubg: np.ndarray) -> None:
-        """Watch the next solve's constraint violation against ``lbg``/``ubg`` (None: do not)."""
+    def watch(
+        self, probe_after: int | None, lbg: np.ndarray, ubg: np.ndarray, reach: tuple[int, float | None] = (0, None)
+    ) -> None:
+        """Watch the next solve's constraint violation against ``lbg``/``ubg`` (None: do not);
+        ``reach = (index, value)``: also stop it (``reached``) at the first iterate whose variable
+        ``index`` is at least ``value`` with every row within :data:`PROBE_FEASIBLE`."""
         self.probe_after, self.lbg, self.ubg = probe_after, lbg, ubg
+        self.reach = reach
         self.first_violation = self.least_violation = np.inf
-        self.probed = False
+        self.probed = self.reached = False
 
-    def _judge(self, g: Any) -> None:
+    def _judge(self, x: Any, g: Any) -> None:
         """Track the least violation; after ``probe_after`` iterations stop a solve whose violation
         has not fallen below PROBE_PROGRESS of its start nor PROBE_FEASIBLE, else stop watching."""
         g = np.asarray(g).ravel()
         violation = max(0.0, float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
+        index, target = self.reach
+        if target is not None and violation <= PROBE_FEASIBLE and float(np.asarray(x).ravel()[index]) >= target:
+            self.reached = True
         if self.iteration == 1:
             self.first_violation = violation
         self.least_violation = min(self.least_violation, violation)
@@ -258,6 +271,6 @@ class IterationCallback(ca.Callback):
                 self.cancelled = exc
         if self.limit is not None and self.iteration > self.limit:
             self.capped = True
-        if self.probe_after is not None:
-            self._judge(arg[self._g])
-        return [1 if self.cancelled is not None or self.capped or self.probed else 0]
+        if self.probe_after is not None or self.reach[1] is not None:
+            self._judge(arg[0], arg[self._g])
+        return [1 if self.cancelled is not None or self.capped or self.probed or self.reached else 0]

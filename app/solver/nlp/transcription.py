@@ -59,6 +59,7 @@ from app.solver.nlp.motion_rows import motion_limit_groups
 from app.solver.nlp.stage import (
     CAPPED_STATUS,
     PROBED_STATUS,
+    REACHED_STATUS,
     IterationCallback,
     NlpResult,
     StageSettings,
@@ -415,7 +416,7 @@ class Transcription:
         cb.cancelled = None
         cb.handler = progress
         cb.limit, cb.capped = settings.max_iterations, False
-        cb.watch(settings.probe_after, lbg, ubg)
+        cb.watch(settings.probe_after, lbg, ubg, (self.imp, settings.stop_at_payload))
         opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
@@ -433,8 +434,8 @@ class Transcription:
         if cb.capped:
             result.status, result.success = CAPPED_STATUS, False
             result.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
-        elif cb.probed:
-            result.status, result.success = PROBED_STATUS, False
+        elif cb.probed or cb.reached:
+            result.status, result.success = PROBED_STATUS if cb.probed else REACHED_STATUS, False
         return result
 
     def _result(self, w: np.ndarray, sol: dict, status: str, stats: dict, seconds: float, stage: str) -> NlpResult:
