@@ -18,6 +18,10 @@ back (pickled). Rules:
   (cancellation, time limit, memory) its workers die with it;
 * results come back in the order of the items; an exception in one item is raised here.
 
+:class:`BackgroundCall` runs one function in one forked child while the caller goes on (the
+feasibility probe's question, asked beside the solve it is about); the caller polls for its
+pickled value or kills it.
+
 Each forked worker inherits the job process's address-space limit (``RLIMIT_AS``, the worker's
 ``DLCC_JOB_MEMORY_LIMIT``) separately; the pages they share with the parent are not copied.
 """
@@ -26,8 +30,11 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
+import select
+import signal
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 PROCESSES_ENV = "DLCC_SOLVER_PROCESSES"
 MAX_PROCESSES = 8
@@ -96,3 +103,70 @@ def _die_with_parent(parent: int) -> None:
     from app.procutil import die_with
 
     die_with(parent)
+
+
+class BackgroundCall(Generic[R]):
+    """``fn()`` in a forked child process, started by :meth:`start` while the caller goes on.
+
+    The child inherits the caller's state (CasADi functions included; it may be started from
+    inside an IPOPT callback) and gets ``PR_SET_PDEATHSIG``; it sends back ``fn()``'s pickled
+    value and ends with ``os._exit``, never returning into the caller's stack. :meth:`poll` tells
+    whether it has ended (``value`` is then its value, or None if ``fn`` raised or the child
+    died); :meth:`close` kills a child still running. ``started`` is False until :meth:`start`.
+    """
+
+    def __init__(self, fn: Callable[[], R]) -> None:
+        self._fn = fn
+        self._pid = 0
+        self._fd = -1
+        self._data = bytearray()
+        self.started = False
+        self.done = False
+        self.value: R | None = None
+
+    def start(self) -> None:
+        read, write = os.pipe()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the child
+            code = 1
+            try:
+                os.close(read)
+                _die_with_parent(parent)
+                payload = pickle.dumps(self._fn())
+                with os.fdopen(write, "wb") as out:
+                    out.write(payload)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(write)
+        self._pid, self._fd, self.started = pid, read, True
+
+    def poll(self, timeout: float | None = 0.0) -> bool:
+        """Whether the call has ended, waiting at most ``timeout`` s for it (None: until it has)."""
+        if self.done or not self.started:
+            return self.done
+        while True:
+            ready, _, _ = select.select([self._fd], [], [], timeout)
+            if not ready:
+                return False
+            chunk = os.read(self._fd, 1 << 16)
+            if not chunk:  # the child closed its end: it has sent everything it will
+                break
+            self._data += chunk
+        _, status = os.waitpid(self._pid, 0)
+        if os.waitstatus_to_exitcode(status) == 0 and self._data:
+            self.value = pickle.loads(bytes(self._data))
+        self._end()
+        return True
+
+    def close(self) -> None:
+        """Kill the child if it is still running (its value is then None)."""
+        if self.started and not self.done:
+            os.kill(self._pid, signal.SIGKILL)
+            os.waitpid(self._pid, 0)
+            self._end()
+
+    def _end(self) -> None:
+        os.close(self._fd)
+        self.done = True

@@ -58,6 +58,11 @@ single_threaded_blas()  # NumPy's and SciPy's BLAS (both loaded by the imports a
 
 UNLIMITED_TORQUE_MARGIN = -1e6  # a torque margin that removes the envelope (diagnosis)
 BISECTION_RTOL = 1e-4
+# effort weight of the bound stage: the largest payload is carried by many motions, and without a
+# tie-break IPOPT wanders along them long after the payload has converged (UR5: 79 iterations
+# against 49). With ``J / J_scale`` at most ~1 (full stall torque all along), it can lower the
+# bound by at most ~1e-8 kg; it picks the least-effort motion among those that carry it
+BOUND_EFFORT_WEIGHT = 1e-8
 
 
 def solve(document: dict[str, Any] | JobDocument, progress: ProgressCallback | None = None) -> ResultDocument:
@@ -99,7 +104,9 @@ def _solve(problem: Problem, run: Run) -> ResultDocument:
     open_loop = cache.transcription(problem, "open-loop", spec.time_limit, hold_seconds(controller))
     static = static_dlcc(problem)
 
-    bound = _maximize(open_loop, run, StageSettings.maximize(max_mass if not fixed else 1e5), "bound", 0.0, 0.35)
+    bound_settings = StageSettings.maximize(max_mass if not fixed else 1e5)
+    bound_settings.w_effort = BOUND_EFFORT_WEIGHT
+    bound = _maximize(open_loop, run, bound_settings, "bound", 0.0, 0.35)
     if bound is not None and bound.status in TIME_LIMIT_STATUSES:
         raise StageTimeLimit(
             f"the bound stage stopped at the time limit (time_limit = {spec.time_limit:g} s per solve) after "

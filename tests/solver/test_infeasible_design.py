@@ -2,7 +2,7 @@
 has made too little progress after ``DESIGN_PROBE_ITERATIONS`` is stopped and its NLP asked for its
 largest payload; when that is below the design payload the stage ends (``UNREACHABLE_STATUS``, with
 the reason) well before 100 iterations and the next attempt starts. A feasible design that is
-probed is solved exactly as without the probe.
+probed is solved exactly as without the probe: its test runs in a forked child beside it.
 
 The case: the seed arm at a fixed 1.93 kg with a 2 % torque margin. The open-loop bound carries
 1.937 kg, so the job passes the bound, but inside the margins (and the held-torque and motion
@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from app.solver.design import tracking
-from app.solver.nlp import stage
+from app.solver.nlp import feasibility, stage
 from app.solver.nlp.feasibility import UNREACHABLE_STATUS
 from app.solver.pipeline import solve
 
@@ -41,8 +41,10 @@ def _stage(result, name: str):
 def test_an_out_of_reach_design_stops_early_with_its_reason_and_the_next_attempt_starts() -> None:
     r = solve(_seed({"mode": "fixed", "mass": MASS}))
     first = _stage(r, "design #1")
-    assert first.status == UNREACHABLE_STATUS and first.iterations < 100
+    assert first.status == UNREACHABLE_STATUS
     assert first.reason.startswith(f"no motion at {MASS:g} kg within reach")
+    own, test = map(int, re.search(r"stopped after (\d+) IPOPT iterations, the test took (\d+)", first.reason).groups())
+    assert own < 100 and first.iterations == own + test  # the solve stopped well before IPOPT's own verdict
     assert r.attempts[0].status == UNREACHABLE_STATUS and "within reach" in r.attempts[0].model_extra["reason"]
     second = _stage(r, "design #2")  # the next attempt ran (doubled margins: IPOPT finds it infeasible itself)
     assert not second.status.startswith("Solve") and len(r.attempts) == 2
@@ -61,15 +63,29 @@ def test_the_stopped_design_does_fail_without_the_probe(monkeypatch: pytest.Monk
     assert design.status == "Infeasible_Problem_Detected" and design.iterations > 100
 
 
-def test_a_feasible_design_that_is_probed_is_solved_as_without_the_probe(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A probe that finds the payload within reach re-runs the solve from its start: the same
-    design (payload, iterations of its own) and the same verified capacity."""
+@pytest.mark.parametrize("processes", ["1", "2"])
+def test_a_feasible_design_that_is_probed_is_solved_as_without_the_probe(
+    monkeypatch: pytest.MonkeyPatch, processes: str
+) -> None:
+    """A test that finds the payload within reach lets the solve run on: the same design
+    (payload, iterations of its own) and the same verified capacity. With one process per job the
+    solve waits for the answer, whose iterations the stage counts; with two the test runs beside
+    it and the solve may end first (the test then counts none)."""
     plain = solve(_seed({"mode": "maximize"}, attempts=1))
-    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every watched design solve is probed
+    monkeypatch.setenv("DLCC_SOLVER_PROCESSES", processes)
+    monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every watched design solve is tested
     monkeypatch.setattr(stage, "PROBE_PROGRESS", 0.0)
     monkeypatch.setattr(stage, "PROBE_FEASIBLE", 0.0)
+    started = []
+    start = feasibility.PayloadTest.start
+    monkeypatch.setattr(feasibility.PayloadTest, "start", lambda self: (started.append(self), start(self))[1])
     probed = solve(_seed({"mode": "maximize"}, attempts=1))
     a, b = _stage(plain, "design #1"), _stage(probed, "design #1")
-    assert b.status == a.status == "Solve_Succeeded" and b.iterations > a.iterations
+    assert started and b.status == a.status == "Solve_Succeeded"
+    if processes == "1":
+        answered = sum(t.answer.iterations for t in started)
+        assert answered > 0 and b.iterations == a.iterations + answered
+    else:
+        assert b.iterations >= a.iterations
     assert b.payload_kg == a.payload_kg and probed.dlcc_kg == plain.dlcc_kg
     assert probed.verification.max_tracking_error == pytest.approx(plain.verification.max_tracking_error, rel=1e-9)

@@ -7,26 +7,33 @@ phase gives up (the README's z1, design #1, second refinement round: 788 iterati
 margined NLP 7e-5 below the design payload). The primal infeasibility alone does not tell such a
 solve from a slow feasible one (a feasible z1 re-solve stays as flat for 50 iterations).
 
-So a watched solve (:func:`probed_solve`, on when ``StageSettings.probe_after`` is set) is stopped
-after ``probe_after`` iterations if its constraint violation has not fallen to
-``stage.PROBE_PROGRESS`` of its start (a cost heuristic: it only decides whether to ask), and the
-same NLP (hold points, margins, limits) is asked for its largest payload in ``[0, m]`` from the
-same start: a cheap question (z1: 32 iterations), since the payload objective pulls straight at
-the missing feasibility. A converged largest payload below ``m (1 - PROBE_RTOL)``, or that NLP
-found infeasible, means no motion at ``m`` is within reach: the solve ends unsolved
-(:data:`UNREACHABLE_STATUS`) with that as its reason. Otherwise the stopped solve is run again
-from its start, unwatched: IPOPT is deterministic, so its iterates and outcome are those of an
-unwatched solve (the probe costs its iterations, which the result counts in ``iterations`` and
-``probe_iterations``). A solve that made progress is never stopped, so it runs as before.
+So a watched solve (:func:`probed_solve`, on when ``StageSettings.probe_after`` is set) still
+running after ``probe_after`` iterations asks the same NLP (hold points, margins, limits) for its
+largest payload in ``[0, m]`` from the same start: a cheap question (z1: 32 iterations), since the
+payload objective pulls straight at the missing feasibility. The question is solved in a forked
+child process (:class:`PayloadTest`) while the watched solve goes on: a converged largest payload
+below ``m (1 - PROBE_RTOL)``, or that NLP found infeasible, means no motion at ``m`` is within
+reach, and the solve is stopped at its next iteration and ends unsolved
+(:data:`UNREACHABLE_STATUS`) with that as its reason. Any other answer lets it run on: nothing was
+changed in it, so its iterates and outcome are those of an unwatched solve.
+
+With one process per job (``DLCC_SOLVER_PROCESSES=1``, a machine shared by several workers) the
+solve waits for the answer instead, so the test costs wall time, and only a solve that has not
+brought its constraint violation down to ``stage.PROBE_PROGRESS`` of its start asks (a cost
+heuristic: it only decides whether to ask; the seed at a fixed 1.93 kg from a bound with the
+effort tie-break fell to 0.04 of its start and still ended infeasible after 103 iterations). The
+test's iterations are counted in the stage's ``iterations`` and ``probe_iterations``; an unanswered
+test (the solve ended first) counts none.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Protocol
 
-from app.solver.nlp.stage import PROBED_STATUS, NlpResult, StageSettings
+from app.solver.nlp.stage import PROBED_STATUS, NlpResult, StageSettings, StallTest
+from app.solver.parallel import BackgroundCall, solver_processes
 
 UNREACHABLE_STATUS = "Payload_Out_Of_Reach"  # a probed solve whose NLP cannot carry its payload
 # relative shortfall of the test's largest payload that counts as out of reach: the test converges
@@ -40,8 +47,54 @@ class Solves(Protocol):
     """What a probed solve needs of a transcription: one IPOPT solve of a stage."""
 
     def solve_once(
-        self, settings: StageSettings, stage: str, progress: Callable[[int], None] | None, warm_mode: bool = False
+        self,
+        settings: StageSettings,
+        stage: str,
+        progress: Callable[[int], None] | None,
+        warm_mode: bool = False,
+        stall_test: StallTest | None = None,
     ) -> NlpResult: ...
+
+
+@dataclass(frozen=True)
+class TestAnswer:
+    """What the test solve sends back: IPOPT's status, the payload (kg) it ended at, its iterations."""
+
+    status: str
+    payload: float
+    iterations: int
+
+
+class PayloadTest:
+    """The probe's test (:func:`_test_settings`) of a stalled solve, in a forked child process
+    (:class:`~app.solver.parallel.BackgroundCall`); ``wait``: the solve waits for its answer."""
+
+    def __init__(self, tr: Solves, settings: StageSettings, stage: str, wait: bool) -> None:
+        self.payload = settings.payload_bounds[1]
+        test = _test_settings(settings)
+
+        def ask() -> TestAnswer:
+            r = tr.solve_once(test, stage, None)
+            return TestAnswer(r.status, r.payload, r.iterations)
+
+        self.call = BackgroundCall(ask)
+        self.wait = wait
+        self.eager = not wait  # beside the solve the test costs it nothing: ask whatever its progress
+
+    def start(self) -> None:
+        self.call.start()
+        if self.wait:
+            self.call.poll(None)
+
+    def verdict(self) -> bool | None:
+        """True when the answer shows the payload out of reach; None while there is none."""
+        if not self.call.poll():
+            return None
+        return self.answer is not None and _out_of_reach(self.answer, self.payload)
+
+    @property
+    def answer(self) -> TestAnswer | None:
+        return self.call.value
 
 
 def probed_solve(
@@ -61,26 +114,25 @@ def probed_solve(
     unwatched = replace(settings, probe_after=None)
     if probe is None or lo != hi or (budget is not None and budget <= probe) or (first and not settings.probe_first):
         return tr.solve_once(unwatched, stage, progress, warm_mode)
-    watched = tr.solve_once(settings, stage, progress, warm_mode)
-    if watched.status != PROBED_STATUS:
-        return watched  # it made progress: solved on as an unwatched solve
-    test = tr.solve_once(_test_settings(settings), stage, progress)
-    spent = watched.iterations + test.iterations
-    if _out_of_reach(test, hi):
-        watched.status, watched.success = UNREACHABLE_STATUS, False
-        watched.reason = (
-            f"no motion at {hi:.6g} kg within reach: the same NLP carries at most {test.payload:.6g} kg"
-            if test.status not in INFEASIBLE_STATUSES
+    test = PayloadTest(tr, settings, stage, wait=solver_processes() <= 1)
+    try:
+        result = tr.solve_once(settings, stage, progress, warm_mode, stall_test=test)
+    finally:
+        test.call.close()  # a test the solve outran decides nothing
+    answer = test.answer
+    if answer is None:
+        return result
+    own = result.iterations
+    result.iterations += answer.iterations
+    result.probe_iterations = answer.iterations
+    if result.status == PROBED_STATUS:  # stopped by the test's answer: out of reach
+        result.status, result.success = UNREACHABLE_STATUS, False
+        result.reason = (
+            f"no motion at {hi:.6g} kg within reach: the same NLP carries at most {answer.payload:.6g} kg"
+            if answer.status not in INFEASIBLE_STATUSES
             else f"no motion at {hi:.6g} kg within reach: the same NLP is infeasible at any payload up to it"
-        ) + f" (stopped after {watched.iterations} + {test.iterations} IPOPT iterations)"
-        watched.iterations, watched.seconds = spent, watched.seconds + test.seconds
-        watched.probe_iterations = spent
-        return watched
-    again = tr.solve_once(unwatched, stage, progress, warm_mode)  # the unwatched solve, from the same start
-    again.iterations += spent
-    again.seconds += watched.seconds + test.seconds
-    again.probe_iterations = spent
-    return again
+        ) + f" (stopped after {own} IPOPT iterations, the test took {answer.iterations})"
+    return result
 
 
 def _test_settings(settings: StageSettings) -> StageSettings:
@@ -103,7 +155,7 @@ def _test_settings(settings: StageSettings) -> StageSettings:
     )
 
 
-def _out_of_reach(test: NlpResult, m: float) -> bool:
+def _out_of_reach(test: TestAnswer, m: float) -> bool:
     """Whether the test shows that no motion carries ``m`` (kg): it converged below it, or found
     the NLP infeasible with the payload free in ``[0, m]``."""
     if test.status in INFEASIBLE_STATUSES:

@@ -9,7 +9,7 @@ one :class:`StageSettings` (payload bounds, margins, objective weights, warm sta
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
@@ -188,12 +188,27 @@ class StageSettings:
         return cls.min_effort(payload, torque_margin, tolerance_margin, warm, initial)
 
 
+class StallTest(Protocol):
+    """What a watched solve that stalled asks instead of stopping (feasibility.PayloadTest);
+    an ``eager`` test is asked by every watched solve still running after ``probe_after``."""
+
+    eager: bool
+
+    def start(self) -> None:
+        """Begin the test (it may answer at once)."""
+
+    def verdict(self) -> bool | None:
+        """True: stop the solve; False: let it run on unwatched; None: no answer yet."""
+
+
 class IterationCallback(ca.Callback):
     """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
     user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after. With a
     ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``). With a
     watch (:meth:`watch`), IPOPT is stopped (``probed``) after that many iterations if the
-    constraint violation has not fallen enough (:data:`PROBE_PROGRESS`)."""
+    constraint violation has not fallen enough (:data:`PROBE_PROGRESS`); with a ``stall_test``
+    that test is started instead (an eager one whatever the progress), and IPOPT goes on until
+    the test says stop (``probed``)."""
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
@@ -208,17 +223,25 @@ class IterationCallback(ca.Callback):
         self.first_violation = self.least_violation = np.inf
         self.probed = self.reached = False
         self.reach: tuple[int, float | None] = (0, None)
+        self.stall_test: StallTest | None = None
+        self.testing = False  # a started stall test has not answered yet
         self._g = ca.nlpsol_out().index("g")
         self.construct("iteration_callback", {"enable_fd": False})
 
     def watch(
-        self, probe_after: int | None, lbg: np.ndarray, ubg: np.ndarray, reach: tuple[int, float | None] = (0, None)
+        self,
+        probe_after: int | None,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        reach: tuple[int, float | None] = (0, None),
+        stall_test: StallTest | None = None,
     ) -> None:
         """Watch the next solve's constraint violation against ``lbg``/``ubg`` (None: do not);
         ``reach = (index, value)``: also stop it (``reached``) at the first iterate whose variable
-        ``index`` is at least ``value`` with every row within :data:`PROBE_FEASIBLE`."""
+        ``index`` is at least ``value`` with every row within :data:`PROBE_FEASIBLE`;
+        ``stall_test``: what a stalled solve starts instead of stopping (:class:`StallTest`)."""
         self.probe_after, self.lbg, self.ubg = probe_after, lbg, ubg
-        self.reach = reach
+        self.reach, self.stall_test, self.testing = reach, stall_test, False
         self.first_violation = self.least_violation = np.inf
         self.probed = self.reached = False
 
@@ -235,8 +258,13 @@ class IterationCallback(ca.Callback):
         self.least_violation = min(self.least_violation, violation)
         if self.probe_after is not None and self.iteration > self.probe_after:
             threshold = max(PROBE_PROGRESS * self.first_violation, PROBE_FEASIBLE)
-            self.probed = self.least_violation > threshold
+            stalled = self.least_violation > threshold
             self.probe_after = None
+            if self.stall_test is not None and (stalled or self.stall_test.eager):
+                self.stall_test.start()
+                self.testing = True
+            else:
+                self.probed = stalled
 
     def get_n_in(self) -> int:
         return ca.nlpsol_n_out()
@@ -273,4 +301,8 @@ class IterationCallback(ca.Callback):
             self.capped = True
         if self.probe_after is not None or self.reach[1] is not None:
             self._judge(arg[0], arg[self._g])
+        if self.testing:
+            verdict = self.stall_test.verdict()
+            if verdict is not None:
+                self.testing, self.probed = False, verdict
         return [1 if self.cancelled is not None or self.capped or self.probed or self.reached else 0]
