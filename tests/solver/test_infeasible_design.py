@@ -1,8 +1,9 @@
-"""Issue 27, item 3: a design stage that cannot be feasible is detected early. A design solve that
-has made too little progress after ``DESIGN_PROBE_ITERATIONS`` is stopped and its NLP asked for its
-largest payload; when that is below the design payload the stage ends (``UNREACHABLE_STATUS``, with
-the reason) well before 100 iterations and the next attempt starts. A feasible design that is
-probed is solved exactly as without the probe: its test runs in a forked child beside it.
+"""Issue 27, item 3: a design stage that cannot be feasible is detected early. A design solve still
+running after ``DESIGN_PROBE_ITERATIONS`` has its NLP asked for its largest payload (in a forked
+child, beside it, or waited for with one process per job); when that is below the design payload
+the solve is stopped and the stage ends (``UNREACHABLE_STATUS``, with the reason) well before 100
+iterations of its own, and the next attempt starts. A feasible design that is tested is solved
+exactly as without the test.
 
 The case: the seed arm at a fixed 1.93 kg with a 2 % torque margin. The open-loop bound carries
 1.937 kg, so the job passes the bound, but inside the margins (and the held-torque and motion
@@ -19,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from app.solver.design import tracking
-from app.solver.nlp import feasibility, stage
+from app.solver.nlp import feasibility
 from app.solver.nlp.feasibility import UNREACHABLE_STATUS
 from app.solver.pipeline import solve
 
@@ -38,7 +39,12 @@ def _stage(result, name: str):
     return next(s for s in result.stages if s.stage == name)
 
 
-def test_an_out_of_reach_design_stops_early_with_its_reason_and_the_next_attempt_starts() -> None:
+@pytest.mark.parametrize("processes", ["1", "2"])
+def test_an_out_of_reach_design_stops_early_with_its_reason_and_the_next_attempt_starts(
+    monkeypatch: pytest.MonkeyPatch, processes: str
+) -> None:
+    """With one process the solve waits for the test's answer, with two it runs on beside it."""
+    monkeypatch.setenv("DLCC_SOLVER_PROCESSES", processes)
     r = solve(_seed({"mode": "fixed", "mass": MASS}))
     first = _stage(r, "design #1")
     assert first.status == UNREACHABLE_STATUS
@@ -74,8 +80,6 @@ def test_a_feasible_design_that_is_probed_is_solved_as_without_the_probe(
     plain = solve(_seed({"mode": "maximize"}, attempts=1))
     monkeypatch.setenv("DLCC_SOLVER_PROCESSES", processes)
     monkeypatch.setattr(tracking, "DESIGN_PROBE_ITERATIONS", 5)  # every watched design solve is tested
-    monkeypatch.setattr(stage, "PROBE_PROGRESS", 0.0)
-    monkeypatch.setattr(stage, "PROBE_FEASIBLE", 0.0)
     started = []
     start = feasibility.PayloadTest.start
     monkeypatch.setattr(feasibility.PayloadTest, "start", lambda self: (started.append(self), start(self))[1])

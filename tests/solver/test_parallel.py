@@ -122,3 +122,36 @@ def test_jobs_side_by_side_split_the_cores_unless_the_user_set_a_cap() -> None:
     env = {"OTHER": "x"}
     parallel.share_cores(2, env)
     assert env == {"OTHER": "x"}  # a new mapping; the caller's is left alone
+
+
+# ---------------------------------------------------------------------------- BackgroundCall
+def test_a_background_call_runs_in_another_process_while_the_caller_goes_on() -> None:
+    started = time.perf_counter()
+    call = parallel.BackgroundCall(lambda: (time.sleep(0.3), os.getpid(), [1.5] * 20000)[1:])
+    call.start()
+    assert not call.poll()  # the caller is not held up
+    assert time.perf_counter() - started < 0.2
+    assert call.poll(None)  # waits for it
+    pid, big = call.value
+    assert pid != os.getpid() and big == [1.5] * 20000  # a value larger than a pipe's buffer
+    assert time.perf_counter() - started >= 0.3
+
+
+def test_a_failed_background_call_has_no_value_and_a_running_one_is_killed_by_close() -> None:
+    def fail() -> None:
+        raise RuntimeError("boom")
+
+    failed = parallel.BackgroundCall(fail)
+    failed.start()
+    assert failed.poll(None) and failed.value is None
+    slow = parallel.BackgroundCall(lambda: time.sleep(60))
+    slow.start()
+    pid = slow._pid
+    t0 = time.perf_counter()
+    slow.close()
+    assert slow.done and slow.value is None and time.perf_counter() - t0 < 5
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # killed and reaped: no zombie left
+    never = parallel.BackgroundCall(lambda: 1)
+    assert not never.poll() and not never.started
+    never.close()  # nothing to kill

@@ -15,15 +15,15 @@ child process (:class:`PayloadTest`) while the watched solve goes on: a converge
 below ``m (1 - PROBE_RTOL)``, or that NLP found infeasible, means no motion at ``m`` is within
 reach, and the solve is stopped at its next iteration and ends unsolved
 (:data:`UNREACHABLE_STATUS`) with that as its reason. Any other answer lets it run on: nothing was
-changed in it, so its iterates and outcome are those of an unwatched solve.
+changed in it, so its iterates and outcome are those of an unwatched solve. With one process per
+job (``DLCC_SOLVER_PROCESSES=1``, a machine shared by several workers) the solve waits for the
+answer instead, so it does not share its core: the test then costs its iterations of wall time.
 
-With one process per job (``DLCC_SOLVER_PROCESSES=1``, a machine shared by several workers) the
-solve waits for the answer instead, so the test costs wall time, and only a solve that has not
-brought its constraint violation down to ``stage.PROBE_PROGRESS`` of its start asks (a cost
-heuristic: it only decides whether to ask; the seed at a fixed 1.93 kg from a bound with the
-effort tie-break fell to 0.04 of its start and still ended infeasible after 103 iterations). The
-test's iterations are counted in the stage's ``iterations`` and ``probe_iterations``; an unanswered
-test (the solve ended first) counts none.
+Every watched solve still running after ``probe_after`` iterations asks: its progress does not
+tell (the seed at a fixed 1.93 kg inside a 2 % torque margin brings its constraint violation down
+to 0.04 of its start by iteration 40 and is still found infeasible by IPOPT after 103; a feasible z1
+re-solve stays flat for 50). The test's iterations are counted in the stage's ``iterations`` and
+``probe_iterations``; an unanswered test (the solve ended first) counts none.
 """
 
 from __future__ import annotations
@@ -79,7 +79,6 @@ class PayloadTest:
 
         self.call = BackgroundCall(ask)
         self.wait = wait
-        self.eager = not wait  # beside the solve the test costs it nothing: ask whatever its progress
 
     def start(self) -> None:
         self.call.start()

@@ -33,13 +33,11 @@ WARM_START = {
 
 TOL = 1e-8  # IPOPT's convergence tolerance (scaled NLP error) of every stage unless it says otherwise
 CAPPED_STATUS = "Maximum_Iterations_Exceeded"  # a stage stopped at its StageSettings.max_iterations
-PROBED_STATUS = "Stopped_For_Probe"  # a solve stopped by its progress watch (StageSettings.probe_after)
+PROBED_STATUS = "Stopped_For_Probe"  # a solve its stall test stopped (StageSettings.probe_after)
 REACHED_STATUS = "Payload_Reached"  # a solve stopped at StageSettings.stop_at_payload
-# a watched solve stops after ``probe_after`` iterations unless its constraint violation (max over
-# the rows, scaled units) has fallen below this fraction of its start or below PROBE_FEASIBLE: z1's
-# feasible slow re-solve fell to 0.04 of its start by iteration 40, its infeasible one to 0.7
-PROBE_PROGRESS = 0.1
-PROBE_FEASIBLE = 1e-6  # a violation this small: a point (nearly) carrying the payload was reached
+# a constraint violation (max over the rows, scaled units) this small: a point (nearly) carrying
+# the payload was reached (StageSettings.stop_at_payload)
+PROBE_FEASIBLE = 1e-6
 
 
 def ipopt_options(time_limit: float, warm: bool = False, tol: float | None = None) -> dict[str, Any]:
@@ -135,9 +133,9 @@ class StageSettings:
     # IPOPT iterations the stage may take over all its solves (refinement re-solves included);
     # reaching it stops the stage unsolved (CAPPED_STATUS, with a reason). None: IPOPT's max_iter
     max_iterations: int | None = None
-    # a fixed-payload solve not converged after this many IPOPT iterations is stopped and its payload
-    # tested on the same NLP (feasibility.probed_solve); None: never. Probe iterations are not
-    # charged against ``max_iterations``
+    # a fixed-payload solve not converged after this many IPOPT iterations has its payload tested on
+    # the same NLP and is stopped if out of reach (feasibility.probed_solve); None: never. The
+    # test's iterations are not charged against ``max_iterations``
     probe_after: int | None = None
     # False: only the refinement re-solves are probed (the first NLP is known to carry the payload)
     probe_first: bool = True
@@ -189,10 +187,8 @@ class StageSettings:
 
 
 class StallTest(Protocol):
-    """What a watched solve that stalled asks instead of stopping (feasibility.PayloadTest);
-    an ``eager`` test is asked by every watched solve still running after ``probe_after``."""
-
-    eager: bool
+    """What a watched solve still running after ``probe_after`` iterations asks
+    (feasibility.PayloadTest)."""
 
     def start(self) -> None:
         """Begin the test (it may answer at once)."""
@@ -204,11 +200,9 @@ class StallTest(Protocol):
 class IterationCallback(ca.Callback):
     """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
     user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after. With a
-    ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``). With a
-    watch (:meth:`watch`), IPOPT is stopped (``probed``) after that many iterations if the
-    constraint violation has not fallen enough (:data:`PROBE_PROGRESS`); with a ``stall_test``
-    that test is started instead (an eager one whatever the progress), and IPOPT goes on until
-    the test says stop (``probed``)."""
+    ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``). A watch
+    (:meth:`watch`) with a ``stall_test`` starts that test after ``probe_after`` iterations, and
+    IPOPT goes on until the test says stop (``probed``)."""
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
@@ -218,9 +212,8 @@ class IterationCallback(ca.Callback):
         self.cancelled: Cancelled | None = None
         self.limit: int | None = None  # iterations this solve may take
         self.capped = False
-        self.probe_after: int | None = None  # iterations after which a watched solve is judged
+        self.probe_after: int | None = None  # iterations after which a watched solve starts its test
         self.lbg = self.ubg = np.zeros(0)
-        self.first_violation = self.least_violation = np.inf
         self.probed = self.reached = False
         self.reach: tuple[int, float | None] = (0, None)
         self.stall_test: StallTest | None = None
@@ -236,35 +229,22 @@ class IterationCallback(ca.Callback):
         reach: tuple[int, float | None] = (0, None),
         stall_test: StallTest | None = None,
     ) -> None:
-        """Watch the next solve's constraint violation against ``lbg``/``ubg`` (None: do not);
-        ``reach = (index, value)``: also stop it (``reached``) at the first iterate whose variable
-        ``index`` is at least ``value`` with every row within :data:`PROBE_FEASIBLE`;
-        ``stall_test``: what a stalled solve starts instead of stopping (:class:`StallTest`)."""
+        """Watch the next solve: ``stall_test`` (:class:`StallTest`) is started after ``probe_after``
+        iterations (None: never); ``reach = (index, value)``: stop it (``reached``) at the first
+        iterate whose variable ``index`` is at least ``value`` with every row within
+        :data:`PROBE_FEASIBLE` of ``lbg``/``ubg``."""
         self.probe_after, self.lbg, self.ubg = probe_after, lbg, ubg
         self.reach, self.stall_test, self.testing = reach, stall_test, False
-        self.first_violation = self.least_violation = np.inf
         self.probed = self.reached = False
 
-    def _judge(self, x: Any, g: Any) -> None:
-        """Track the least violation; after ``probe_after`` iterations stop a solve whose violation
-        has not fallen below PROBE_PROGRESS of its start nor PROBE_FEASIBLE, else stop watching."""
+    def _reached(self, x: Any, g: Any) -> bool:
+        """Whether the iterate ``x`` (constraints ``g``) carries the watched payload (``reach``)."""
+        index, target = self.reach
+        if float(np.asarray(x).ravel()[index]) < target:
+            return False
         g = np.asarray(g).ravel()
         violation = max(0.0, float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
-        index, target = self.reach
-        if target is not None and violation <= PROBE_FEASIBLE and float(np.asarray(x).ravel()[index]) >= target:
-            self.reached = True
-        if self.iteration == 1:
-            self.first_violation = violation
-        self.least_violation = min(self.least_violation, violation)
-        if self.probe_after is not None and self.iteration > self.probe_after:
-            threshold = max(PROBE_PROGRESS * self.first_violation, PROBE_FEASIBLE)
-            stalled = self.least_violation > threshold
-            self.probe_after = None
-            if self.stall_test is not None and (stalled or self.stall_test.eager):
-                self.stall_test.start()
-                self.testing = True
-            else:
-                self.probed = stalled
+        return violation <= PROBE_FEASIBLE
 
     def get_n_in(self) -> int:
         return ca.nlpsol_n_out()
@@ -299,8 +279,11 @@ class IterationCallback(ca.Callback):
                 self.cancelled = exc
         if self.limit is not None and self.iteration > self.limit:
             self.capped = True
-        if self.probe_after is not None or self.reach[1] is not None:
-            self._judge(arg[0], arg[self._g])
+        if self.reach[1] is not None and self._reached(arg[0], arg[self._g]):
+            self.reached = True
+        if self.probe_after is not None and self.iteration > self.probe_after and self.stall_test is not None:
+            self.probe_after, self.testing = None, True
+            self.stall_test.start()
         if self.testing:
             verdict = self.stall_test.verdict()
             if verdict is not None:
