@@ -1,8 +1,8 @@
 """FATROP against IPOPT + MUMPS on the project's own bound NLP (not a test; issue 27, item 4).
 
-The problem is the bound stage of ``dlcc solve`` (open-loop, payload maximised alone, the
-example's elements and Radau degree), built by the project's
-:class:`~app.solver.nlp.transcription.Transcription` with its bounds
+The problem is the bound stage of ``dlcc solve`` (open-loop, payload maximised alone, without
+the pipeline's effort tie-break ``BOUND_EFFORT_WEIGHT``, the example's elements and Radau
+degree), built by the project's :class:`~app.solver.nlp.transcription.Transcription` with its bounds
 (:func:`~app.solver.nlp.stage_bounds.stage_bounds`) and initial guess. Solved as:
 
 * ``ipopt``: the project's NLP and IPOPT settings as ``dlcc solve`` runs them (exact
