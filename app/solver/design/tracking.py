@@ -51,14 +51,14 @@ WARM_DESIGN_MOVE = 1e-3  # relative margin-payload change below which a design r
 MARGIN_TOL = 1e-6
 # IPOPT iterations a margin or design stage may take (refinements included) before the attempt
 # ends with the cap as its reason and the next one starts: converging stages of the examples take
-# 20-120 (seed, UR5, panda), the UR5 gripper box's design #1 270-320 (its barrier parameter drops
+# 20-120 (seed, UR5, panda), the UR5 gripper box's design #1 260-350 (its barrier parameter drops
 # to 1e-11 while the motion is still infeasible and recovers after ~250 iterations); a design that
 # cannot be feasible is stopped long before by the feasibility probe (DESIGN_PROBE_ITERATIONS)
 STAGE_MAX_ITERATIONS = 500
-# IPOPT iterations after which one solve of a design stage whose constraint violation has not
-# fallen to a tenth has its payload tested on the same NLP, beside it (feasibility.probed_solve): a
-# design whose refined hold points leave its payload out of reach ends ~75 iterations into that
-# solve instead of crawling to the cap (298)
+# IPOPT iterations after which a solve of a design stage that is still running has its payload
+# tested on the same NLP, beside it (feasibility.probed_solve): a design whose refined hold points
+# leave its payload out of reach ends ~75 iterations into that solve instead of crawling on (z1:
+# 788 iterations to IPOPT's own verdict)
 DESIGN_PROBE_ITERATIONS = 40
 GROWTH_SAFETY = 1.5  # measured overshoot x this = margin growth (last attempt)
 # fraction of each motion limit (acceleration, jerk, torque rate) the designs keep free for the

@@ -66,7 +66,7 @@ class TestAnswer:
 
 
 class PayloadTest:
-    """The probe's test (:func:`_test_settings`) of a stalled solve, in a forked child process
+    """The probe's test (:func:`_test_settings`) of a watched solve, in a forked child process
     (:class:`~app.solver.parallel.BackgroundCall`); ``wait``: the solve waits for its answer."""
 
     def __init__(self, tr: Solves, settings: StageSettings, stage: str, wait: bool) -> None:

@@ -401,7 +401,7 @@ class Transcription:
         stall_test: StallTest | None = None,
     ) -> NlpResult:
         """One IPOPT solve of a stage (``warm_mode``: IPOPT's warm-start mode, ``nlp.WARM_START``;
-        ``stall_test``: started when a watched solve stalls, :meth:`IterationCallback.watch`)."""
+        ``stall_test``: started after ``settings.probe_after`` iterations, :meth:`IterationCallback.watch`)."""
         warm = settings.warm is not None
         solver = self._solver(warm=warm_mode, tol=settings.tol)
         lbw, ubw, lbg, ubg = self.bounds(settings)
