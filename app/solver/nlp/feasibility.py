@@ -32,7 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Protocol
 
-from app.solver.nlp.stage import PROBED_STATUS, NlpResult, StageSettings, StallTest
+from app.solver.nlp.stage import PROBED_STATUS, NlpResult, ProbeTest, StageSettings
 from app.solver.parallel import BackgroundCall, solver_processes
 
 UNREACHABLE_STATUS = "Payload_Out_Of_Reach"  # a probed solve whose NLP cannot carry its payload
@@ -52,7 +52,7 @@ class Solves(Protocol):
         stage: str,
         progress: Callable[[int], None] | None,
         warm_mode: bool = False,
-        stall_test: StallTest | None = None,
+        probe_test: ProbeTest | None = None,
     ) -> NlpResult: ...
 
 
@@ -95,6 +95,10 @@ class PayloadTest:
     def answer(self) -> TestAnswer | None:
         return self.call.value
 
+    def close(self) -> None:
+        """End a test still running: the solve outran it, and it decides nothing."""
+        self.call.close()
+
 
 def probed_solve(
     tr: Solves,
@@ -115,9 +119,9 @@ def probed_solve(
         return tr.solve_once(unwatched, stage, progress, warm_mode)
     test = PayloadTest(tr, settings, stage, wait=solver_processes() <= 1)
     try:
-        result = tr.solve_once(settings, stage, progress, warm_mode, stall_test=test)
+        result = tr.solve_once(settings, stage, progress, warm_mode, probe_test=test)
     finally:
-        test.call.close()  # a test the solve outran decides nothing
+        test.close()
     answer = test.answer
     if answer is None:
         return result

@@ -186,7 +186,7 @@ class StageSettings:
         return cls.min_effort(payload, torque_margin, tolerance_margin, warm, initial)
 
 
-class StallTest(Protocol):
+class ProbeTest(Protocol):
     """What a watched solve still running after ``probe_after`` iterations asks
     (feasibility.PayloadTest)."""
 
@@ -201,7 +201,7 @@ class IterationCallback(ca.Callback):
     """IPOPT iteration callback: forwards the iteration count; a Cancelled raised by the
     user's progress function stops IPOPT (User_Requested_Stop) and is re-raised after. With a
     ``limit``, IPOPT is also stopped once it has taken that many iterations (``capped``). A watch
-    (:meth:`watch`) with a ``stall_test`` starts that test after ``probe_after`` iterations, and
+    (:meth:`watch`) with a ``probe_test`` starts that test after ``probe_after`` iterations, and
     IPOPT goes on until the test says stop (``probed``)."""
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
@@ -216,7 +216,7 @@ class IterationCallback(ca.Callback):
         self.lbg = self.ubg = np.zeros(0)
         self.probed = self.reached = False
         self.reach: tuple[int, float | None] = (0, None)
-        self.stall_test: StallTest | None = None
+        self.probe_test: ProbeTest | None = None
         self.testing = False  # a started stall test has not answered yet
         self._g = ca.nlpsol_out().index("g")
         self.construct("iteration_callback", {"enable_fd": False})
@@ -227,14 +227,14 @@ class IterationCallback(ca.Callback):
         lbg: np.ndarray,
         ubg: np.ndarray,
         reach: tuple[int, float | None] = (0, None),
-        stall_test: StallTest | None = None,
+        probe_test: ProbeTest | None = None,
     ) -> None:
-        """Watch the next solve: ``stall_test`` (:class:`StallTest`) is started after ``probe_after``
+        """Watch the next solve: ``probe_test`` (:class:`ProbeTest`) is started after ``probe_after``
         iterations (None: never); ``reach = (index, value)``: stop it (``reached``) at the first
         iterate whose variable ``index`` is at least ``value`` with every row within
         :data:`PROBE_FEASIBLE` of ``lbg``/``ubg``."""
         self.probe_after, self.lbg, self.ubg = probe_after, lbg, ubg
-        self.reach, self.stall_test, self.testing = reach, stall_test, False
+        self.reach, self.probe_test, self.testing = reach, probe_test, False
         self.probed = self.reached = False
 
     def _reached(self, x: Any, g: Any) -> bool:
@@ -281,11 +281,11 @@ class IterationCallback(ca.Callback):
             self.capped = True
         if self.reach[1] is not None and self._reached(arg[0], arg[self._g]):
             self.reached = True
-        if self.probe_after is not None and self.iteration > self.probe_after and self.stall_test is not None:
+        if self.probe_after is not None and self.iteration > self.probe_after and self.probe_test is not None:
             self.probe_after, self.testing = None, True
-            self.stall_test.start()
+            self.probe_test.start()
         if self.testing:
-            verdict = self.stall_test.verdict()
+            verdict = self.probe_test.verdict()
             if verdict is not None:
                 self.testing, self.probed = False, verdict
         return [1 if self.cancelled is not None or self.capped or self.probed or self.reached else 0]

@@ -62,8 +62,8 @@ from app.solver.nlp.stage import (
     REACHED_STATUS,
     IterationCallback,
     NlpResult,
+    ProbeTest,
     StageSettings,
-    StallTest,
     ipopt_options,
 )
 from app.solver.nlp.stage_bounds import stage_bounds
@@ -398,10 +398,10 @@ class Transcription:
         stage: str,
         progress: Callable[[int], None] | None,
         warm_mode: bool = False,
-        stall_test: StallTest | None = None,
+        probe_test: ProbeTest | None = None,
     ) -> NlpResult:
         """One IPOPT solve of a stage (``warm_mode``: IPOPT's warm-start mode, ``nlp.WARM_START``;
-        ``stall_test``: started after ``settings.probe_after`` iterations, :meth:`IterationCallback.watch`)."""
+        ``probe_test``: started after ``settings.probe_after`` iterations, :meth:`IterationCallback.watch`)."""
         warm = settings.warm is not None
         solver = self._solver(warm=warm_mode, tol=settings.tol)
         lbw, ubw, lbg, ubg = self.bounds(settings)
@@ -423,7 +423,7 @@ class Transcription:
         cb.cancelled = None
         cb.handler = progress
         cb.limit, cb.capped = settings.max_iterations, False
-        cb.watch(settings.probe_after, lbg, ubg, (self.imp, settings.stop_at_payload), stall_test)
+        cb.watch(settings.probe_after, lbg, ubg, (self.imp, settings.stop_at_payload), probe_test)
         opts_p = np.array([settings.w_payload, settings.w_effort])
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=opts_p, lam_x0=lam_x0, lam_g0=lam_g0)
