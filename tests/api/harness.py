@@ -209,6 +209,18 @@ class Service:
             time.sleep(poll)
         raise TimeoutError(f"job {job_id} not in {wanted} after {timeout} s: {job}\n{self.worker_logs()}")
 
+    def wait_mid_solve(self, client: httpx.Client, job_id: str, timeout: float = 120.0) -> dict[str, Any]:
+        """Running, with the solver child reporting a stage: the NLP is being solved."""
+        deadline = time.monotonic() + timeout
+        job: dict[str, Any] = {}
+        while time.monotonic() < deadline:
+            job = client.get(f"/jobs/{job_id}").json()
+            if job["status"] == "running" and job["stage"] not in ("", "starting", "queued"):
+                return job
+            assert job["status"] in ("queued", "running"), job
+            time.sleep(0.05)
+        raise TimeoutError(f"job {job_id} not mid-solve after {timeout} s: {job}\n{self.worker_logs()}")
+
 
 _PASS = {"DLCC_REQUIRE_SERVICES"}
 

@@ -14,18 +14,6 @@ from tests.api.harness import AUTH, Service, job_child, pid_alive, quick_job, sl
 SLOW_ELEMENTS = int(os.environ.get("DLCC_TEST_SLOW_ELEMENTS", "200"))
 
 
-def _wait_mid_solve(svc: Service, c, job_id: str, timeout: float = 120) -> dict:
-    """Running, with the solver child reporting progress."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job = c.get(f"/jobs/{job_id}").json()
-        if job["status"] == "running" and job["stage"] not in ("", "starting", "queued"):
-            return job
-        assert job["status"] in ("queued", "running"), job
-        time.sleep(0.05)
-    raise TimeoutError(svc.worker_logs())
-
-
 @pytest.mark.slow
 def test_sigkill_mid_solve_then_fresh_worker_finishes_exactly_once(service_factory) -> None:
     svc: Service = service_factory(heartbeat_timeout=3, max_attempts=3)
@@ -33,7 +21,7 @@ def test_sigkill_mid_solve_then_fresh_worker_finishes_exactly_once(service_facto
     first = svc.start_worker()
     with svc.client() as c:
         job = svc.submit(c, small_job("killed mid-solve"))
-        _wait_mid_solve(svc, c, job["id"])
+        svc.wait_mid_solve(c, job["id"])
         children = solver_children(first.pid)
         assert children, "the solve runs in a child process"
         first.send_signal(signal.SIGKILL)
@@ -64,7 +52,7 @@ def test_cancel_of_running_solve_ends_within_2s(service_factory) -> None:
     w = svc.start_worker()
     with svc.client() as c:
         job = svc.submit(c, slow_job(SLOW_ELEMENTS, "cancel me"))
-        _wait_mid_solve(svc, c, job["id"])
+        svc.wait_mid_solve(c, job["id"])
         child = job_child(svc, job["id"])
         assert child in solver_children(w.pid)
         t0 = time.monotonic()

@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.api.harness import REPO, Service, quick_job
+from tests.api.harness import REPO, Service, quick_job, slow_job
 
 
 def _children(pid: int) -> list[int]:
@@ -64,8 +64,8 @@ def test_serve_restarts_dead_workers_and_drains_on_sigint(service_factory) -> No
         assert _children(proc.pid) and first not in _children(proc.pid), "worker restarted"
 
         with svc.client() as c:
-            job = svc.submit(c, quick_job("drained"))
-            svc.wait_status(c, job["id"], {"running"}, timeout=60, poll=0.02)
+            job = svc.submit(c, slow_job(60, "drained"))
+            svc.wait_mid_solve(c, job["id"], timeout=60)
             proc.send_signal(signal.SIGINT)  # drain: the running job finishes
             assert proc.wait(timeout=240) == 0
         said = svc.log("serve.log")
@@ -110,9 +110,9 @@ def test_serve_second_sigint_stops_now_and_hands_the_job_back(service_factory) -
     try:
         svc.wait_http(60)
         with svc.client() as c:
-            job = svc.submit(c, quick_job("interrupted"))
-            svc.wait_status(c, job["id"], {"running"}, timeout=60, poll=0.02)
-            time.sleep(0.5)
+            # long enough (~3 s of solving) that both signals land while the solve runs
+            job = svc.submit(c, slow_job(60, "interrupted"))
+            svc.wait_mid_solve(c, job["id"], timeout=60)
             t0 = time.monotonic()
             proc.send_signal(signal.SIGINT)
             time.sleep(0.3)
