@@ -74,7 +74,9 @@ def test_a_verified_point_to_point_page_plots_the_error_the_verification_measure
     assert "joint 1: q - q_ref" in texts and "joint 2: q - q_ref" in texts, joined
     shown = re.search(r"final-point error ([0-9.e+-]+) rad \(joint (\d)\)", joined)
     assert shown, joined
-    assert float(shown.group(1)) == pytest.approx(final.max(), rel=2e-3, abs=1e-9)
+    # the plot measures from the gain table's x_ref(t_f), stored in float32: one float32 step of an
+    # angle below 4 rad is 4.8e-7
+    assert float(shown.group(1)) == pytest.approx(final.max(), rel=2e-3, abs=5e-7)
     assert int(shown.group(2)) == int(np.argmax(final)) + 1
     assert f"±{tol:g} rad at t_f" in joined
     assert log.errors == []

@@ -19,14 +19,18 @@ from app.solver.errors import Cancelled
 # IPOPT's warm-start mode with a small barrier parameter, for a stage that restarts from the
 # primal-dual solution of a stage with the same objective and a few bounds or constraints changed
 # (a refinement re-solve; a design from the last design): a cold restart from the same primal
-# point walks the whole barrier path again (40-60 iterations on UR5 where this takes 5-30).
+# point walks the whole barrier path again (40-60 iterations on UR5 where this takes 5-30). The
+# restart point violates the added rows (new hold points, a tighter band), and slacks pushed only
+# 1e-8 inside their bounds leave the Newton step almost no room (panda's first refinement re-solve
+# crawled at step sizes of 1e-5 to 1e-2 for 70 iterations); pushed 1e-3 inside, with a barrier
+# parameter to match, the 6- and 7-DOF pipelines take 8-18 % fewer iterations (docs/benchmarks.md).
 WARM_START = {
     "warm_start_init_point": "yes",
-    "mu_init": 1e-6,
-    "warm_start_bound_push": 1e-8,
-    "warm_start_bound_frac": 1e-8,
-    "warm_start_slack_bound_push": 1e-8,
-    "warm_start_slack_bound_frac": 1e-8,
+    "mu_init": 1e-3,
+    "warm_start_bound_push": 1e-3,
+    "warm_start_bound_frac": 1e-3,
+    "warm_start_slack_bound_push": 1e-3,
+    "warm_start_slack_bound_frac": 1e-3,
     "warm_start_mult_bound_push": 1e-8,
 }
 
