@@ -88,3 +88,40 @@ def test_background_compile_runs_at_the_lowest_cpu_priority_in_the_callers_sessi
     assert niceness == 19
     assert session == os.getsid(0)
     assert group not in (os.getpgid(0), session)
+
+
+def _zombie_children() -> list[int]:
+    """Pids of this process's children that ended and were not reaped (state Z)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                state, ppid = entry.joinpath("stat").read_text().rsplit(")", 1)[1].split()[:2]
+            except OSError:
+                continue
+            if int(ppid) == os.getpid() and state == "Z":
+                out.append(int(entry.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="no /proc")
+def test_a_finished_background_compile_is_reaped(tmp_path, monkeypatch) -> None:
+    """A long-lived worker starts compiles now and then; each must be reaped when it ends, not left
+    a zombie until the next subprocess call happens to collect it."""
+    bin_dir, ran = tmp_path / "bin", tmp_path / "ran"
+    bin_dir.mkdir()
+    (bin_dir / "cc").write_text(f'#!/bin/sh\necho >> "{ran}"\n')  # a compiler that exits at once
+    (bin_dir / "cc").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}:{os.environ['PATH']}")
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.delenv(WAIT_ENV, raising=False)
+    before = set(_zombie_children())
+    for value in (7.0, 8.0, 9.0):
+        F = _function(value)
+        assert compiled(F) is F
+    deadline = time.monotonic() + 20
+    while (not ran.exists() or len(ran.read_text().split("\n")) < 4) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert ran.read_text().count("\n") == 3, "the three compiles ran"
+    time.sleep(1.0)  # their shells have ended by now
+    assert not set(_zombie_children()) - before, "unreaped compile processes"

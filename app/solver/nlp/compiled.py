@@ -32,6 +32,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -113,12 +114,14 @@ def _compile(F: ca.Function, so: Path, compiler: str, wait: bool) -> bool:
             subprocess.run(["sh", "-c", cmd], check=False, timeout=COMPILE_SECONDS, capture_output=True)
         else:
             nice = shutil.which("nice")
-            subprocess.Popen(
+            proc = subprocess.Popen(
                 [nice, "-n", str(BACKGROUND_NICE), "sh", "-c", cmd] if nice else ["sh", "-c", cmd],
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
                 process_group=0,
             )
+            # reaped when it ends, so that a long-lived worker does not collect zombie compiles
+            threading.Thread(target=proc.wait, name=f"reap-{so.stem}", daemon=True).start()
         return True
     except (OSError, RuntimeError, subprocess.SubprocessError):
         return False
