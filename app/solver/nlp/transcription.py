@@ -341,10 +341,8 @@ class Transcription:
         for _ in range(MAX_REFINEMENTS):
             if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
                 break
-            times = hold_excess_times(self.layout, self.rows, self._rate_hz(), settings, result.w)
-            if not len(times):
+            if not self.add_hold_points(settings, result.w):
                 break
-            self.refine(times)
             charged = result.iterations - result.probe_iterations
             left = None if settings.max_iterations is None else settings.max_iterations - charged
             again = probed_solve(self, replace(settings, warm=result, initial={}, max_iterations=left), stage, progress,
@@ -356,6 +354,17 @@ class Transcription:
             again.seconds += result.seconds
             result = again
         return result
+
+    def add_hold_points(self, settings: StageSettings, w: np.ndarray) -> int:
+        """Add hold points where the motion ``w``'s held torque leaves its bound under ``settings``
+        between them (:func:`hold_refinement.hold_excess_times`; stages bounding held torques
+        only); the number added, 0 leaving the NLP as it was."""
+        if not (settings.hold_drift or settings.robust_set):
+            return 0
+        times = hold_excess_times(self.layout, self.rows, self._rate_hz(), settings, w)
+        if len(times):
+            self.refine(times)
+        return len(times)
 
     def refine(self, times: np.ndarray) -> None:
         """Add hold points at ``times`` (s), rebuild the NLP (same ``w``; later stages keep them)."""
