@@ -23,7 +23,7 @@ from app.solver.errors import Cancelled
 # restart point violates the added rows (new hold points, a tighter band), and slacks pushed only
 # 1e-8 inside their bounds leave the Newton step almost no room (panda's first refinement re-solve
 # crawled at step sizes of 1e-5 to 1e-2 for 70 iterations); pushed 1e-3 inside, with a barrier
-# parameter to match, the 6- and 7-DOF pipelines take 8-18 % fewer iterations (docs/benchmarks.md).
+# parameter to match, the 6- and 7-DOF pipelines take 4-24 % fewer iterations (docs/benchmarks.md).
 WARM_START = {
     "warm_start_init_point": "yes",
     "mu_init": 1e-3,
