@@ -32,7 +32,6 @@ import os
 import shutil
 import subprocess
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -114,14 +113,18 @@ def _compile(F: ca.Function, so: Path, compiler: str, wait: bool) -> bool:
             subprocess.run(["sh", "-c", cmd], check=False, timeout=COMPILE_SECONDS, capture_output=True)
         else:
             nice = shutil.which("nice")
-            proc = subprocess.Popen(
-                [nice, "-n", str(BACKGROUND_NICE), "sh", "-c", cmd] if nice else ["sh", "-c", cmd],
+            # the shell forks the compile off and exits at once, and is reaped here: the compile is
+            # then an orphan its init reaps, never a zombie of a long-lived worker (a waiter thread
+            # would do it too, but its stack and malloc arena count against the job's RLIMIT_AS)
+            subprocess.run(
+                [nice, "-n", str(BACKGROUND_NICE), "sh", "-c", f"({cmd}) &"] if nice else ["sh", "-c", f"({cmd}) &"],
+                stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
                 process_group=0,
+                check=False,
+                timeout=30,
             )
-            # reaped when it ends, so that a long-lived worker does not collect zombie compiles
-            threading.Thread(target=proc.wait, name=f"reap-{so.stem}", daemon=True).start()
         return True
     except (OSError, RuntimeError, subprocess.SubprocessError):
         return False
