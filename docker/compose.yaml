@@ -24,6 +24,7 @@ x-dlcc-env: &dlcc-env
 x-worker: &worker
   image: dlcc:latest
   command: ["dlcc", "worker", "--concurrency", "1"]
+  init: true  # an init as PID 1 reaps the detached background compiles (app/solver/nlp/compiled.py)
   environment: *dlcc-env
   volumes:
     - dlcc-data:/data  # the metrics directory /data/metrics (summed by the API's /metrics) and downloads
@@ -43,6 +44,7 @@ services:
       dockerfile: docker/Dockerfile
     image: dlcc:latest
     command: ["dlcc", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
+    init: true
     environment: *dlcc-env
     ports:
       - "${DLCC_PORT:-8000}:8000"

@@ -20,7 +20,9 @@ the SX function, at the lowest CPU priority (``nice -n 19``: it only speeds up l
 must not take the CPU from the API or the solves). It gets a process group of its own (a signal to
 the job's group does not end it) but stays in the caller's session: where the kernel groups CPU
 shares by session (``sched_autogroup``), a session of its own would weigh as much as the whole
-service, whatever its niceness; ``DLCC_FUNCTION_CACHE_WAIT=1`` compiles before
+service, whatever its niceness. The compile is detached (its shell exits at once), so PID 1 reaps
+it: in a container that must be an init (``docker/compose.yaml`` sets ``init: true``).
+``DLCC_FUNCTION_CACHE_WAIT=1`` compiles before
 returning instead (benchmarks, tests). Any failure (no compiler, a read-only directory) falls
 back to the SX function: the numbers are the same to rounding, only slower.
 """
