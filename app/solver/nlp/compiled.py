@@ -118,8 +118,9 @@ def _compile(F: ca.Function, so: Path, compiler: str, wait: bool) -> bool:
             # the shell forks the compile off and exits at once, and is reaped here: the compile is
             # then an orphan its init reaps, never a zombie of a long-lived worker (a waiter thread
             # would do it too, but its stack and malloc arena count against the job's RLIMIT_AS)
+            detached = ["sh", "-c", f"({cmd}) &"]
             subprocess.run(
-                [nice, "-n", str(BACKGROUND_NICE), "sh", "-c", f"({cmd}) &"] if nice else ["sh", "-c", f"({cmd}) &"],
+                [nice, "-n", str(BACKGROUND_NICE), *detached] if nice else detached,
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,

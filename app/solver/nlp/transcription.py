@@ -339,9 +339,7 @@ class Transcription:
         ``progress(iteration)`` is called at every IPOPT iteration and may raise :class:`Cancelled`."""
         result = probed_solve(self, settings, stage, progress, settings.ipopt_warm and settings.warm is not None, True)
         for _ in range(MAX_REFINEMENTS):
-            if not result.success or not settings.refine or not (settings.hold_drift or settings.robust_set):
-                break
-            if not self.add_hold_points(settings, result.w):
+            if not result.success or not settings.refine or not self.add_hold_points(settings, result.w):
                 break
             charged = result.iterations - result.probe_iterations
             left = None if settings.max_iterations is None else settings.max_iterations - charged
