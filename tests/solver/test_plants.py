@@ -198,3 +198,43 @@ def test_mass_solve_equals_a_linear_solve_of_the_mass_matrix(case):
         got = solve_mass(plant, q, mp, tau)
         assert got.shape == (n,)
         assert rel_err(got, want) < 1e-12
+
+
+@pytest.mark.parametrize("example", ["three-link", "puma560.json", "ur5-gripper-box.json"])
+def test_analytic_linearisation_equals_central_differences_of_the_plant(example):
+    """The verification's linearisation of a pinocchio plant (pinocchio's analytic ABA derivatives,
+    the friction's slope added through ``D^-1``) against central differences of the same plant's
+    ``forward_dynamics`` and the inverse of its ``mass_matrix``, taken here: the UR5 gripper box
+    has Coulomb friction and a payload body, and every case gets viscous friction and armature."""
+    from app.solver.verify.sampled import linearised_plant
+
+    if example == "three-link":
+        plant = independent_plant(THREE_LINK, viscous_friction=[0.4, 0.2, 0.1])
+    else:
+        problem = build_problem(JobDocument.model_validate(json.loads((EXAMPLES / example).read_text())))
+        plant = independent_plant(problem.robot_document(), viscous_friction=0.3,
+                                  actuators=problem.actuator_documents())  # fmt: skip
+    assert isinstance(plant, PinocchioPlant)
+    n = plant.dof
+    plant.model.armature[plant._v_index] = np.linspace(0.05, 0.3, n)
+    rng = np.random.default_rng(5)
+    T, mp = 12, 2.7
+    x = np.column_stack([rng.uniform(-2.5, 2.5, (T, n)), rng.uniform(-1.5, 1.5, (T, n))])
+    x[0, n:] = 0.01  # inside the Coulomb smoothing width, where its slope is steep
+    u = rng.uniform(-30, 30, (T, n))
+    A, B = linearised_plant(plant, mp, x, u)
+    assert A.shape == (T, 2 * n, 2 * n) and B.shape == (T, 2 * n, n)
+    for k in range(T):
+        want = np.zeros((n, 2 * n))
+        for j in range(2 * n):
+            h = 1e-6 * max(1.0, abs(x[k, j]))
+            up, dn = x[k].copy(), x[k].copy()
+            up[j] += h
+            dn[j] -= h
+            fu = plant.forward_dynamics(up[:n], up[n:], u[k], mp)
+            fd = plant.forward_dynamics(dn[:n], dn[n:], u[k], mp)
+            want[:, j] = (fu - fd) / (2 * h)
+        assert rel_err(A[k, n:], want) < 1e-6
+        assert rel_err(B[k, n:], np.linalg.inv(plant.mass_matrix(x[k, :n], mp))) < 1e-10
+        np.testing.assert_array_equal(A[k, :n], np.hstack([np.zeros((n, n)), np.eye(n)]))
+        np.testing.assert_array_equal(B[k, :n], 0.0)

@@ -256,6 +256,14 @@ class PinocchioPlant:
         self.friction = friction  # viscous b (N m s/rad)
         self.coulomb = np.zeros(self.dof) if coulomb is None else np.asarray(coulomb, dtype=float)  # fc (N m)
         self.coulomb_width = np.ones(self.dof) if coulomb_width is None else np.asarray(coulomb_width, dtype=float)
+        # our joints' places in pinocchio's configuration: angles written directly, continuous
+        # joints as (cos q, sin q) (every call of the simulation builds one configuration)
+        continuous = np.array([jm.nq == 2 for jm in self._joints], dtype=bool)
+        q_index = np.array([jm.idx_q for jm in self._joints], dtype=int)
+        self._plain, self._plain_q = np.flatnonzero(~continuous), q_index[~continuous]
+        self._round, self._round_q = np.flatnonzero(continuous), q_index[continuous]
+        self._lower = np.tril_indices(model.nv, -1)
+        self._all_joints = np.array_equal(self._v_index, np.arange(model.nv))
         self._set_payload(0.0)
 
     def _set_payload(self, mp: float) -> None:
@@ -265,33 +273,64 @@ class PinocchioPlant:
             self._payload = mp
 
     def _config(self, q: np.ndarray, qdot: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        q = np.asarray(q, dtype=float)
         cfg = np.zeros(self.model.nq)
         vel = np.zeros(self.model.nv)
-        for k, jm in enumerate(self._joints):
-            if jm.nq == 2:  # continuous joint: (cos q, sin q)
-                cfg[jm.idx_q], cfg[jm.idx_q + 1] = np.cos(q[k]), np.sin(q[k])
-            else:
-                cfg[jm.idx_q] = q[k]
-            if qdot is not None:
-                vel[jm.idx_v] = qdot[k]
+        cfg[self._plain_q] = q[self._plain]
+        if len(self._round):
+            angle = q[self._round]
+            cfg[self._round_q], cfg[self._round_q + 1] = np.cos(angle), np.sin(angle)
+        if qdot is not None:
+            vel[self._v_index] = qdot
         return cfg, vel
+
+    def _joint_torque(self, tau: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """The torque that moves the joints (N m): ``tau - b qdot - fc tanh(qdot / w)``."""
+        out = tau - self.friction * qdot
+        if self.coulomb.any():
+            out -= self.coulomb * np.tanh(qdot / self.coulomb_width)
+        return out
 
     def mass_matrix(self, q: np.ndarray, payload_kg: float) -> np.ndarray:
         self._set_payload(payload_kg)
         cfg, _ = self._config(q)
-        M = pin.crba(self.model, self.data, cfg)
-        M = np.triu(M) + np.triu(M, 1).T
-        return M[np.ix_(self._v_index, self._v_index)]
+        M = pin.crba(self.model, self.data, cfg).copy()  # pinocchio fills the upper triangle
+        M[self._lower] = M.T[self._lower]
+        return M if self._all_joints else M[np.ix_(self._v_index, self._v_index)]
 
     def forward_dynamics(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload_kg: float) -> np.ndarray:
         self._set_payload(payload_kg)
         cfg, vel = self._config(q, qdot)
         t = np.zeros(self.model.nv)
-        qdot = np.asarray(qdot, dtype=float)
-        t[self._v_index] = np.asarray(tau, dtype=float) - self.friction * qdot
-        if np.any(self.coulomb):
-            t[self._v_index] -= self.coulomb * np.tanh(qdot / self.coulomb_width)
+        t[self._v_index] = self._joint_torque(np.asarray(tau, dtype=float), np.asarray(qdot, dtype=float))
         return pin.aba(self.model, self.data, cfg, vel, t)[self._v_index].copy()
+
+    def dynamics_jacobians_many(
+        self, x: np.ndarray, tau: np.ndarray, payload_kg: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """At every row of ``x = (q, qdot)`` (T, 2n) and ``tau`` (T, n): ``d qddot / d x`` (T, n, 2n)
+        and ``d qddot / d tau = D(q)^-1`` (T, n, n), by pinocchio's analytic ABA derivatives
+        (one call per row where central differences take 4n forward dynamics), the friction's
+        ``d tau / d qdot = -b - fc / w (1 - tanh^2(qdot / w))`` added through ``D^-1``."""
+        self._set_payload(payload_kg)
+        x, tau = np.asarray(x, dtype=float), np.asarray(tau, dtype=float)
+        T, n = len(x), self.dof
+        J = np.zeros((T, n, 2 * n))
+        Minv = np.zeros((T, n, n))
+        idx = np.ix_(self._v_index, self._v_index)
+        t = np.zeros(self.model.nv)
+        for k in range(T):
+            cfg, vel = self._config(x[k, :n], x[k, n:])
+            qdot = x[k, n:]
+            t[self._v_index] = self._joint_torque(tau[k], qdot)
+            pin.computeABADerivatives(self.model, self.data, cfg, vel, t)
+            d = self.data
+            Mk = np.asarray(d.Minv)[idx]
+            slope = self.friction + self.coulomb / self.coulomb_width * (1.0 - np.tanh(qdot / self.coulomb_width) ** 2)
+            J[k, :, :n] = np.asarray(d.ddq_dq)[idx]
+            J[k, :, n:] = np.asarray(d.ddq_dv)[idx] - Mk * slope[None, :]
+            Minv[k] = Mk
+        return J, Minv
 
 
 def mass_matrices(plant: Plant, q: np.ndarray, payload_kg: float) -> np.ndarray:

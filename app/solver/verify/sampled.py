@@ -234,14 +234,19 @@ def simulate_continuous(
 # ---------------------------------------------------------------------------- sampled error dynamics
 def linearised_plant(plant: Plant, payload: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of ``xdot = (qdot, qddot(q, qdot, u))`` at each row of ``x`` (T, 2n) and ``u``
-    (T, n): A (T, 2n, 2n) by central differences of the plant's forward dynamics (step
-    ``1e-6 max(1, |x_j|)``), B (T, 2n, n) ``= (0; D(q)^-1)`` exactly. Every perturbed state of
-    every sample goes through the plant in one call (:func:`plants.forward_dynamics_many`)."""
+    (T, n), B (T, 2n, n) ``= (0; D(q)^-1)``. A (T, 2n, 2n): the plant's own analytic derivatives
+    where it has them (``dynamics_jacobians_many``: pinocchio's ABA derivatives), else central
+    differences of its forward dynamics (step ``1e-6 max(1, |x_j|)``), every perturbed state of
+    every sample through the plant in one call (:func:`plants.forward_dynamics_many`)."""
     T, dim = x.shape
     n = dim // 2
     A = np.zeros((T, dim, dim))
     B = np.zeros((T, dim, n))
     A[:, :n, n:] = np.eye(n)
+    analytic = getattr(plant, "dynamics_jacobians_many", None)
+    if analytic is not None:
+        A[:, n:], B[:, n:] = analytic(x, u, payload)
+        return A, B
     step = 1e-6 * np.maximum(1.0, np.abs(x))
     shifted = np.repeat(x[None], 2 * dim, axis=0)  # (2 dim, T, dim): +step_j, then -step_j, per j
     for j in range(dim):
