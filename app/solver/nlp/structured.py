@@ -159,6 +159,32 @@ def stack_inputs(count: int, nw: int, parts: list[tuple[sps.spmatrix, np.ndarray
     return A
 
 
+class BlockCache:
+    """Derivative blocks of groups that several NLPs share (a transcription's groups other than
+    the refined hold points, rebuilt with every refinement round): the Jacobian block of such a
+    group and its Hessian term as a function of its multipliers, built once on the shared
+    symbols ``w`` (nw,) and ``p`` (n_p,). Only the groups in ``groups`` are kept, so the
+    cache stays as large as they are."""
+
+    def __init__(self, nw: int, n_p: int, groups: list[Group | PointGroup]) -> None:
+        self.w = ca.MX.sym("w", nw)
+        self.p = ca.MX.sym("p", n_p)
+        self._groups = {id(gr): gr for gr in groups}
+        for gr in groups:  # a summed group's Hessian is its point group's
+            if isinstance(gr, SummedGroup):
+                self._groups[id(gr.points)] = gr.points
+        self._entries: dict[tuple[str, int], object] = {}
+
+    def get(self, kind: str, group: object, make: Callable[[], object]) -> object:
+        """``make()`` for ``group`` (kind ``jac`` or ``hess``), built once if the cache keeps it."""
+        if self._groups.get(id(group)) is not group:
+            return make()
+        key = (kind, id(group))
+        if key not in self._entries:
+            self._entries[key] = make()
+        return self._entries[key]
+
+
 class StructuredNlp:
     """g, the Jacobian of g and the Hessian of the Lagrangian of an NLP
 
@@ -166,6 +192,8 @@ class StructuredNlp:
 
     where ``f_lin`` is linear in w, the objective's point part ``R`` is a scalar point group
     ``objective`` with weights ``mu_k(p) = weights(p)[k]``, and ``H0`` a constant (e.g. a ridge).
+    ``blocks``: the derivative blocks of the groups it keeps come from there (and ``w``, ``p``
+    are its symbols), built on first use.
     """
 
     def __init__(
@@ -177,12 +205,13 @@ class StructuredNlp:
         f_lin: Callable[[ca.MX, ca.MX], ca.MX],  # (w, p) -> scalar, linear in w
         H0: sps.spmatrix | None = None,
         n_p: int = 0,
+        blocks: BlockCache | None = None,
     ) -> None:
         self.nw = nw
         self.groups = groups
         self.objective = objective
-        self.w = ca.MX.sym("w", nw)
-        self.p = ca.MX.sym("p", n_p)
+        self.blocks = BlockCache(nw, n_p, []) if blocks is None else blocks
+        self.w, self.p = self.blocks.w, self.blocks.p
         w, p = self.w, self.p
         self.g = ca.vertcat(*[gr.value(w) for gr in groups])
         self.ng = self.g.shape[0]
@@ -205,15 +234,15 @@ class StructuredNlp:
         interface asks this function only for the Jacobian (g comes from its own function), and
         forming g again cost ~45 % of each call (seed N = 40: 0.047 -> 0.026 s per bound solve)."""
         w, p = self.w, self.p
-        blocks = []
-        for gr in self.groups:
+
+        def block(gr: Group) -> ca.MX | ca.DM:
             if isinstance(gr, AffineGroup):
-                blocks.append(_dm(gr.G))
-            elif isinstance(gr, SummedGroup):
-                blocks.append(ca.mtimes(_dm(gr.summation()), _point_jacobian(gr.points, w, self.nw)))
-            else:
-                blocks.append(_point_jacobian(gr, w, self.nw))
-        J = ca.vertcat(*blocks)
+                return _dm(gr.G)
+            if isinstance(gr, SummedGroup):
+                return ca.mtimes(_dm(gr.summation()), _point_jacobian(gr.points, w, self.nw))
+            return _point_jacobian(gr, w, self.nw)
+
+        J = ca.vertcat(*[self.blocks.get("jac", gr, lambda gr=gr: block(gr)) for gr in self.groups])
         g = self.g if with_g else ca.MX(self.ng, 1)
         return ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
@@ -235,9 +264,9 @@ class StructuredNlp:
         if self.objective is not None:
             items.append((self.objective, lam_f * self.weights(p)))
         for gr, lam in items:
-            term = _point_hessian(gr, lam, w, self.nw)
+            term = self.blocks.get("hess", gr, lambda gr=gr: self._hessian_term(gr))
             if term is not None:
-                terms.append(term)
+                terms.append(term(w, lam))
         if self._H0t is not None:
             terms.append(lam_f * _dm(self._H0t))
         H = terms[0] if terms else ca.MX(self.nw, self.nw)
@@ -251,6 +280,13 @@ class StructuredNlp:
 
     def nlp(self) -> dict[str, ca.MX]:
         return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
+
+    def _hessian_term(self, gr: PointGroup) -> ca.Function | None:
+        """``(w, lam) -> sum_k A_k' d2(lam_k' F)/dz2 A_k`` of one point group (``lam``: its
+        multipliers, (outputs, count)); None when ``F`` is affine."""
+        lam = ca.MX.sym("lam", gr.F.size1_out(0), gr.count)
+        term = _point_hessian(gr, lam, self.w, self.nw)
+        return None if term is None else ca.Function(f"hess_{gr.name}", [self.w, lam], [term])
 
 
 def _point_jacobian(gr: PointGroup, w: ca.MX, nw: int) -> ca.MX:

@@ -67,7 +67,7 @@ from app.solver.nlp.stage import (
     ipopt_options,
 )
 from app.solver.nlp.stage_bounds import stage_bounds
-from app.solver.nlp.structured import PointGroup, StructuredNlp, ones_column, select_columns
+from app.solver.nlp.structured import BlockCache, PointGroup, StructuredNlp, ones_column, select_columns
 from app.solver.problem.build import Problem
 
 GALERKIN_SIGN = 1.0  # the paper's Eq. 12 as printed
@@ -75,7 +75,7 @@ GALERKIN_RIDGE = 1e-3
 MAX_BUILT_STATES = 8  # NLPs of other refinement-point sets a transcription keeps (Transcription._switch)
 # attributes that are the transcription's, not one refinement state's
 _PERSISTENT = frozenset({"p", "family", "time_limit", "hold_seconds", "corners", "_layouts", "_built", "_built_key",
-                         "_base_key"})  # fmt: skip
+                         "_base_key", "_fixed"})  # fmt: skip
 
 
 class Transcription:
@@ -115,22 +115,38 @@ class Transcription:
         self._built: OrderedDict[tuple[float, ...], dict[str, Any]] = OrderedDict()  # see _switch
 
     def _build(self) -> None:
-        """Every constraint group and the objective (again after :meth:`refine`)."""
-        self._layout()
-        layout, p = self.layout, self.p
-        sym = self._point_functions()
-        envelope, self.env_nodes, self.mid_times = envelope_groups(layout, p.arm, sym)
-        groups = [*dynamics_groups(layout, sym), *continuity_groups(layout), *envelope]
+        """Every constraint group and the objective. After :meth:`refine` only the held-torque
+        groups are built again: the others (and their derivative blocks, :class:`BlockCache`)
+        do not depend on the hold points and are the first build's."""
+        fixed = self.__dict__.get("_fixed")
+        if fixed is None:
+            self._layout()
+            layout, p = self.layout, self.p
+            sym = self._point_functions()
+            envelope, env_nodes, mid_times = envelope_groups(layout, p.arm, sym)
+            head = [*dynamics_groups(layout, sym), *continuity_groups(layout), *envelope]
+            tolerance, tol_times = tolerance_groups(layout)
+            limits, load_limits, flange_times = limit_groups(layout, p, sym)
+            motion, motion_times = motion_limit_groups(layout, p, sym, CHECKS_PER_INTERVAL)
+            tail = [*tolerance, *limits, *motion]
+            run, wq, H0 = self._objective(sym)
+            fixed = self._fixed = {
+                "layout": layout, "sym": sym, "head": head, "tail": tail, "objective": (run, wq, H0),
+                "env_nodes": env_nodes, "mid_times": mid_times, "tol_times": tol_times, "load_limits": load_limits,
+                "flange_times": flange_times, "motion_times": motion_times,
+                "motion_groups": {gr.name: gr for gr in motion},
+                "blocks": BlockCache(layout.nw, 2, [*head, *tail, run]),
+            }  # fmt: skip
+        self._adopt_layout(fixed["layout"])
+        for name in ("env_nodes", "mid_times", "tol_times", "load_limits", "flange_times", "motion_times",
+                     "motion_groups"):  # fmt: skip
+            setattr(self, name, fixed[name])
+        sym = fixed["sym"]
         held, self.hold_functions, self.hold_times = held_envelope_groups(
-            layout, p.arm, self._rate_hz(), self.hold_seconds, self.extra_hold_times, sym, self.corners
+            self.layout, self.p.arm, self._rate_hz(), self.hold_seconds, self.extra_hold_times, sym, self.corners
         )
-        tolerance, self.tol_times = tolerance_groups(layout)
-        limits, self.load_limits, self.flange_times = limit_groups(layout, p, sym)
-        motion, self.motion_times = motion_limit_groups(layout, p, sym, CHECKS_PER_INTERVAL)
-        self.motion_groups = {gr.name: gr for gr in motion}
-        groups += [*held, *tolerance, *limits, *motion]
-        run, wq, H0 = self._objective(sym)
-        self._assemble(groups, run, wq, H0, sym)
+        run, wq, H0 = fixed["objective"]
+        self._assemble([*fixed["head"], *held, *fixed["tail"]], run, wq, H0, sym, fixed["blocks"])
 
     def _rate_hz(self) -> float:
         """The controller's rate (Hz; the held torque's tick)."""
@@ -149,10 +165,15 @@ class Transcription:
         self.basis = [e for e, m in zip(full, reaches_torque(full, n), strict=True) if m]
         self.c_scale = 100.0
         nv = n if self.family == "open-loop" else len(self.basis)
-        self.layout = Layout.of(problem.grid, self.family, n, nv, problem.stall, problem.slope)
-        for f in fields(Layout):  # also as attributes: what the designs and the tests read
+        self._adopt_layout(Layout.of(problem.grid, self.family, n, nv, problem.stall, problem.slope))
+
+    def _adopt_layout(self, layout: Layout) -> None:
+        """``layout`` as the transcription's, its fields also as attributes (what the designs and
+        the tests read)."""
+        self.layout = layout
+        for f in fields(Layout):
             if f.name != "family":
-                setattr(self, f.name, getattr(self.layout, f.name))
+                setattr(self, f.name, getattr(layout, f.name))
 
     def _point_functions(self) -> Symbols:
         """The torque of the raw controls, the scaled dynamics residual and the scaled envelope
@@ -209,8 +230,9 @@ class Transcription:
         return run, wq, H0
 
     def _assemble(
-        self, groups: list, run: PointGroup, wq: np.ndarray, H0: sps.csr_matrix | None, sym: Symbols
-    ) -> None:
+        self, groups: list, run: PointGroup, wq: np.ndarray, H0: sps.csr_matrix | None, sym: Symbols,
+        blocks: BlockCache,
+    ) -> None:  # fmt: skip
         """The structured NLP with objective ``-w_payload m_p + w_effort J / J_scale`` (+ ridge),
         the slices of ``g`` per group, the torque at every column and the iteration callback."""
         J_scale = self.J_scale
@@ -222,6 +244,7 @@ class Transcription:
             f_lin=lambda w, p: -p[0] * w[self.imp],
             H0=H0,
             n_p=2,
+            blocks=blocks,
         )
         n, nv = self.n, self.nv
         Z = run.inputs(self.structured.w)  # rows: q, qdot, v, m_p at every column
