@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from app.solver.nlp.transcription import Transcription
+from app.solver.pipeline import hold_seconds
 from app.solver.problem.build import build_problem, validate_job
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,11 +40,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "family", "elements", "disc"), CASES)
-def test_structured_derivatives_equal_automatic_ones(name, family, elements, disc) -> None:
-    doc = _doc(name, elements)
-    doc["discretization"].update(disc)
-    tr = Transcription(build_problem(validate_job(doc)), family)
+def _assert_equal_to_autodiff(tr: Transcription) -> None:
     J_auto, H_auto = _autodiff(tr)
     J_ours, H_ours = tr.structured.jac_g(), tr.structured.hess_lag()
     rng = np.random.default_rng(3)
@@ -62,3 +59,29 @@ def test_structured_derivatives_equal_automatic_ones(name, family, elements, dis
         assert Ho.sparsity().is_triu()
     # the structural patterns cover the automatic ones (IPOPT gets every nonzero)
     assert Jo.nnz() >= Ja.nnz() and Ho.nnz() >= Ha.nnz()
+
+
+@pytest.mark.parametrize(("name", "family", "elements", "disc"), CASES)
+def test_structured_derivatives_equal_automatic_ones(name, family, elements, disc) -> None:
+    doc = _doc(name, elements)
+    doc["discretization"].update(disc)
+    _assert_equal_to_autodiff(Transcription(build_problem(validate_job(doc)), family))
+
+
+@pytest.mark.parametrize(("name", "elements"), [("seed-harmonic.json", 5), ("puma560.json", 3)])
+def test_a_refined_nlp_keeps_the_other_groups_blocks_and_its_derivatives_equal_automatic_ones(name, elements) -> None:
+    """A refinement round builds the held-torque rows again and keeps every other group with its
+    derivative blocks (structured.BlockCache): the refined NLP's Jacobian and Hessian, assembled
+    from kept and new blocks with the multipliers of the rows after the grown group shifted,
+    against CasADi's automatic derivatives of that NLP."""
+    spec = validate_job(_doc(name, elements))
+    problem = build_problem(spec)
+    tr = Transcription(problem, "open-loop", hold_seconds=hold_seconds(spec.controller))
+    before = {gr.name: gr for gr in tr.structured.groups}
+    tr.structured.jac_g(), tr.structured.hess_lag()  # the first NLP's blocks, as its first solve builds them
+    tr.refine(np.array([0.137, 0.61]) * problem.reference.duration)
+    after = {gr.name: gr for gr in tr.structured.groups}
+    assert after.keys() == before.keys() and after["env_hold"].count > before["env_hold"].count
+    assert all(after[k] is before[k] for k in before if k != "env_hold")
+    assert list(after).index("env_hold") < len(after) - 1  # rows after it: their multipliers moved
+    _assert_equal_to_autodiff(tr)
