@@ -181,3 +181,43 @@ def test_sweep_that_blows_up_reports_none() -> None:
     # an unstable plant with almost no control authority and a huge terminal weight: P grows past 1e12
     P = _rk4_sweep(40.0 * np.abs(A_all), 1e-9 * B_all, np.eye(2), np.eye(4), 1e6 * np.eye(4), t, 1)
     assert P is None
+
+
+def test_the_compiled_linearisation_is_the_model_s_and_matches_pinocchio(tmp_path, monkeypatch) -> None:
+    """The feedback design's (A, B) on a 6-joint arm, compiled to C through the function cache,
+    against pinocchio's analytic ABA derivatives of the same URDF (another library; no friction,
+    so ``d qddot / d x`` and ``D^-1`` are the whole of A and B), and equal to the SX function's."""
+    import json
+    from pathlib import Path
+
+    import pinocchio as pin
+
+    from app.solver.design import riccati
+    from app.solver.nlp.compiled import CACHE_ENV, WAIT_ENV
+    from app.solver.problem.build import build_problem, validate_job
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(WAIT_ENV, "1")
+    doc = json.loads((Path(__file__).resolve().parents[2] / "examples" / "ur5.json").read_text())
+    arm = build_problem(validate_job(doc)).arm
+    F = linearisation(arm)
+    assert F.is_a("External") and linearisation(arm) is F  # compiled, and built once per arm
+    riccati._LINEARISATIONS.clear()
+    monkeypatch.setenv(CACHE_ENV, "off")
+    sx = linearisation(arm)
+    assert not sx.is_a("External")
+    model = pin.buildModelFromXML(doc["robot"]["urdf"])
+    data = model.createData()
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        x, u = rng.uniform(-1.5, 1.5, 12), rng.uniform(-20, 20, 6)
+        A, B = (np.asarray(v) for v in F(x, u, 0.0))
+        A_sx, B_sx = (np.asarray(v) for v in sx(x, u, 0.0))
+        np.testing.assert_allclose(A, A_sx, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(B, B_sx, rtol=1e-12, atol=1e-12)
+        pin.computeABADerivatives(model, data, x[:6], x[6:], u)
+        scale = float(np.abs(data.ddq_dq).max())
+        np.testing.assert_allclose(A[6:, :6], data.ddq_dq, atol=1e-8 * scale)
+        np.testing.assert_allclose(A[6:, 6:], data.ddq_dv, atol=1e-8 * scale)
+        np.testing.assert_allclose(B[6:], data.Minv, rtol=1e-8, atol=1e-10)
+        np.testing.assert_array_equal(A[:6], np.hstack([np.zeros((6, 6)), np.eye(6)]))

@@ -17,12 +17,15 @@ Weights are normalised so one default works across robots: position error by the
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import casadi as ca
 import numpy as np
 from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
 
 from app.schemas import FeedbackWeights
 from app.solver.gains.basis import quadratic_basis
+from app.solver.nlp.compiled import compiled
 from app.solver.robots.arms import PlanarArm
 
 MAX_WEIGHT_SPREAD = 1e12  # largest / smallest torque weight cap_poles may reach (scipy's CARE refuses ~4e15)
@@ -157,13 +160,27 @@ def _kleinman(
 
 
 def linearisation(arm: PlanarArm) -> ca.Function:
-    """(x, u, m_p) -> (A, B) of xdot = (qdot, D^-1 (u - C - G))."""
+    """(x, u, m_p) -> (A, B) of xdot = (qdot, D^-1 (u - C - G)), compiled to C when the function
+    cache has it (:func:`~app.solver.nlp.compiled.compiled`: the Riccati sweep maps it over every
+    tick and half tick, ~16 000 SX instructions per point on a 6-joint arm). One per arm object,
+    for the few arms of the last jobs."""
+    hit = _LINEARISATIONS.get(id(arm))
+    if hit is not None and hit[0] is arm:
+        _LINEARISATIONS.move_to_end(id(arm))
+        return hit[1]
     n = arm.dof
     x = ca.SX.sym("x", 2 * n)
     u = ca.SX.sym("u", n)
     m = ca.SX.sym("m")
     f = ca.vertcat(x[n:], arm.forward_dynamics(x[:n], x[n:], u, m))
-    return ca.Function("AB", [x, u, m], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    F = compiled(ca.Function("AB", [x, u, m], [ca.jacobian(f, x), ca.jacobian(f, u)]))
+    _LINEARISATIONS[id(arm)] = (arm, F)  # the arm held with it: its id is not reused meanwhile
+    while len(_LINEARISATIONS) > 4:
+        _LINEARISATIONS.popitem(last=False)
+    return F
+
+
+_LINEARISATIONS: OrderedDict[int, tuple[PlanarArm, ca.Function]] = OrderedDict()
 
 
 def linearised_model(arm: PlanarArm, payload: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
