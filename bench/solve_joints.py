@@ -92,14 +92,18 @@ TARGETS = {"puma560": (0.95, 15), "ur5": (0.95, 15), "panda": (0.95, 25), "plana
 
 
 def prime(doc: dict) -> float:
-    """Compile (or find cached) the job's NLP functions; seconds."""
+    """Compile (or find cached) the job's NLP functions and the feedback design's linearisation;
+    seconds."""
+    from app.solver.design.riccati import linearisation
     from app.solver.nlp.transcription import Transcription
     from app.solver.pipeline import hold_seconds
     from app.solver.problem.build import build_problem, validate_job
 
     t0 = time.perf_counter()
     spec = validate_job(doc)
-    Transcription(build_problem(spec), "open-loop", hold_seconds=hold_seconds(spec.controller))
+    problem = build_problem(spec)
+    Transcription(problem, "open-loop", hold_seconds=hold_seconds(spec.controller))
+    linearisation(problem.arm)
     return time.perf_counter() - t0
 
 
