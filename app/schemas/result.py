@@ -104,6 +104,12 @@ class Stage(Open):
     seconds: float
     payload_kg: float | None = None
     reason: str | None = Field(None, description="Why a stage that did not succeed stopped (e.g. its iteration cap).")
+    function_seconds: float | None = Field(
+        None, description="Of `seconds`, the wall time in the NLP functions (constraints, Jacobian, Hessian; s)."
+    )
+    kkt_seconds: float | None = Field(
+        None, description="Of `seconds`, the wall time in IPOPT's KKT solves (factorisations, back-solves; s)."
+    )
 
 
 class ResultDocument(Open):

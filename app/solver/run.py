@@ -40,6 +40,10 @@ class SolvedStage(Protocol):
     payload: float
 
 
+def _rounded(seconds: float | None) -> float | None:
+    return None if seconds is None else round(seconds, 4)
+
+
 class Reporter:
     """Monotone progress over the pipeline (fraction 0..1); forwards to the user's callback,
     which may raise :class:`~app.solver.errors.Cancelled`."""
@@ -97,6 +101,8 @@ class Run:
                 seconds=round(r.seconds, 4),
                 payload_kg=r.payload,
                 reason=getattr(r, "reason", None),
+                function_seconds=_rounded(getattr(r, "function_seconds", None)),
+                kkt_seconds=_rounded(getattr(r, "kkt_seconds", None)),
             )
         )
 

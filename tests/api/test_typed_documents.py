@@ -17,7 +17,7 @@ from app.solver.pipeline import solve_job
 from tests.api.harness import AUTH, Service, quick_job
 
 pytestmark = pytest.mark.slow
-CLOCK = {"solve_seconds", "verify_seconds", "seconds"}  # wall-clock figures of a run
+CLOCK = {"solve_seconds", "verify_seconds", "seconds", "function_seconds", "kkt_seconds"}  # wall-clock figures of a run
 
 
 def differences(a: Any, b: Any, path: str = "") -> list[str]:

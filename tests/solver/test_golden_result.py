@@ -26,8 +26,8 @@ with list indices), how many of its values moved, and the one that moved most.
 
 Ignored, and why:
 
-- ``solve_seconds``, ``verify_seconds`` and ``stages[*].seconds``: wall-clock times of this run
-  on this machine;
+- ``solve_seconds``, ``verify_seconds`` and ``stages[*].seconds`` (with its parts
+  ``function_seconds`` and ``kkt_seconds``): wall-clock times of this run on this machine;
 - ``stages[*].iterations``: IPOPT's iteration counts change with any reformulation of the NLP
   that keeps its optimum (scaling, row order, exact derivatives); the stages' names, families,
   statuses, payloads and reasons are compared;
@@ -73,7 +73,8 @@ TRAJECTORY_FIELDS = re.compile(
     r"|torque_violation_per_joint\[\]|max_torque_violation)$"
 )
 #: fields not compared (see the module docstring), as paths with list indices written ``[]``
-IGNORED = {"solve_seconds", "verify_seconds", "stages[].seconds", "stages[].iterations", "versions"}
+IGNORED = {"solve_seconds", "verify_seconds", "stages[].seconds", "stages[].function_seconds", "stages[].kkt_seconds",
+           "stages[].iterations", "versions"}  # fmt: skip
 
 
 def _field(path: str) -> str:

@@ -83,6 +83,15 @@ class NlpResult:
     stage: str = ""
     reason: str | None = None  # why a stage that did not succeed ended, when IPOPT's status does not say
     probe_iterations: int = 0  # of ``iterations``, those of feasibility probes (feasibility.probed_solve)
+    function_seconds: float = 0.0  # of ``seconds``, in the NLP functions (solve_profile)
+    kkt_seconds: float | None = 0.0  # of ``seconds``, in IPOPT's KKT solves; None when not read (solve_profile)
+
+    def add_profile(self, other: NlpResult) -> None:
+        """Count ``other``'s (an earlier solve of the same stage) function and KKT seconds too."""
+        self.function_seconds += other.function_seconds
+        self.kkt_seconds = (
+            None if self.kkt_seconds is None or other.kkt_seconds is None else (self.kkt_seconds + other.kkt_seconds)
+        )
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,7 @@ from app.solver.nlp.hold_refinement import MAX_REFINEMENTS, hold_excess_times, m
 from app.solver.nlp.layout import Layout, Rows, Symbols
 from app.solver.nlp.load_rows import limit_groups
 from app.solver.nlp.motion_rows import motion_limit_groups
+from app.solver.nlp.solve_profile import Journal, function_seconds
 from app.solver.nlp.stage import (
     CAPPED_STATUS,
     PROBED_STATUS,
@@ -272,7 +273,8 @@ class Transcription:
             load_limits=self.load_limits,
         )
         self.nlp = self.structured.nlp()
-        self._solvers: dict[tuple[bool, float | None], Any] = {}  # by (warm-start mode, tolerance)
+        # by (warm-start mode, tolerance): the IPOPT instance and its summary file (solve_profile)
+        self._solvers: dict[tuple[bool, float | None], tuple[Any, Journal]] = {}
         self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
 
@@ -286,26 +288,28 @@ class Transcription:
         Rinv = ca.DM(np.diag(1.0 / self.p.R))
         return GALERKIN_SIGN * 0.5 * Rinv @ ca.solve(Dq, W @ (self.c_scale * v))
 
-    def _solver(self, warm: bool = False, tol: float | None = None) -> Any:
+    def _solver(self, warm: bool = False, tol: float | None = None) -> tuple[Any, Journal]:
         """One IPOPT instance per transcription and (warm-start mode, tolerance): building one
         costs more than a warm re-solve. Jacobian and Hessian of the Lagrangian: the exact
         block-structured ones of :mod:`structured`, without SX expansion (measured: same
-        iteration time, build 0.016 s instead of 0.11 s at N = 40)."""
+        iteration time, build 0.016 s instead of 0.11 s at N = 40). With the instance, the
+        journal its KKT seconds are read from (:mod:`solve_profile`)."""
         key = (warm, tol)
         if key not in self._solvers:
             if self._derivative_functions is None:  # shared by every instance
                 self._derivative_functions = (self.structured.jac_g(with_g=False), self.structured.hess_lag())
             jac_g, hess_lag = self._derivative_functions
+            journal = Journal()
             opts = {
                 "expand": False,
                 "print_time": False,
                 "iteration_callback": self.callback,
-                "ipopt": ipopt_options(self.time_limit, warm, tol),
+                "ipopt": {**ipopt_options(self.time_limit, warm, tol), **journal.options()},
                 "jac_g": jac_g,
                 "hess_lag": hess_lag,
             }
             name = f"dlcc_{'warm' if warm else 'cold'}_{len(self._solvers)}"
-            self._solvers[key] = ca.nlpsol(name, "ipopt", self.nlp, opts)
+            self._solvers[key] = (ca.nlpsol(name, "ipopt", self.nlp, opts), journal)
         return self._solvers[key]
 
     def bounds(self, settings: StageSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -373,6 +377,7 @@ class Transcription:
             again.iterations += result.iterations
             again.probe_iterations += result.probe_iterations
             again.seconds += result.seconds
+            again.add_profile(result)
             result = again
         return result
 
@@ -433,7 +438,7 @@ class Transcription:
         """One IPOPT solve of a stage (``warm_mode``: IPOPT's warm-start mode, ``nlp.WARM_START``;
         ``probe_test``: started after ``settings.probe_after`` iterations, :meth:`IterationCallback.watch`)."""
         warm = settings.warm is not None
-        solver = self._solver(warm=warm_mode, tol=settings.tol)
+        solver, journal = self._solver(warm=warm_mode, tol=settings.tol)
         lbw, ubw, lbg, ubg = self.bounds(settings)
         if warm:
             w0 = settings.warm.w.copy()
@@ -468,6 +473,8 @@ class Transcription:
             raise MemoryError(f"the {stage} solve ended {status} at iteration {iterations} with its memory exhausted")
         w = np.asarray(sol["x"]).ravel()
         result = self._result(w, sol, status, stats, seconds, stage)
+        result.function_seconds = function_seconds(stats)
+        result.kkt_seconds = journal.kkt_seconds(iterations)
         if cb.capped:
             result.status, result.success = CAPPED_STATUS, False
             result.reason = f"stopped at the stage's cap of {settings.max_iterations} IPOPT iterations"
