@@ -22,7 +22,12 @@ are compiled before its solve is timed (``compile`` column: seconds, 0 when alre
 ``cpu`` is the process CPU time of the job (solve and verification), a steadier figure than wall
 time on a loaded machine. ``--save DIR`` writes every result document there.
 
-Run: ``.venv/bin/python bench/solve_joints.py [--save DIR] [ARM ...]`` (default: all four).
+``--repeat R`` (default 1) runs R rounds, each a warm seed solve followed by every arm once, and
+prints per arm the medians over the rounds and the median of the rounds' quotients arm / seed of
+the same round (the machine's speed drifts between minutes: a quotient within one round is the
+steadier figure); the first round's seed divisor is the median of three warm solves as above.
+
+Run: ``.venv/bin/python bench/solve_joints.py [--save DIR] [--repeat R] [ARM ...]`` (default: all four).
 """
 
 from __future__ import annotations
@@ -118,10 +123,14 @@ def run(doc: dict) -> tuple[dict, float, float, float]:
 
 def main() -> None:
     args = sys.argv[1:]
-    save = None
-    if args[:1] == ["--save"]:
-        save, args = Path(args[1]), args[2:]
-        save.mkdir(parents=True, exist_ok=True)
+    save, repeat = None, 1
+    while args[:1] in (["--save"], ["--repeat"]):
+        if args[0] == "--save":
+            save = Path(args[1])
+            save.mkdir(parents=True, exist_ok=True)
+        else:
+            repeat = int(args[1])
+        args = args[2:]
     os.environ.setdefault(CACHE_ENV, str(ROOT / "data" / "functions"))
     os.environ[WAIT_ENV] = "1"
     names = args or list(JOBS)
@@ -133,26 +142,41 @@ def main() -> None:
         f"seed harmonic solve_seconds {seed_s:.2f} s (median of 3 warm solves; the process's first: "
         f"{cold['solve_seconds']:.2f} s), cpu {seed_cpu:.2f} s (verified {cold['dlcc_kg']} kg)"
     )
+    rounds: dict[str, list[tuple[dict, float, float, float, float]]] = {name: [] for name in names}
+    seeds = [seed_s]
+    for k in range(repeat):
+        if k > 0:
+            seeds.append(run(_example("seed-harmonic.json"))[0]["solve_seconds"])
+        for name in names:
+            r, wall, cpu, compile_s = run(JOBS[name]())
+            rounds[name].append((r, wall, cpu, compile_s, r["solve_seconds"] / seeds[k]))
+            if save:
+                (save / f"{name}{'' if k == 0 else f'-{k + 1}'}.json").write_text(json.dumps(r))
+    if repeat > 1:
+        print(f"seed solve_seconds per round: {', '.join(f'{x:.2f}' for x in seeds)}")
     print(
         "| arm | DOF | bound (kg) | verified (kg) | ratio | solve (s) | verify (s) | solve / seed | wall (s) |"
         " cpu (s) | compile (s) | targets |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for name in names:
-        r, wall, cpu, compile_s = run(JOBS[name]())
-        if save:
-            (save / f"{name}.json").write_text(json.dumps(r))
+        runs = rounds[name]
+        r = runs[0][0]
+        med = [statistics.median(x[i] for x in runs) for i in range(1, 5)]
+        wall, cpu, compile_s, quotient = med
+        solve = statistics.median(x[0]["solve_seconds"] for x in runs)
+        verify = statistics.median(x[0].get("verify_seconds") or float("nan") for x in runs)
         bound = r["bounds"]["open_loop_dlcc_kg"] or float("nan")
         dlcc = r["dlcc_kg"]
         ratio = dlcc / bound if dlcc is not None and bound else float("nan")
-        solve, verify = r["solve_seconds"], r.get("verify_seconds") or float("nan")
         r_min, s_max = TARGETS[name]
-        met = ratio >= r_min and verify <= solve and (s_max is None or solve / seed_s <= s_max)
+        met = ratio >= r_min and verify <= solve and (s_max is None or quotient <= s_max)
         dof = len(r["spec"]["actuators"])
         shown = f"{dlcc:.4g}" if dlcc is not None else f"none ({r['status']})"
+        each = f" ({', '.join(f'{x[4]:.1f}' for x in runs)})" if repeat > 1 else ""
         print(
             f"| {name} | {dof} | {bound:.4g} | {shown} | {ratio:.3f} | {solve:.1f} | {verify:.1f} | "
-            f"{solve / seed_s:.1f} | {wall:.1f} | {cpu:.1f} | {compile_s:.1f} | {'met' if met else 'MISSED'} |",
+            f"{quotient:.1f}{each} | {wall:.1f} | {cpu:.1f} | {compile_s:.1f} | {'met' if met else 'MISSED'} |",
             flush=True,
         )
 

@@ -14,7 +14,7 @@ runs two trees interleaved).
 
 Usage: ``.venv/bin/python bench/stage_profile.py [JOB ...] [--repeat 3] [--save FILE] [--against
 FILE]`` (a job is a document file or ``panda``, ``planar3``, ``z1``; default: the seed harmonic
-example and ``examples/ur5.json``). The stored profile of the README: ``bench/profiles/stages.json``.
+example, ``examples/ur5.json`` and the panda). The stored profile of the README: ``bench/profiles/stages.json``.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 from against_tree import solve  # noqa: E402
 
-DEFAULT_JOBS = ("examples/seed-harmonic.json", "examples/ur5.json")
+DEFAULT_JOBS = ("examples/seed-harmonic.json", "examples/ur5.json", "panda")
 
 
 def _median(values: list[float | None]) -> float | None:

@@ -23,6 +23,14 @@ def num(v: Any, unit: str = "", digits: int = 4) -> str:
     return f"{float(v):.{digits}g}{' ' + unit if unit else ''}"
 
 
+def share(part: Any, whole: Any) -> str:
+    """``part`` as a percentage of ``whole`` (``74 %``), or an en dash when either is missing
+    (a stage record from before the profile, a summary IPOPT did not write)."""
+    if part is None or not whole:
+        return "–"
+    return f"{100.0 * float(part) / float(whole):.0f} %"
+
+
 _POINT = re.compile(r"^(?P<head>.+?)\s+(?P<point>\[[^\[\]]*\])$")
 
 

@@ -57,6 +57,7 @@ templates = Jinja2Templates(directory=str(HERE / "templates"))
 templates.env.globals.update(
     kg=explain.kg,
     num=explain.num,
+    share=explain.share,
     robot_label=explain.robot_label,
     path_label=explain.path_label,
     name_parts=explain.name_parts,

@@ -273,8 +273,7 @@ class Transcription:
             load_limits=self.load_limits,
         )
         self.nlp = self.structured.nlp()
-        # by (warm-start mode, tolerance): the IPOPT instance and its summary file (solve_profile)
-        self._solvers: dict[tuple[bool, float | None], tuple[Any, Journal]] = {}
+        self._solvers: dict[tuple[bool, float | None], tuple[Any, Journal]] = {}  # by (warm mode, tol)
         self._derivative_functions: tuple[ca.Function, ca.Function] | None = None
         self.callback = IterationCallback(self.nw, self.ng, 2)
 
