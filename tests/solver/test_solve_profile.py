@@ -3,14 +3,18 @@ and to IPOPT's KKT solves (:mod:`app.solver.nlp.solve_profile`)."""
 
 from __future__ import annotations
 
+import gc
 import json
 import multiprocessing
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import casadi as ca
+import pytest
 
+from app.solver.nlp import solve_profile
 from app.solver.nlp.solve_profile import Journal, function_seconds, kkt_seconds
 from app.solver.pipeline import solve
 
@@ -92,3 +96,27 @@ def test_the_journal_directory_outlives_a_forked_child_and_goes_with_its_process
     directory, alive = out.stdout.split()
     assert alive == "True"
     assert not Path(directory).exists()
+
+
+def test_without_a_writable_journal_the_solve_still_runs_and_reports_no_kkt_seconds(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """IPOPT will not start when it cannot open its output file: a journal that cannot be made
+    (full or missing temporary directory) leaves the instance without one, not the job failed."""
+    missing = tmp_path / "gone" / "deeper"
+    monkeypatch.setattr(solve_profile, "_directory", (os.getpid(), missing))
+    journal = Journal()
+    assert journal.path is None and journal.options() == {}
+    solver = _rosenbrock(journal)
+    iterations = _iterations(solver, [0.0, 0.0])
+    assert solver.stats()["success"] and iterations > 0
+    assert journal.kkt_seconds(iterations) is None
+
+
+def test_a_journal_s_file_goes_with_it() -> None:
+    journal = Journal()
+    path = journal.path
+    assert path is not None and path.exists()
+    del journal
+    gc.collect()
+    assert not path.exists()

@@ -26,6 +26,7 @@ import os
 import re
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -55,21 +56,34 @@ def _journal_directory() -> Path:
 
 class Journal:
     """The summary file of one IPOPT instance: :meth:`options` for its construction,
-    :meth:`kkt_seconds` after each of its solves."""
+    :meth:`kkt_seconds` after each of its solves. IPOPT refuses to start when it cannot open its
+    output file, so the file is made here first; if that fails (no temporary directory, no
+    space) the instance gets no journal and its KKT seconds are ``None``. The file goes when the
+    journal does (with its IPOPT instance), so a long-lived process keeps only its live ones."""
 
     def __init__(self) -> None:
         global _count
         _count += 1
-        self.path = _journal_directory() / f"solver-{_count}.txt"
         self.offset = 0
+        try:
+            self.path: Path | None = _journal_directory() / f"solver-{_count}.txt"
+            self.path.touch()
+        except OSError:
+            self.path = None
+        else:
+            weakref.finalize(self, _unlink, self.path)
 
     def options(self) -> dict[str, Any]:
         """IPOPT options that write the instance's summary and timing statistics to the file."""
+        if self.path is None:
+            return {}
         return {"output_file": str(self.path), "file_print_level": 3, "print_timing_statistics": "yes"}
 
     def kkt_seconds(self, iterations: int) -> float | None:
         """``PDSystemSolverTotal`` wall seconds of the solve that just ended with ``iterations``
         iterations: the last summary since the previous call with that count, else ``None``."""
+        if self.path is None:
+            return None
         try:
             with self.path.open("rb") as f:
                 f.seek(self.offset)
@@ -78,6 +92,10 @@ class Journal:
         except OSError:
             return None
         return kkt_seconds(text, iterations)
+
+
+def _unlink(path: Path) -> None:
+    path.unlink(missing_ok=True)
 
 
 def kkt_seconds(text: str, iterations: int) -> float | None:
