@@ -225,6 +225,27 @@ class Service:
 _PASS = {"DLCC_REQUIRE_SERVICES"}
 
 
+def stored_results_service(data_dir: Path, jobs: dict[Any, tuple[dict[str, Any], dict[str, Any]]],
+                           **settings: Any) -> Service:  # fmt: skip
+    """An API process (no worker) whose database already holds ``jobs`` (key -> (job document,
+    result document)) as succeeded: pages and downloads of solver outputs without solving.
+    ``svc.ids`` maps each key to its job id."""
+    from app.db.repo import JobStore
+
+    svc = Service(data_dir, **settings)
+    svc.migrate()
+    store = JobStore.from_url(f"sqlite:///{svc.data_dir / 'dlcc.db'}")
+    svc.ids = {}  # type: ignore[attr-defined]
+    for key, (job, result) in jobs.items():
+        row, _ = store.create(job, name=job.get("name", str(key)))
+        claim = store.claim(row.id, "test-worker")
+        assert claim is not None and store.finish(claim, "succeeded", result, None)
+        svc.ids[key] = row.id  # type: ignore[attr-defined]
+    store.dispose()
+    svc.start_api()
+    return svc
+
+
 def assert_each_succeeded_once(svc: Service, ids: list[str]) -> None:
     """Each job of ``ids`` has exactly one "-> succeeded" line in the workers' logs (one solve,
     no duplicate delivery), and the jobs were spread over at least two worker processes."""

@@ -19,8 +19,7 @@ from typing import Any
 
 import pytest
 
-from app.db.repo import JobStore
-from tests.api.harness import Service
+from tests.api.harness import Service, stored_results_service
 from tests.web.conftest import ConsoleLog, screenshot
 from tests.web.svg_layout import LAYOUT_JS
 
@@ -31,22 +30,15 @@ ARMS = {2: "seed-harmonic-continuous", 6: "ur5-harmonic", 7: "panda-harmonic"}
 
 
 
+def _fixture(name: str) -> dict[str, Any]:
+    return json.loads((DATA / name).read_text())
+
+
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     """An API (no worker) whose database holds the three solved jobs."""
-    svc = Service(tmp_path_factory.mktemp("arms"), max_elements=500)
-    svc.migrate()
-    store = JobStore.from_url(f"sqlite:///{svc.data_dir / 'dlcc.db'}")
-    svc.ids = {}  # type: ignore[attr-defined]
-    for joints, stem in ARMS.items():
-        job = json.loads((DATA / f"{stem}.job.json").read_text())
-        result = json.loads((DATA / f"{stem}.result.json").read_text())
-        row, _ = store.create(job, name=job.get("name", stem))
-        claim = store.claim(row.id, "test-worker")
-        assert claim is not None and store.finish(claim, "succeeded", result, None)
-        svc.ids[joints] = row.id  # type: ignore[attr-defined]
-    store.dispose()
-    svc.start_api()
+    jobs = {joints: (_fixture(f"{stem}.job.json"), _fixture(f"{stem}.result.json")) for joints, stem in ARMS.items()}
+    svc = stored_results_service(tmp_path_factory.mktemp("arms"), jobs, max_elements=500)
     yield svc
     svc.stop()
 

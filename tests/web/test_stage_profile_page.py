@@ -15,8 +15,7 @@ from typing import Any
 
 import pytest
 
-from app.db.repo import JobStore
-from tests.api.harness import REPO, Service
+from tests.api.harness import REPO, Service, stored_results_service
 from tests.web.conftest import SCREENSHOTS, ConsoleLog
 
 pytestmark = pytest.mark.browser
@@ -33,18 +32,8 @@ STORED = {
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     """An API (no worker) whose database holds the two solved jobs."""
-    svc = Service(tmp_path_factory.mktemp("profile"), max_elements=500)
-    svc.migrate()
-    store = JobStore.from_url(f"sqlite:///{svc.data_dir / 'dlcc.db'}")
-    svc.ids = {}  # type: ignore[attr-defined]
-    for key, (job_path, result_path) in STORED.items():
-        job, result = json.loads(job_path.read_text()), json.loads(result_path.read_text())
-        row, _ = store.create(job, name=job.get("name", key))
-        claim = store.claim(row.id, "test-worker")
-        assert claim is not None and store.finish(claim, "succeeded", result, None)
-        svc.ids[key] = row.id  # type: ignore[attr-defined]
-    store.dispose()
-    svc.start_api()
+    jobs = {key: (json.loads(job.read_text()), json.loads(result.read_text())) for key, (job, result) in STORED.items()}
+    svc = stored_results_service(tmp_path_factory.mktemp("profile"), jobs, max_elements=500)
     yield svc
     svc.stop()
 
