@@ -5,7 +5,7 @@ table opened, nothing wider than the window.
 
 The results are solver outputs stored in the service's database before it starts: the golden
 seed document (``tests/golden``, with its stages' profile) and the continuous-hold seed fixture
-of ``tests/web/fixtures`` (stored before the profile)."""
+and the 6-joint UR5 fixture of ``tests/web/fixtures`` (both stored before the profile)."""
 
 from __future__ import annotations
 
@@ -20,12 +20,11 @@ from tests.web.conftest import SCREENSHOTS, ConsoleLog
 
 pytestmark = pytest.mark.browser
 
+FIXTURES = REPO / "tests" / "web" / "fixtures"
 STORED = {
     "profiled": (REPO / "examples" / "seed-harmonic.json", REPO / "tests" / "golden" / "seed-harmonic.result.json"),
-    "older": (
-        REPO / "tests" / "web" / "fixtures" / "seed-harmonic-continuous.job.json",
-        REPO / "tests" / "web" / "fixtures" / "seed-harmonic-continuous.result.json",
-    ),
+    "older": (FIXTURES / "seed-harmonic-continuous.job.json", FIXTURES / "seed-harmonic-continuous.result.json"),
+    "ur5": (FIXTURES / "ur5-harmonic.job.json", FIXTURES / "ur5-harmonic.result.json"),  # 6 joints, also older
 }
 
 
@@ -38,12 +37,20 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     svc.stop()
 
 
-def _stage_rows(page: Any, job_id: str) -> tuple[list[str], list[list[str]]]:
+def _stage_rows(page: Any, job_id: str, name: str) -> tuple[list[str], list[list[str]]]:
+    """The opened stage table's header and cells; at 1000 and 1400 px nothing is wider than the
+    window, and the table is shot at each width (``screenshots/job-stage-profile-NAME-WIDTH.png``)."""
     page.goto(f"/jobs/{job_id}")
     page.click("summary:has-text('Solver stages')")
     table = page.locator("details table").first
     head = [t.strip() for t in table.locator("thead th").all_inner_texts()]
     rows = [[c.strip() for c in r.locator("td").all_inner_texts()] for r in table.locator("tbody tr").all()]
+    SCREENSHOTS.mkdir(exist_ok=True)
+    for width in (1000, 1400):
+        page.set_viewport_size({"width": width, "height": 900})
+        assert page.evaluate("document.documentElement.scrollWidth - window.innerWidth") <= 0, width
+        section = page.locator("details:has(summary:has-text('Solver stages'))")
+        section.screenshot(path=str(SCREENSHOTS / f"job-stage-profile-{name}-{width}.png"))  # the table, not the page
     return head, rows
 
 
@@ -51,7 +58,7 @@ def test_the_stage_table_shows_each_stage_s_function_and_kkt_shares(
     browser_page: tuple[Any, ConsoleLog], service: Service
 ) -> None:
     page, log = browser_page
-    head, rows = _stage_rows(page, service.ids["profiled"])  # type: ignore[attr-defined]
+    head, rows = _stage_rows(page, service.ids["profiled"], "seed")  # type: ignore[attr-defined]
     functions, kkt = head.index("Functions"), head.index("KKT solves")
     stages = json.loads(STORED["profiled"][1].read_text())["stages"]
     assert len(rows) == len(stages)
@@ -60,21 +67,16 @@ def test_the_stage_table_shows_each_stage_s_function_and_kkt_shares(
         assert row[functions] == f"{100 * s['function_seconds'] / s['seconds']:.0f} %"
         assert row[kkt] == f"{100 * s['kkt_seconds'] / s['seconds']:.0f} %"
         assert 50 <= int(row[kkt].split()[0]) <= 95  # the seed's stages are KKT-bound
-    SCREENSHOTS.mkdir(exist_ok=True)
-    for width in (1000, 1400):
-        page.set_viewport_size({"width": width, "height": 900})
-        assert page.evaluate("document.documentElement.scrollWidth - window.innerWidth") <= 0, width
-        section = page.locator("details:has(summary:has-text('Solver stages'))")
-        section.screenshot(path=str(SCREENSHOTS / f"job-stage-profile-{width}.png"))  # the table, not the page
     assert log.errors == []
 
 
+@pytest.mark.parametrize("key", ["older", "ur5"])
 def test_a_result_stored_before_the_profile_shows_dashes(
-    browser_page: tuple[Any, ConsoleLog], service: Service
+    browser_page: tuple[Any, ConsoleLog], service: Service, key: str
 ) -> None:
     page, _ = browser_page
-    head, rows = _stage_rows(page, service.ids["older"])  # type: ignore[attr-defined]
-    result = json.loads(STORED["older"][1].read_text())
+    head, rows = _stage_rows(page, service.ids[key], key)  # type: ignore[attr-defined]
+    result = json.loads(STORED[key][1].read_text())
     assert all("kkt_seconds" not in s for s in result["stages"])
     assert rows and all(row[head.index("KKT solves")] == "–" == row[head.index("Functions")] for row in rows)
     assert [row[head.index("Iterations")] for row in rows] == [str(s["iterations"]) for s in result["stages"]]
