@@ -1,4 +1,5 @@
-"""Small process helpers: die with the parent, read resident memory."""
+"""Small process helpers: die with the parent, read resident memory, tune a solving process's BLAS
+threads and heap."""
 
 from __future__ import annotations
 
@@ -75,6 +76,51 @@ def single_threaded_blas() -> None:
             if setter is not None:
                 setter(1)
                 break
+
+
+BLAS_SPIN_ENV = "OPENBLAS_THREAD_TIMEOUT"
+BLAS_SPIN_EXPONENT = "4"  # an idle OpenBLAS thread spins 2^4 cycles, then sleeps (OpenBLAS's minimum)
+
+
+def sleeping_idle_blas_threads() -> None:
+    """CasADi's OpenBLAS threads (the BLAS under IPOPT's MUMPS) sleep as soon as they are idle,
+    unless ``OPENBLAS_THREAD_TIMEOUT`` is set.
+
+    OpenBLAS reads the variable once, when it is loaded; CasADi's build is loaded with the IPOPT
+    plugin at the first ``nlpsol``, so this runs before that (:mod:`app.solver.pipeline` calls it
+    on import). By default an idle thread spins in ``sched_yield`` for 2^28 cycles after every
+    threaded BLAS call, and between MUMPS's fronts that keeps a second core busy in the kernel for
+    most of a 6-DOF solve, a core that the rest of a 2-core machine (a second worker, the
+    verification's forks, the next job's spare child) then lacks. Only when the threads sleep
+    changes, not how the work is split between them, so every result stays the same."""
+    os.environ.setdefault(BLAS_SPIN_ENV, BLAS_SPIN_EXPONENT)
+
+
+M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4  # glibc's mallopt parameters (malloc.h)
+HEAP_TRIM_THRESHOLD = 1 << 30  # bytes of free heap top kept for reuse before any goes back to the kernel
+MALLOC_ENV = ("MALLOC_MMAP_MAX_", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES")
+
+
+def reuse_freed_heap() -> bool:
+    """glibc's malloc serves every block from the heap and keeps freed memory (up to
+    :data:`HEAP_TRIM_THRESHOLD` of free heap top) for the next allocation, unless the environment
+    tunes malloc itself; a no-op without glibc. True if applied.
+
+    IPOPT's iterations allocate and free blocks of megabytes (the KKT factorisation's workspace
+    among them). glibc serves a block that large by ``mmap`` and hands it back to the kernel on
+    ``free``, so every iteration page-faults it in again, zeroed by the kernel: on a 6-DOF job
+    about a million faults. Kept in the heap, the pages are reused. The allocator does not change
+    any value, so every result stays the same; a process's resident memory stays near its peak
+    instead of falling after each block, and the solving processes live for one job (a worker's
+    solver child, ``dlcc solve``) or one study (``dlcc study``'s pool)."""
+    if not sys.platform.startswith("linux") or any(os.environ.get(k) for k in MALLOC_ENV):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, HEAP_TRIM_THRESHOLD))
 
 
 def _loaded_libraries(fragment: str) -> list[str]:

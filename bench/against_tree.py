@@ -2,8 +2,11 @@
 
 For each job document, runs ``dlcc solve JOB --json`` (robustness off) from the other tree and from
 this one in turn, ``--repeat`` times each, and prints the median ``solve_seconds`` of each, their
-ratio (this / other), the stage iterations and whether every capacity (verified, open-loop bound)
-agrees to ``--rtol``. Both use this interpreter; the other tree is put first on ``PYTHONPATH``.
+ratio (this / other), the stage iterations, whether every capacity (verified, open-loop bound)
+agrees to ``--rtol``, and this tree's KKT solves over the other's ``solve_seconds`` (medians): the
+floor of the ratio for any change to this tree that keeps IPOPT's iterates, on which the
+capacities depend (``Stage.kkt_seconds``; a dash where a stage has none). Both use this
+interpreter; the other tree is put first on ``PYTHONPATH``.
 Make the other checkout with ``git worktree add --detach ../base COMMIT``.
 
 Usage: ``.venv/bin/python bench/against_tree.py OTHER_TREE JOB [JOB ...] [--repeat 3]`` (a job is a
@@ -57,8 +60,11 @@ def main() -> None:
     ap.add_argument("--rtol", type=float, default=1e-4)
     args = ap.parse_args()
     trees = {"other": args.other.resolve(), "this": ROOT}
-    print("| job | other (s) | this (s) | this / other | iterations other / this | capacities agree |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| job | other (s) | this (s) | this / other | iterations other / this | capacities agree |"
+        " KKT solves of this / other |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for job in args.jobs:
         runs: dict[str, list[dict]] = {"other": [], "this": []}
         for _ in range(args.repeat):
@@ -71,10 +77,13 @@ def main() -> None:
             (a is None and b is None) or (a is not None and b is not None and abs(a - b) <= args.rtol * abs(a))
             for a, b in zip(caps["other"], caps["this"], strict=True)
         )
+        kkt = [sum(s["kkt_seconds"] for s in r["stages"]) for r in runs["this"]
+               if all(s.get("kkt_seconds") is not None for s in r["stages"])]  # fmt: skip
+        floor = f"{statistics.median(kkt) / med['other']:.2f}" if len(kkt) == args.repeat else "-"
         each = {name: ", ".join(f"{r['solve_seconds']:.2f}" for r in rs) for name, rs in runs.items()}
         print(f"| {Path(job).name} | {med['other']:.3f} ({each['other']}) | {med['this']:.3f} ({each['this']}) |"
               f" **{med['this'] / med['other']:.2f}** | {its['other']} / {its['this']} |"
-              f" {'yes' if agree else 'NO'}: {caps['other']} / {caps['this']} |", flush=True)  # fmt: skip
+              f" {'yes' if agree else 'NO'}: {caps['other']} / {caps['this']} | {floor} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -8,6 +8,9 @@ Prints, with medians over ``--repeat`` interleaved runs in this one process:
    band at the collocation points, ``expand=True``), build and solve timed together as in
    ``solve_seconds``; the pipeline does more (closed-loop design, verification as deployed), so
    the quotient is the price of that, not a like-for-like race (issue 27's target <= 3);
+   With it, the floor of that quotient for any change that keeps IPOPT's iterates (which the
+   capacities depend on): the pipeline's IPOPT solves less their NLP function evaluations, and
+   their KKT solves alone (``Stage.function_seconds``, ``Stage.kkt_seconds``), over the plain solve;
 2. ``solve_seconds`` for N = 20, 40, 80, 160 elements and the ratio N=160 / N=40 (target <= 5);
 3. the peak resident memory of a whole ``dlcc solve examples/seed-harmonic.json`` process
    (target < 400 MB).
@@ -136,10 +139,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    pipe, base, payloads = [], [], []
+    pipe, base, payloads, algebra, kkt = [], [], [], [], []
     for _ in range(args.repeat):
         r = pipeline(40)
         pipe.append(r["solve_seconds"])
+        stages = r["stages"]
+        if all(s["kkt_seconds"] is not None for s in stages):
+            algebra.append(sum(s["seconds"] - s["function_seconds"] for s in stages))
+            kkt.append(sum(s["kkt_seconds"] for s in stages))
         m, s = plain_open_loop_dlcc(40)
         base.append(s)
         payloads.append((r["dlcc_kg"], r["bounds"]["open_loop_dlcc_kg"], m))
@@ -150,6 +157,12 @@ def main() -> None:
     d, open_loop, plain = payloads[-1]
     print(f"  verified DLCC {d:.4f} kg, pipeline open-loop bound {open_loop:.4f} kg, plain solve {plain:.4f} kg")
     print(f"RATIO pipeline / plain = {mp / mb:.3f}  (target <= 3)")
+    if algebra:
+        floor, kkt_only = statistics.median(algebra) / mb, statistics.median(kkt) / mb
+        print(
+            f"  floor with IPOPT's iterates kept: its solves less function evaluations / plain = {floor:.2f},"
+            f" its KKT solves alone / plain = {kkt_only:.2f}"
+        )
     scaling = {}
     for n in (20, 40, 80, 160):
         runs = [pipeline(n)["solve_seconds"] for _ in range(args.repeat)]

@@ -1,4 +1,6 @@
-"""The process helpers: NumPy's and SciPy's BLAS on one thread (app.procutil.single_threaded_blas)."""
+"""The process helpers: NumPy's and SciPy's BLAS on one thread (app.procutil.single_threaded_blas),
+CasADi's BLAS threads asleep when idle and large blocks kept in the heap (sleeping_idle_blas_threads,
+reuse_freed_heap)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,3 +46,83 @@ def test_importing_the_pipeline_leaves_numpy_and_scipy_blas_one_thread() -> None
 
 def test_an_explicit_thread_count_is_kept() -> None:
     assert _probe("2") == ["2", "2"]
+
+
+# a 64 MB block malloc'd, written and freed four times; the page faults of the last three
+HEAP_PROBE = """
+import ctypes, resource, sys
+if sys.argv[1] == "pipeline":
+    import app.solver.pipeline
+libc = ctypes.CDLL(None)
+libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+libc.free.argtypes, libc.memset.argtypes = [ctypes.c_void_p], [ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t]
+size = 64 << 20
+def touch():
+    block = libc.malloc(size)
+    libc.memset(block, 1, size)
+    libc.free(block)
+touch()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(3):
+    touch()
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+PAGES_PER_BLOCK = (64 << 20) // os.sysconf("SC_PAGE_SIZE")
+
+
+def _faults(mode: str, **env_extra: str) -> int:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))}
+    env.update(PYTHONPATH=str(ROOT), **env_extra)
+    out = subprocess.run([sys.executable, "-c", HEAP_PROBE, mode], env=env, capture_output=True, text=True,
+                         check=True, cwd=ROOT)  # fmt: skip
+    return int(out.stdout)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc and Linux's fault counter")
+def test_a_solving_process_reuses_a_freed_large_block_without_faulting_it_in_again() -> None:
+    # the oracle is the kernel's page-fault counter: without the pipeline every block comes back
+    # from the kernel (mmap, munmap) and each of its pages faults again
+    assert _faults("plain") >= 3 * PAGES_PER_BLOCK * 0.9
+    assert _faults("pipeline") < PAGES_PER_BLOCK * 0.05
+    assert _faults("pipeline", MALLOC_MMAP_MAX_="65536") >= 3 * PAGES_PER_BLOCK * 0.9  # the user's tuning kept
+
+
+# CasADi's OpenBLAS loaded the way a solve loads it (with the IPOPT plugin), one threaded product,
+# then the process's CPU time over 0.3 s of sleep: an idle thread that spins shows up there
+SPIN_PROBE = """
+import ctypes, os, resource, time
+import numpy as np
+import app.solver.pipeline
+import casadi as ca
+x = ca.SX.sym("x")
+ca.nlpsol("s", "ipopt", {"x": x, "f": x**2}, {"ipopt.print_level": 0, "print_time": False})
+path = next(line.split()[-1] for line in open("/proc/self/maps") if "libcasadi-tp-openblas" in line)
+blas = ctypes.CDLL(path, mode=os.RTLD_NOLOAD)
+n = 600
+a, c = np.ones((n, n)), np.zeros((n, n))
+i, d, p = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
+blas.cblas_dgemm.argtypes = [i, i, i, i, i, i, d, p, i, p, i, d, p, i]
+blas.cblas_dgemm(101, 111, 111, n, n, n, 1.0, a.ctypes.data, n, a.ctypes.data, n, 0.0, c.ctypes.data, n)
+assert c[0, 0] == n
+r0 = resource.getrusage(resource.RUSAGE_SELF)
+time.sleep(0.3)
+r1 = resource.getrusage(resource.RUSAGE_SELF)
+print(blas.openblas_get_num_threads(), r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+"""
+
+
+def _idle_cpu(**env_extra: str) -> tuple[int, float]:
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_THREAD_TIMEOUT", "OPENBLAS_NUM_THREADS")}
+    env.update(PYTHONPATH=str(ROOT), **env_extra)
+    out = subprocess.run([sys.executable, "-c", SPIN_PROBE], env=env, capture_output=True, text=True, check=True,
+                         cwd=ROOT)  # fmt: skip
+    threads, cpu = out.stdout.split()
+    return int(threads), float(cpu)
+
+
+def test_casadi_s_blas_threads_sleep_when_idle() -> None:
+    threads, spinning = _idle_cpu(OPENBLAS_THREAD_TIMEOUT="28")  # OpenBLAS's default, kept when set
+    if threads < 2:
+        pytest.skip("CasADi's OpenBLAS runs one thread on this machine: nothing to spin")
+    assert spinning > 0.04  # the control: an idle thread spins ~2^28 cycles after the product
+    assert _idle_cpu()[1] < 0.02

@@ -25,7 +25,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from app.procutil import single_threaded_blas
+from app.procutil import reuse_freed_heap, single_threaded_blas, sleeping_idle_blas_threads
 from app.schemas import (
     FixedPayload,
     HjbGalerkinController,
@@ -55,6 +55,8 @@ from app.solver.run import Run
 __all__ = ["solve", "solve_job", "validate_job", "job_errors"]
 
 single_threaded_blas()  # NumPy's and SciPy's BLAS (both loaded by the imports above) on one thread
+sleeping_idle_blas_threads()  # CasADi's (loaded with IPOPT, at the first solve) sleeps when idle
+reuse_freed_heap()  # IPOPT's large blocks reused from the heap, not page-faulted in afresh
 
 UNLIMITED_TORQUE_MARGIN = -1e6  # a torque margin that removes the envelope (diagnosis)
 BISECTION_RTOL = 1e-4
