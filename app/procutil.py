@@ -106,10 +106,10 @@ def reuse_freed_heap() -> bool:
     :data:`HEAP_TRIM_THRESHOLD` of free heap top) for the next allocation, unless the environment
     tunes malloc itself; a no-op without glibc. True if applied.
 
-    IPOPT's iterations allocate and free blocks of megabytes (the KKT factorisation's workspace
-    among them). glibc serves a block that large by ``mmap`` and hands it back to the kernel on
-    ``free``, so every iteration page-faults it in again, zeroed by the kernel: on a 6-DOF job
-    about a million faults. Kept in the heap, the pages are reused. The allocator does not change
+    A solve's iterations allocate and free blocks of megabytes (inside IPOPT and MUMPS). glibc
+    serves a block that large by ``mmap`` and hands it back to the kernel on ``free``, so every
+    iteration page-faults it in again, zeroed by the kernel: on a 6-DOF job about a million
+    faults. Kept in the heap, the pages are reused. The allocator does not change
     any value, so every result stays the same; a process's resident memory stays near its peak
     instead of falling after each block, and the solving processes live for one job (a worker's
     solver child, ``dlcc solve``) or one study (``dlcc study``'s pool)."""
