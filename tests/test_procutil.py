@@ -31,13 +31,19 @@ print(len(counts), *sorted(set(counts.values())))
 """
 
 
-def _probe(env_threads: str | None) -> list[str]:
-    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
-    if env_threads is not None:
-        env["OPENBLAS_NUM_THREADS"] = env_threads
-    env["PYTHONPATH"] = str(ROOT)
-    out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True, cwd=ROOT)
+def _python(script: str, *args: str, drop: tuple[str, ...], **env_extra: str) -> list[str]:
+    """The words ``script`` prints, run by this interpreter on this tree with the environment
+    variables starting with any of ``drop`` removed and ``env_extra`` set."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(drop)}
+    env.update(PYTHONPATH=str(ROOT), **env_extra)
+    out = subprocess.run([sys.executable, "-c", script, *args], env=env, capture_output=True, text=True, check=True,
+                         cwd=ROOT)  # fmt: skip
     return out.stdout.split()
+
+
+def _probe(env_threads: str | None) -> list[str]:
+    extra = {} if env_threads is None else {"OPENBLAS_NUM_THREADS": env_threads}
+    return _python(PROBE, drop=("OPENBLAS_NUM_THREADS",), **extra)
 
 
 def test_importing_the_pipeline_leaves_numpy_and_scipy_blas_one_thread() -> None:
@@ -71,11 +77,7 @@ PAGES_PER_BLOCK = (64 << 20) // os.sysconf("SC_PAGE_SIZE")
 
 
 def _faults(mode: str, **env_extra: str) -> int:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))}
-    env.update(PYTHONPATH=str(ROOT), **env_extra)
-    out = subprocess.run([sys.executable, "-c", HEAP_PROBE, mode], env=env, capture_output=True, text=True,
-                         check=True, cwd=ROOT)  # fmt: skip
-    return int(out.stdout)
+    return int(_python(HEAP_PROBE, mode, drop=("MALLOC_", "GLIBC_TUNABLES"), **env_extra)[0])
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc and Linux's fault counter")
@@ -112,11 +114,7 @@ print(blas.openblas_get_num_threads(), r1.ru_utime + r1.ru_stime - r0.ru_utime -
 
 
 def _idle_cpu(**env_extra: str) -> tuple[int, float]:
-    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_THREAD_TIMEOUT", "OPENBLAS_NUM_THREADS")}
-    env.update(PYTHONPATH=str(ROOT), **env_extra)
-    out = subprocess.run([sys.executable, "-c", SPIN_PROBE], env=env, capture_output=True, text=True, check=True,
-                         cwd=ROOT)  # fmt: skip
-    threads, cpu = out.stdout.split()
+    threads, cpu = _python(SPIN_PROBE, drop=("OPENBLAS_THREAD_TIMEOUT", "OPENBLAS_NUM_THREADS"), **env_extra)
     return int(threads), float(cpu)
 
 
