@@ -90,9 +90,11 @@ def test_a_solving_process_reuses_a_freed_large_block_without_faulting_it_in_aga
 
 
 # CasADi's OpenBLAS loaded the way a solve loads it (with the IPOPT plugin), one threaded product,
-# then the process's CPU time over 0.3 s of sleep: an idle thread that spins shows up there
+# then the share of 25 samples over the next 50 ms in which another thread of the process is
+# runnable: a spinning thread is, whether or not a loaded machine gives it a core (its spin is
+# timed by the clock), a sleeping one is not
 SPIN_PROBE = """
-import ctypes, os, resource, time
+import ctypes, os, time
 import numpy as np
 import app.solver.pipeline
 import casadi as ca
@@ -106,21 +108,24 @@ i, d, p = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
 blas.cblas_dgemm.argtypes = [i, i, i, i, i, i, d, p, i, p, i, d, p, i]
 blas.cblas_dgemm(101, 111, 111, n, n, n, 1.0, a.ctypes.data, n, a.ctypes.data, n, 0.0, c.ctypes.data, n)
 assert c[0, 0] == n
-r0 = resource.getrusage(resource.RUSAGE_SELF)
-time.sleep(0.3)
-r1 = resource.getrusage(resource.RUSAGE_SELF)
-print(blas.openblas_get_num_threads(), r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+me, runnable = str(os.getpid()), 0
+for _ in range(25):
+    time.sleep(0.002)
+    states = [open(f"/proc/self/task/{t}/stat").read().rsplit(")", 1)[1].split()[0]
+              for t in os.listdir("/proc/self/task") if t != me]
+    runnable += "R" in states
+print(blas.openblas_get_num_threads(), runnable / 25)
 """
 
 
-def _idle_cpu(**env_extra: str) -> tuple[int, float]:
+def _idle_runnable(**env_extra: str) -> tuple[int, float]:
     threads, cpu = _python(SPIN_PROBE, drop=("OPENBLAS_THREAD_TIMEOUT", "OPENBLAS_NUM_THREADS"), **env_extra)
     return int(threads), float(cpu)
 
 
 def test_casadi_s_blas_threads_sleep_when_idle() -> None:
-    threads, spinning = _idle_cpu(OPENBLAS_THREAD_TIMEOUT="28")  # OpenBLAS's default, kept when set
+    threads, spinning = _idle_runnable(OPENBLAS_THREAD_TIMEOUT="28")  # OpenBLAS's default, kept when set
     if threads < 2:
         pytest.skip("CasADi's OpenBLAS runs one thread on this machine: nothing to spin")
-    assert spinning > 0.04  # the control: an idle thread spins ~2^28 cycles after the product
-    assert _idle_cpu()[1] < 0.02
+    assert spinning > 0.6  # the control: an idle thread spins ~2^28 cycles (~0.1 s) after the product
+    assert _idle_runnable()[1] < 0.2
